@@ -1,0 +1,32 @@
+"""ament_python package definition for mhstp_ros."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'mhstp_ros'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(include=[PACKAGE, f'{PACKAGE}.*']) + [f'{PACKAGE}.msg_adapters'],
+    package_dir={f'{PACKAGE}.msg_adapters': 'msg_adapters'},
+    data_files=[
+        ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
+        (f'share/{PACKAGE}', ['package.xml']),
+        (f'share/{PACKAGE}/config', glob('config/*.yaml')),
+    ],
+    install_requires=['setuptools', 'numpy', 'scikit-learn', 'scipy', 'rosbags'],
+    zip_safe=True,
+    maintainer='mhstp_ros developers',
+    maintainer_email='mhstp-ros@users.noreply.github.com',
+    description='Online action recognition and danger alerts from Kinect skeletons (MH-STP).',
+    license='Apache-2.0',
+    python_requires='>=3.10',
+    entry_points={
+        'console_scripts': [
+            'mhstp = mhstp_ros.cli:main',
+            'replay_node = mhstp_ros.replay_node:main',
+        ],
+    },
+)
