@@ -27,6 +27,7 @@ setup(
         'console_scripts': [
             'mhstp = mhstp_ros.cli:main',
             'replay_node = mhstp_ros.replay_node:main',
+            'recognizer_node = mhstp_ros.recognizer_node:main',
         ],
     },
 )

@@ -55,9 +55,11 @@ else
     "$PY" -m venv "$VENV"
     reqs=(-r "$REQ/ros-pypi.txt" -r "$REQ/base.txt" -r "$REQ/dev.txt")
   fi
-  "$VENV/bin/python" -m pip install --quiet --upgrade pip setuptools wheel
-  "$VENV/bin/python" -m pip install --quiet "${reqs[@]}" -c "$REQ/constraints.txt"
-  "$VENV/bin/python" -m pip install --quiet --no-deps --no-build-isolation -e "$ROOT"
+  # pip's stderr is filtered of one harmless warning some mirrors print per package.
+  pipq() { "$VENV/bin/python" -m pip install --quiet "$@" 2> >(grep -v 'is ignored: it is neither a file nor a directory' >&2); }
+  pipq --upgrade pip setuptools wheel
+  pipq "${reqs[@]}" -c "$REQ/constraints.txt"
+  pipq --no-deps --no-build-isolation -e "$ROOT"
   "$VENV/bin/python" -c 'import rclpy, numpy, sklearn, rosbags, mhstp_ros' \
     || die "the environment in $VENV does not import rclpy/numpy/sklearn/rosbags/mhstp_ros"
   echo "$stamp_src" > "$stamp_file"

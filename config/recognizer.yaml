@@ -1,0 +1,10 @@
+# Parameters of the recognizer node (`recognizer_node --ros-args --params-file this.yaml`).
+# danger_labels must be class names of the model in model_path (`mhstp train` prints them);
+# a name the model cannot output is refused at start-up, so a typo cannot disable an alert.
+/mhstp_recognizer:
+  ros__parameters:
+    model_path: ""            # required: the .npz written by `mhstp train`
+    danger_labels: [bend, sit_down, stand_up]   # KARD names: fall-risk actions
+    alert_on_unknown: false
+    body_timeout_s: 2.0
+    diagnostics_period_s: 1.0

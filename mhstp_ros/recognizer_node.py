@@ -1,0 +1,201 @@
+"""ROS 2 node: skeletons in, recognised actions and danger alerts out.
+
+Thin by design: it converts each ``MarkerArray`` into per-body joint arrays
+(:mod:`mhstp_ros.msg_adapters.body_markers`), feeds them to the pure online core
+(:class:`mhstp_ros.online.RecognitionSession`) and publishes what the core decides. A
+malformed message is rejected with a counted, named reason and the node keeps serving.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from typing import Any
+
+import numpy as np
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, ParameterType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+from visualization_msgs.msg import MarkerArray
+
+from mhstp_ros.alerts import DangerPolicy, encode
+from mhstp_ros.errors import MhstpError
+from mhstp_ros.msg_adapters.body_markers import markers_to_bodies
+from mhstp_ros.online import OnlineRecognizer
+
+#: Skeleton input: the driver convention (reliable, volatile).
+SKELETON_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE,
+                          history=HistoryPolicy.KEEP_LAST)
+#: Actions: reliable, volatile; a dashboard that joins late has missed nothing it needs.
+ACTIONS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE,
+                         history=HistoryPolicy.KEEP_LAST)
+#: Alerts: reliable and transient-local, so a caregiver dashboard that (re)connects still
+#: receives the last 100 alerts.
+ALERTS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                        history=HistoryPolicy.KEEP_LAST)
+
+
+class RecognizerNode(Node):
+    """Online MH-STP action recognition for every tracked body."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__('mhstp_recognizer', **kwargs)
+        self.declare_parameter('model_path', '', ParameterDescriptor(
+            description='Online model file (.npz) written by `mhstp train`.', read_only=True))
+        self.declare_parameter('danger_labels', ['__none__'], ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
+            description='Action labels that raise an alert on `alerts` (model class names).'))
+        self.declare_parameter('alert_on_unknown', False, ParameterDescriptor(
+            description='Also alert when an action was seen but not recognised.',
+            read_only=True))
+        self.declare_parameter('body_timeout_s', 2.0, ParameterDescriptor(
+            description='Forget a body not seen for this long (s); its pending action is '
+                        'decided first.', read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=60.0)]))
+        self.declare_parameter('diagnostics_period_s', 1.0, ParameterDescriptor(
+            description='Period of the /diagnostics status (s).', read_only=True,
+            floating_point_range=[FloatingPointRange(from_value=0.1, to_value=60.0)]))
+
+        model_path = self.get_parameter('model_path').value
+        if not model_path:
+            raise MhstpError('parameter model_path is required (train one with `mhstp train`)')
+        self.recognizer = OnlineRecognizer.load(model_path)
+        danger = [d for d in self.get_parameter('danger_labels').value if d != '__none__']
+        self.policy = DangerPolicy.create(
+            danger, alert_on_unknown=self.get_parameter('alert_on_unknown').value,
+            known_labels=list(self.recognizer.classes_))
+        self.body_timeout_s = float(self.get_parameter('body_timeout_s').value)
+        self.session = self.recognizer.new_session()
+        #: body id -> (last data stamp, wall time it was received)
+        self.last_seen: dict[int, tuple[float, float]] = {}
+        self.rejected: Counter[str] = Counter()
+        self.n_messages = 0
+        self.n_actions = 0
+        self.n_alerts = 0
+        self.proc_times: list[float] = []
+
+        self.actions_pub = self.create_publisher(String, 'actions', ACTIONS_QOS)
+        self.alerts_pub = self.create_publisher(String, 'alerts', ALERTS_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.skeleton_sub = self.create_subscription(
+            MarkerArray, 'body_tracking_data', self.on_body_tracking, SKELETON_QOS)
+        self.stale_timer = self.create_timer(0.25, self.on_stale_timer)
+        self.diag_timer = self.create_timer(
+            float(self.get_parameter('diagnostics_period_s').value), self.on_diagnostics_timer)
+        self.get_logger().info(
+            f'recognising {len(self.recognizer.classes_)} actions from {model_path}; '
+            f'danger classes: {sorted(self.policy.danger_labels) or "none"}')
+
+    # -- callbacks ---------------------------------------------------------------------
+    def on_body_tracking(self, msg: MarkerArray) -> None:
+        """Convert, feed the core, publish decisions; reject bad messages, keep serving."""
+        started = time.perf_counter()
+        self.n_messages += 1
+        try:
+            stamp, bodies = markers_to_bodies(msg)
+        except (MhstpError, ValueError, TypeError, AttributeError) as exc:
+            self._reject(f'malformed MarkerArray: {exc}')
+            return
+        decisions = []
+        for body, positions in bodies.items():
+            try:
+                decisions.extend(self.session.push(body, stamp, positions))
+            except (MhstpError, ValueError) as exc:
+                self._reject(f'body {body} frame rejected: {exc}')
+                continue
+            self.last_seen[body] = (stamp, time.monotonic())
+        for body, (seen, _) in list(self.last_seen.items()):
+            if stamp - seen > self.body_timeout_s:
+                decisions.extend(self.session.forget(body))
+                del self.last_seen[body]
+        for decision in decisions:
+            self._publish(decision)
+        self.proc_times.append(time.perf_counter() - started)
+        if len(self.proc_times) > 1000:
+            del self.proc_times[:500]
+
+    def on_stale_timer(self) -> None:
+        """Decide and forget bodies whose stream stopped (no message for a while)."""
+        now = time.monotonic()
+        for body, (_, received) in list(self.last_seen.items()):
+            if now - received > self.body_timeout_s:
+                for decision in self.session.forget(body):
+                    self._publish(decision)
+                del self.last_seen[body]
+
+    def on_diagnostics_timer(self) -> None:
+        """Publish counts and processing time on /diagnostics."""
+        status = DiagnosticStatus(name='mhstp_recognizer', hardware_id='mhstp')
+        p95_ms = float(np.percentile(self.proc_times, 95) * 1e3) if self.proc_times else 0.0
+        status.level = DiagnosticStatus.OK
+        status.message = 'ok'
+        if p95_ms > 30.0:
+            status.level, status.message = DiagnosticStatus.WARN, 'slow processing'
+        if self.rejected:
+            status.level = max(status.level, DiagnosticStatus.WARN)
+            status.message = f'{sum(self.rejected.values())} messages rejected'
+        values = {
+            'messages': self.n_messages, 'actions': self.n_actions, 'alerts': self.n_alerts,
+            'bodies': len(self.last_seen), 'processing_p95_ms': round(p95_ms, 3),
+            'rejected': sum(self.rejected.values()),
+        }
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        for reason, count in self.rejected.most_common(5):
+            status.values.append(KeyValue(key=f'rejected: {reason[:80]}', value=str(count)))
+        diag = DiagnosticArray(status=[status])
+        diag.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(diag)
+
+    # -- helpers -----------------------------------------------------------------------
+    def _reject(self, reason: str) -> None:
+        self.rejected[reason.split(':')[0]] += 1
+        self.get_logger().warn(reason, throttle_duration_sec=5.0)
+
+    def _publish(self, decision: Any) -> None:
+        danger = self.policy.is_alert(decision.label)
+        text = encode(decision, danger=danger)
+        self.actions_pub.publish(String(data=text))
+        self.n_actions += 1
+        if danger:
+            self.alerts_pub.publish(String(data=text))
+            self.n_alerts += 1
+            self.get_logger().warn(f'ALERT {text}')
+        else:
+            self.get_logger().info(f'action {text}')
+
+    def flush(self) -> None:
+        """Decide pending actions of every body (end of stream / shutdown)."""
+        last = max((seen for seen, _ in self.last_seen.values()), default=0.0)
+        for decision in self.session.flush(last):
+            self._publish(decision)
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of the ``recognizer_node`` executable."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecognizerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except MhstpError as exc:
+        print(f'recognizer_node: error: {exc}')
+        raise SystemExit(2) from None
+    finally:
+        if node is not None:
+            if rclpy.ok():
+                node.flush()
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == '__main__':
+    main()
