@@ -1,0 +1,99 @@
+"""Classifiers on SYNTHETIC arrays (conventions, the thesis rule, confidence)."""
+
+import numpy as np
+import pytest
+from sklearn.utils.estimator_checks import parametrize_with_checks
+
+from mhstp_ros.classifiers import (
+    CosineKNNClassifier,
+    LinearSVMClassifier,
+    MeanCosineClassifier,
+    fit_temperature,
+    make_classifier,
+)
+from mhstp_ros.errors import ConfigError
+
+
+def _blobs(n_per=15, k=4, d=20, seed=0, spread=0.4):
+    rng = np.random.default_rng(seed)
+    centres = rng.standard_normal((k, d))
+    x = np.vstack([c + spread * rng.standard_normal((n_per, d)) for c in centres])
+    y = np.repeat([f'class_{i}' for i in range(k)], n_per)
+    return x, y
+
+
+@parametrize_with_checks([MeanCosineClassifier(), CosineKNNClassifier(n_neighbors=3),
+                          LinearSVMClassifier()])
+def test_sklearn_conventions(estimator, check):
+    check(estimator)
+
+
+def test_mean_cosine_is_mean_distance_to_all_training_samples():
+    x, y = _blobs()
+    clf = MeanCosineClassifier().fit(x, y)
+    q = np.random.default_rng(5).standard_normal((9, 20))
+    # Brute force thesis 4.2: mean cosine distance to every training sample of each class.
+    def cos_dist(a, b):
+        return 1 - a @ b / np.sqrt((a @ a) * (b @ b))
+    brute = np.array([[np.mean([cos_dist(v, t) for t in x[y == c]]) for c in clf.classes_]
+                      for v in q])
+    np.testing.assert_allclose(1 - clf.decision_function(q), brute, atol=1e-12)
+    np.testing.assert_array_equal(clf.predict(q), clf.classes_[np.argmin(brute, axis=1)])
+
+
+def test_classes_sorted_and_accuracy_on_separable_data():
+    x, y = _blobs()
+    for name in ('cosine', 'knn', 'svm'):
+        clf = make_classifier(name).fit(x[::-1], y[::-1])
+        assert list(clf.classes_) == sorted(set(y))
+        assert clf.score(x, y) > 0.95
+
+
+def test_predict_proba_consistent_and_temperature_positive():
+    x, y = _blobs(spread=1.5)
+    for clf in (MeanCosineClassifier(), CosineKNNClassifier(3), LinearSVMClassifier()):
+        clf.fit(x, y)
+        p = clf.predict_proba(x)
+        np.testing.assert_allclose(p.sum(axis=1), 1.0)
+        np.testing.assert_array_equal(clf.classes_[p.argmax(axis=1)], clf.predict(x))
+        assert clf.temperature_ > 0
+
+
+def test_confidence_higher_on_correct_than_wrong_predictions():
+    x, y = _blobs(spread=2.0, n_per=40, seed=2)
+    xt, yt = _blobs(spread=2.0, n_per=40, seed=2)[0][1::2], y[1::2]
+    clf = MeanCosineClassifier().fit(x[::2], y[::2])
+    p = clf.predict_proba(xt).max(axis=1)
+    right = clf.predict(xt) == yt
+    assert 0 < right.mean() < 1
+    assert p[right].mean() > p[~right].mean()
+
+
+def test_fit_temperature_recovers_generating_temperature():
+    rng = np.random.default_rng(0)
+    scores = rng.standard_normal((4000, 5))
+    t_true = 0.5
+    p = np.exp(scores / t_true)
+    p /= p.sum(axis=1, keepdims=True)
+    y = np.array([rng.choice(5, p=row) for row in p])
+    assert abs(fit_temperature(scores, y) - t_true) < 0.05
+
+
+def test_zero_vector_gets_zero_similarity():
+    x, y = _blobs()
+    clf = MeanCosineClassifier().fit(x, y)
+    np.testing.assert_array_equal(clf.decision_function(np.zeros((1, 20))), 0.0)
+
+
+@pytest.mark.parametrize('name', ['cosine', 'knn', 'svm'])
+def test_arrays_round_trip(name):
+    x, y = _blobs()
+    clf = make_classifier(name).fit(x, y)
+    again = type(clf).from_arrays(clf.to_arrays(), clf.get_params())
+    np.testing.assert_array_equal(clf.predict_proba(x), again.predict_proba(x))
+    np.testing.assert_array_equal(clf.predict(x), again.predict(x))
+
+
+def test_unknown_classifier():
+    with pytest.raises(ConfigError, match='unknown classifier'):
+        make_classifier('forest')

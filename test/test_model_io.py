@@ -1,0 +1,111 @@
+"""Model file round trip and refusals (SYNTHETIC arrays)."""
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+from mhstp_ros import model_io
+from mhstp_ros.errors import ModelError
+
+
+def _save(tmp_path, **meta):
+    arrays = {'w': np.arange(6, dtype=np.float32).reshape(2, 3), 'labels': np.array(['a', 'b'])}
+    meta = {'kind': 'test-kind', 'grid': [10, 10, 10, 3], 'joints': ['hip_center'], **meta}
+    return model_io.save_model(tmp_path / 'm.npz', arrays, meta), arrays
+
+
+def test_round_trip(tmp_path):
+    path, arrays = _save(tmp_path, extra={'x': (1, 2)})
+    got, meta = model_io.load_model(path, 'test-kind', expect={'grid': (10, 10, 10, 3)})
+    assert set(got) == set(arrays)
+    np.testing.assert_array_equal(got['w'], arrays['w'])
+    assert got['w'].dtype == np.float32
+    assert list(got['labels']) == ['a', 'b']
+    assert meta['schema_version'] == model_io.SCHEMA_VERSION
+    assert meta['extra'] == {'x': [1, 2]}
+
+
+def test_suffix_added(tmp_path):
+    path = model_io.save_model(tmp_path / 'model', {'a': np.zeros(2)}, {'kind': 'k'})
+    assert path.name == 'model.npz' and path.is_file()
+
+
+def test_refuses_wrong_kind(tmp_path):
+    path, _ = _save(tmp_path)
+    with pytest.raises(ModelError, match="holds a 'test-kind' model, but a 'other' model"):
+        model_io.load_model(path, 'other')
+
+
+@pytest.mark.parametrize('key,value', [('grid', [20, 20, 20, 3]), ('joints', ['head'])])
+def test_refuses_mismatching_layout(tmp_path, key, value):
+    path, _ = _save(tmp_path)
+    with pytest.raises(ModelError, match=f'built with {key}='):
+        model_io.load_model(path, 'test-kind', expect={key: value})
+
+
+def test_refuses_missing_expected_field(tmp_path):
+    path, _ = _save(tmp_path)
+    with pytest.raises(ModelError, match="lacks 'bones'"):
+        model_io.load_model(path, 'test-kind', expect={'bones': [1]})
+
+
+def _rewrite_meta(path, **changes):
+    with np.load(path, allow_pickle=False) as npz:
+        data = {k: npz[k] for k in npz.files}
+    meta = json.loads(str(data['__meta__']))
+    meta.update(changes)
+    data['__meta__'] = np.array(json.dumps(meta))
+    np.savez(path, **data)
+
+
+def test_refuses_future_schema_version(tmp_path):
+    path, _ = _save(tmp_path)
+    _rewrite_meta(path, schema_version=model_io.SCHEMA_VERSION + 1)
+    with pytest.raises(ModelError, match='newer than this mhstp_ros reads'):
+        model_io.load_model(path, 'test-kind')
+
+
+def test_refuses_missing_schema_version(tmp_path):
+    path, _ = _save(tmp_path)
+    _rewrite_meta(path, schema_version='1')
+    with pytest.raises(ModelError, match='no integer schema_version'):
+        model_io.load_model(path, 'test-kind')
+
+
+def test_refuses_corrupted_file(tmp_path):
+    path, _ = _save(tmp_path)
+    raw = path.read_bytes()
+    path.write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(ModelError, match='corrupt'):
+        model_io.load_model(path, 'test-kind')
+    path.write_bytes(b'not a zip at all')
+    with pytest.raises(ModelError, match='m.npz'):
+        model_io.load_model(path, 'test-kind')
+
+
+def test_refuses_object_arrays(tmp_path):
+    path = tmp_path / 'evil.npz'
+    meta = np.array(json.dumps({'kind': 'test-kind', 'schema_version': 1}))
+    np.savez(path, __meta__=meta, payload=np.array([{'a': 1}, None], dtype=object))
+    with pytest.raises(ModelError, match='object'):
+        model_io.load_model(path, 'test-kind')
+
+
+def test_save_refuses_object_arrays_and_bad_meta(tmp_path):
+    with pytest.raises(ModelError, match='dtype object'):
+        model_io.save_model(tmp_path / 'x.npz', {'a': np.array([None])}, {'kind': 'k'})
+    with pytest.raises(ModelError, match='kind'):
+        model_io.save_model(tmp_path / 'x.npz', {}, {})
+    with pytest.raises(ModelError, match='not plain JSON'):
+        model_io.save_model(tmp_path / 'x.npz', {}, {'kind': 'k', 'f': object()})
+
+
+def test_refuses_missing_file_and_foreign_npz(tmp_path):
+    with pytest.raises(ModelError, match='not found'):
+        model_io.load_model(tmp_path / 'nope.npz', 'k')
+    np.savez(tmp_path / 'plain.npz', a=np.zeros(3))
+    with pytest.raises(ModelError, match='no metadata'):
+        model_io.load_model(tmp_path / 'plain.npz', 'k')
+    assert zipfile.is_zipfile(tmp_path / 'plain.npz')
