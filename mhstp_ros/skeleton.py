@@ -16,6 +16,7 @@ Missing joints are ``NaN`` (never zero).
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -70,6 +71,12 @@ BONE_INDEX = np.array([[JOINT_INDEX[a], JOINT_INDEX[b]] for a, b in BONES], dtyp
 PARENT = np.full(N_JOINTS, -1, dtype=np.intp)
 for _a, _b in BONE_INDEX:
     PARENT[_b] = _a
+
+
+def natural_key(text: str) -> tuple:
+    """Sort key ordering embedded integers numerically: ``'s2'`` before ``'s10'``."""
+    return tuple((0, int(p), '') if p.isdigit() else (1, 0, p.lower())
+                 for p in re.split(r'(\d+)', str(text)) if p)
 
 
 @dataclass
@@ -157,12 +164,15 @@ class Dataset:
 
     ``recordings`` maps a sequence id to all bodies of that recording (for continuous
     stream evaluation and bag conversion); ``samples`` are the labelled action instances.
+    ``excluded`` maps the id of every sequence a loader left out to the reason (for example
+    a recording without a single valid frame), so nothing is dropped silently.
     """
 
     name: str
     samples: list[Sample]
     recordings: dict[str, dict[int, SkeletonSequence]] = field(default_factory=dict)
     nominal_fps: float = 30.0
+    excluded: dict[str, str] = field(default_factory=dict)
 
     @property
     def labels(self) -> list[str]:
@@ -171,5 +181,5 @@ class Dataset:
 
     @property
     def subjects(self) -> list[str]:
-        """Sorted distinct subject ids."""
-        return sorted({s.subject for s in self.samples})
+        """Distinct subject ids in natural order ('2' before '10')."""
+        return sorted({s.subject for s in self.samples}, key=natural_key)
