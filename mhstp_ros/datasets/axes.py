@@ -54,10 +54,22 @@ KINECT_TO_INTERNAL = source_to_internal('+y', '+z')
 
 
 def to_internal(points: np.ndarray, rotation: np.ndarray, scale: float = 1.0) -> np.ndarray:
-    """Convert (..., 3) source points: ``scale * points @ rotation.T`` (NaN stays NaN)."""
-    out = np.asarray(points, dtype=np.float64) @ rotation.T
+    """Convert (..., 3) source points: ``scale * points @ rotation.T``.
+
+    ``rotation`` is a signed permutation here, applied by indexing so that the result is
+    bit-exact and a NaN coordinate cannot leak into the other axes.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    perm = np.argmax(np.abs(rotation), axis=1)
+    signs = rotation[np.arange(3), perm]
+    if not np.allclose(np.abs(signs), 1.0):
+        out = pts @ rotation.T
+    else:
+        out = pts[..., perm]
+        if np.any(signs < 0):
+            out = out * signs
     if scale != 1.0:
-        out *= scale
+        out = out * scale
     return out
 
 

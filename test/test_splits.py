@@ -1,0 +1,107 @@
+"""Train/test splits: reproducibility, disjointness, rounding, literature protocols."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mhstp_ros.datasets import load_dataset
+from mhstp_ros.errors import ConfigError
+from mhstp_ros.skeleton import Sample, SkeletonSequence
+from mhstp_ros.splits import (
+    alternating_subject_split,
+    fixed_subject_split,
+    instance_folds,
+    instance_fraction_splits,
+    leave_one_subject_out,
+    natural_key,
+    random_subject_halves,
+)
+
+_SEQ = SkeletonSequence(np.zeros(1), np.zeros((1, 20, 3)))
+
+
+def _samples(n_labels=3, n_subjects=10, n_instances=3) -> list[Sample]:
+    """Synthetic sample list (only label/subject/instance matter to splits)."""
+    return [Sample(f'a{a}_s{s}_e{e}', f'action{a}', _SEQ, subject=str(s), instance=str(e))
+            for a in range(1, n_labels + 1) for s in range(1, n_subjects + 1)
+            for e in range(1, n_instances + 1)]
+
+
+def _check_partition(split, n):
+    assert np.intersect1d(split.train, split.test).size == 0
+    assert np.array_equal(np.sort(np.concatenate([split.train, split.test])), np.arange(n))
+    assert np.all(np.diff(split.train) > 0) and np.all(np.diff(split.test) > 0)
+
+
+def test_natural_key_orders_numbers():
+    assert sorted(['10', '2', '1', '9'], key=natural_key) == ['1', '2', '9', '10']
+
+
+def test_fraction_splits_seeded_disjoint_and_rounded():
+    samples = _samples(n_labels=2, n_subjects=7, n_instances=4)  # 28 per class
+    a = instance_fraction_splits(samples, 1 / 3, n_repeats=4, seed=7)
+    b = instance_fraction_splits(samples, 1 / 3, n_repeats=4, seed=7)
+    c = instance_fraction_splits(samples, 1 / 3, n_repeats=4, seed=8)
+    assert len(a) == 4
+    assert all(np.array_equal(x.train, y.train) for x, y in zip(a, b, strict=True))
+    assert not all(np.array_equal(x.train, y.train) for x, y in zip(a, c, strict=True))
+    assert not np.array_equal(a[0].train, a[1].train)  # repeats differ
+    labels = np.array([s.label for s in samples])
+    for split in a:
+        _check_partition(split, len(samples))
+        assert [int(np.sum(labels[split.train] == c)) for c in ('action1', 'action2')] == [9, 9]
+    two = instance_fraction_splits(samples, 2 / 3, n_repeats=1, seed=0)[0]
+    assert int(np.sum(labels[two.train] == 'action1')) == 19  # round(18.67)
+
+
+def test_fraction_split_keeps_small_classes_in_both_sets():
+    samples = _samples(n_labels=1, n_subjects=2, n_instances=1)  # 2 samples
+    split = instance_fraction_splits(samples, 0.1, n_repeats=1, seed=0)[0]
+    assert (split.train.size, split.test.size) == (1, 1)
+
+
+def test_subject_splits_on_synthetic():
+    samples = _samples()
+    (alt,) = alternating_subject_split(samples)
+    _check_partition(alt, len(samples))
+    assert sorted({samples[i].subject for i in alt.train}, key=natural_key) == \
+        ['1', '3', '5', '7', '9']
+    loso = leave_one_subject_out(samples)
+    assert [s.name for s in loso] == [f'loso-{i}' for i in range(1, 11)]
+    for i, split in enumerate(loso, start=1):
+        _check_partition(split, len(samples))
+        assert {samples[j].subject for j in split.test} == {str(i)}
+    halves = random_subject_halves(samples, n_repeats=5, seed=3)
+    assert [h.name for h in halves] == [h.name for h in random_subject_halves(samples, 5, 3)]
+    for h in halves:
+        _check_partition(h, len(samples))
+        tr = {samples[j].subject for j in h.train}
+        assert len(tr) == 5 and tr.isdisjoint({samples[j].subject for j in h.test})
+    folds = instance_folds(samples, 1)
+    assert [f.name for f in folds] == ['instances-1', 'instances-2', 'instances-3']
+    for f in folds:
+        _check_partition(f, len(samples))
+
+
+def test_split_errors():
+    samples = _samples()
+    with pytest.raises(ConfigError, match='train subject'):
+        fixed_subject_split(samples, ['11'])
+    with pytest.raises(ConfigError, match='test set empty'):
+        fixed_subject_split(samples, [str(i) for i in range(1, 11)])
+    with pytest.raises(ConfigError, match='train_fraction'):
+        instance_fraction_splits(samples, 1.0)
+    with pytest.raises(ConfigError, match='at least 2 subjects'):
+        leave_one_subject_out(_samples(n_subjects=1))
+
+
+@pytest.mark.dataset
+@pytest.mark.parametrize('spec,expected', [('msr3d:', ['1', '3', '5', '7', '9']),
+                                           ('utd-mhad:', ['1', '3', '5', '7'])])
+def test_alternating_split_on_real_data(datasets, spec, expected):
+    ds = load_dataset(spec)
+    (split,) = alternating_subject_split(ds.samples)
+    _check_partition(split, len(ds.samples))
+    assert sorted({ds.samples[i].subject for i in split.train}, key=natural_key) == expected
+    assert len(leave_one_subject_out(ds.samples)) == len(ds.subjects)
