@@ -18,6 +18,7 @@ from mhstp_ros.errors import MhstpError
 #: Verb modules, in the order ``mhstp --help`` lists them.
 COMMANDS: tuple[str, ...] = (
     'mhstp_ros.commands.convert',
+    'mhstp_ros.commands.eval',
     'mhstp_ros.commands.replay',
 )
 

@@ -1,0 +1,180 @@
+"""``mhstp eval``: accuracy of the recognizer on a real dataset.
+
+Sub-verbs: ``offline`` (pre-segmented samples, thesis chapter 5 protocols; this module) and
+``online`` (continuous streams; registered from :mod:`mhstp_ros.commands.eval_online`
+when that module is installed).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``eval`` verb with its ``offline`` (and ``online``) sub-verbs."""
+    p = subparsers.add_parser(
+        'eval', help='evaluate recognition accuracy on a dataset',
+        description='Evaluate the recognizer on a real dataset.')
+    sub = p.add_subparsers(dest='eval_mode', metavar='MODE', required=True)
+    _register_offline(sub)
+    # The online sub-verb lives in its own module; only its absence is tolerated here,
+    # a broken module must fail loudly.
+    if importlib.util.find_spec('mhstp_ros.commands.eval_online') is not None:
+        from mhstp_ros.commands import eval_online
+        eval_online.register(sub)
+
+
+def _register_offline(sub: argparse._SubParsersAction) -> None:
+    o = sub.add_parser(
+        'offline', help='pre-segmented samples: thesis Tests 1-3, cross-subject, LOSO',
+        description='Offline evaluation: each split fits bone lengths, reducer and '
+                    'classifier on its training samples and classifies its test samples.',
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    o.add_argument('--dataset', required=True, metavar='SPEC',
+                   help='msr3d:PATH, msr3d-all:PATH, utd-mhad:PATH, kard:PATH (empty PATH = '
+                        'default folder) or a skeleton-csv folder')
+    o.add_argument('--protocol', choices=('thesis', 'cross-subject', 'loso'), default='thesis')
+    o.add_argument('--repeats', type=int, default=10, help='repeats of the random protocols')
+    o.add_argument('--seed', type=int, default=0, help='seed of the random splits')
+    o.add_argument('--subsets', nargs='+', metavar='NAME',
+                   help='only these subsets (MSR: all AS1 AS2 AS3)')
+    o.add_argument('--tests', nargs='+', metavar='NAME',
+                   help="only these tests, e.g. 'Test 1' 'Test 3'")
+    o.add_argument('--reducer', choices=('ocl', 'pca'), default='ocl')
+    o.add_argument('--dim', type=int, default=40, help='reduced dimension')
+    o.add_argument('--shrinkage', type=float, default=None,
+                   help='OCL within-class shrinkage in [0, 1] (default: the reducer default)')
+    o.add_argument('--classifier', choices=('cosine', 'knn', 'svm'), default='cosine',
+                   help='cosine = thesis mean cosine distance; knn = nearest neighbours by '
+                        'cosine; svm = linear SVM on normalised features')
+    o.add_argument('--neighbors', type=int, default=1, help='k of --classifier knn')
+    o.add_argument('--svm-c', type=float, default=1.0, help='C of --classifier svm')
+    g = o.add_argument_group('MH-STP grid (defaults: thesis 10x10x10x3, delay 100)')
+    g.add_argument('--cells', type=int, nargs='+', metavar='N',
+                   help='cells per axis: one value or three (nx ny nz)')
+    g.add_argument('--extent', type=float, help='cube side in metres')
+    g.add_argument('--segments', type=int, help='time segments')
+    g.add_argument('--delay', type=int, help='MHI delay in frames')
+    g.add_argument('--soft', type=float, help='vicinity update weight in [0, 1)')
+    g.add_argument('--spacing', type=float, help='point spacing along bones, metres')
+    g.add_argument('--history', choices=('continuous', 'per_segment'))
+    g.add_argument('--no-interframe', action='store_true', help='no inter-frame interpolation')
+    g.add_argument('--no-learn-sizes', action='store_true',
+                   help='do not learn bone lengths from the training fold (use the config '
+                        'size mode as it is)')
+    o.add_argument('--sweep', nargs='+', metavar='KEY=V1,V2',
+                   help='sweep mode: cartesian product of e.g. cells=10,20 segments=1,3 '
+                        'dim=20,40,80 delay=50,100 (also extent, soft, spacing, history, '
+                        'interframe, shrinkage, reducer, classifier); prints a thesis '
+                        'Figure 44-style table')
+    o.add_argument('--json', metavar='OUT', help='write the results as JSON')
+    o.add_argument('--plots', metavar='DIR', help='write confusion-matrix PNGs here')
+    o.add_argument('--quiet', action='store_true', help='no progress bar')
+    o.set_defaults(func=run_offline)
+
+
+def _config(args: argparse.Namespace):
+    import dataclasses
+
+    from mhstp_ros.errors import ConfigError
+    from mhstp_ros.mhstp import MHSTPConfig
+    changes = {}
+    if args.cells:
+        if len(args.cells) not in (1, 3):
+            raise ConfigError('--cells takes one value or three (nx ny nz)')
+        changes['cells'] = args.cells[0] if len(args.cells) == 1 else tuple(args.cells)
+    for name in ('extent', 'segments', 'delay', 'soft', 'spacing', 'history'):
+        if getattr(args, name) is not None:
+            changes[name] = getattr(args, name)
+    if args.no_interframe:
+        changes['interframe'] = False
+    cfg = dataclasses.replace(MHSTPConfig(), **changes)
+    cfg.validate()
+    return cfg
+
+
+def _samples_note(dataset) -> dict:
+    excluded = getattr(dataset, 'excluded', None)
+    note = {'dataset': dataset.name, 'n_samples': len(dataset.samples),
+            'n_labels': len(dataset.labels), 'n_subjects': len(dataset.subjects)}
+    if excluded:
+        note['excluded'] = [str(e) for e in excluded][:100]
+    return note
+
+
+def run_offline(args: argparse.Namespace) -> int:
+    """Run an offline protocol (or a sweep) and print the table."""
+    from mhstp_ros import eval_offline as ev
+    from mhstp_ros.datasets import load_dataset
+    from mhstp_ros.errors import ConfigError
+
+    if args.repeats < 1:
+        raise ConfigError(f'--repeats must be >= 1, got {args.repeats}')
+    cfg = _config(args)
+    rparams = {} if args.shrinkage is None or args.reducer != 'ocl' else {
+        'shrinkage': args.shrinkage}
+    cparams = {}
+    if args.classifier == 'knn':
+        cparams['n_neighbors'] = args.neighbors
+    elif args.classifier == 'svm':
+        cparams['C'] = args.svm_c
+    variant = ev.Variant(args.reducer, args.dim, args.classifier,
+                         tuple(sorted(rparams.items())), tuple(sorted(cparams.items())))
+    dataset = load_dataset(args.dataset, progress=not args.quiet)
+    params = {
+        'dataset': args.dataset, 'protocol': args.protocol, 'repeats': args.repeats,
+        'seed': args.seed, 'reducer': args.reducer, 'dim': args.dim,
+        'reducer_params': rparams, 'classifier': args.classifier, 'classifier_params': cparams,
+        'mhstp_config': cfg.to_dict(), 'learn_sizes': not args.no_learn_sizes,
+        'subsets': args.subsets, 'tests': args.tests, 'command': ' '.join(sys.argv),
+    }
+    t0 = time.perf_counter()
+    if args.sweep:
+        sweep = ev.parse_sweep(args.sweep)
+        configs, variants, labels = ev.sweep_grid(cfg, variant, sweep)
+        results = ev.evaluate(dataset, args.protocol, configs=configs, variants=variants,
+                              repeats=args.repeats, seed=args.seed, subsets=args.subsets,
+                              tests=args.tests, progress=not args.quiet,
+                              learn_sizes=not args.no_learn_sizes)
+        print(f'{dataset.name}: {len(dataset.samples)} samples, protocol {args.protocol}, '
+              f'{args.repeats} repeat(s), seed {args.seed}, sweep {args.sweep}')
+        print(ev.format_sweep(results, configs, variants, labels))
+        print(f'took {time.perf_counter() - t0:.0f} s')
+        if args.json:
+            doc = {'protocol': args.protocol, 'sweep': sweep, 'params': params, 'runs': []}
+            for (ci, vi), cells in results.items():
+                run = ev.results_json(cells, args.protocol, {})
+                doc['runs'].append({'config': labels[ci], 'variant': variants[vi].label(),
+                                    'results': run['results']})
+            _write_json(args.json, doc)
+        return 0
+    results = ev.evaluate(dataset, args.protocol, configs=[cfg], variants=[variant],
+                          repeats=args.repeats, seed=args.seed, subsets=args.subsets,
+                          tests=args.tests, progress=not args.quiet,
+                          learn_sizes=not args.no_learn_sizes)
+    cells = results[(0, 0)]
+    print(f'{dataset.name}: {len(dataset.samples)} samples, {len(dataset.labels)} actions, '
+          f'{len(dataset.subjects)} subjects; protocol {args.protocol}; '
+          f'{variant.label()}; grid {"x".join(map(str, cfg.shape))}x{cfg.segments} '
+          f'delay {cfg.delay}; repeats {args.repeats}, seed {args.seed}')
+    print(ev.format_table(cells, args.protocol))
+    print(f'took {time.perf_counter() - t0:.0f} s')
+    if args.plots:
+        paths = ev.save_confusion_plots(cells, args.plots)
+        print(f'wrote {len(paths)} confusion matrices to {args.plots}')
+    if args.json:
+        _write_json(args.json, ev.results_json(cells, args.protocol, params,
+                                               _samples_note(dataset)))
+    return 0
+
+
+def _write_json(path: str, doc: dict) -> None:
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(doc, indent=2) + '\n')
+    print(f'wrote {out}')
