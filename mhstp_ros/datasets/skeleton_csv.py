@@ -137,18 +137,16 @@ def _parse_header(header: list[str], path: Path) -> tuple[int, int | None, dict,
     return time_col, body_col, xyz, conf
 
 
-def _locate_bad_cell(lines: list[str], linenos: list[int], n_cols: int, path: Path) -> DataError:
-    """Slow path after the fast parser failed: the first malformed line and cell."""
+def _locate_bad_cell(lines: list[str], linenos: list[int], used: list[int],
+                     path: Path) -> DataError:
+    """Slow path after the fast parser failed: the first non-numeric cell we read."""
     for text, lineno in zip(lines, linenos, strict=True):
         cells = text.split(',')
-        if len(cells) != n_cols:
-            return DataError(f'expected {n_cols} fields as in the header, found {len(cells)}',
-                             path, lineno)
-        for cell in cells:
+        for i in used:
             try:
-                float(cell)
+                float(cells[i])
             except ValueError:
-                return DataError(f'not a number: {cell.strip()[:40]!r}', path, lineno)
+                return DataError(f'not a number: {cells[i][:40]!r}', path, lineno)
     return DataError('cannot be parsed as numbers', path)
 
 
@@ -173,17 +171,42 @@ def read_sequence_csv(path: str | Path, *, rotation: np.ndarray | None = None,
     time_col, body_col, xyz, conf = _parse_header(header, path)
     n_cols = len(header)
     linenos = [i for i, ln in enumerate(raw_lines[1:], start=2) if ln.strip()]
-    lines = [raw_lines[i - 1].replace(' ', '').replace('\t', '') for i in linenos]
+    lines = [raw_lines[i - 1] for i in linenos]
     if not lines:
         return {}
-    filled = _EMPTY_FIELD.sub(r'\1nan', '\n'.join(lines)).split('\n')
-    try:
-        table = np.loadtxt(filled, delimiter=',', dtype=np.float64, ndmin=2, comments=None)
-    except ValueError:
-        raise _locate_bad_cell(filled, linenos, n_cols, path) from None
-    if table.shape[1] != n_cols:
-        raise _locate_bad_cell(filled, linenos, n_cols, path)
     lineno = np.asarray(linenos)
+    # only our columns are parsed: extension columns may hold anything
+    used = sorted({time_col, *([] if body_col is None else [body_col]),
+                   *(i for t in xyz.values() for i in t), *conf.values()})
+    if any('"' in ln for ln in lines):  # quoted cells (extension text): csv module path
+        rows = list(csv.reader(lines))
+        for row, n in zip(rows, linenos, strict=True):
+            if len(row) != n_cols:
+                raise DataError(f'expected {n_cols} fields as in the header, found '
+                                f'{len(row)}', path, n)
+        lines = [','.join(row[i] for i in used) for row in rows]
+        col = {c: k for k, c in enumerate(used)}
+        n_cols, used = len(used), list(range(len(used)))
+        time_col, body_col = col[time_col], None if body_col is None else col[body_col]
+        xyz = {j: tuple(col[i] for i in t) for j, t in xyz.items()}
+        conf = {j: col[i] for j, i in conf.items()}
+    lines = [ln.replace(' ', '').replace('\t', '') for ln in lines]
+    filled = _EMPTY_FIELD.sub(r'\1nan', '\n'.join(lines)).split('\n')
+    n_fields = np.char.count(np.array(filled), ',') + 1
+    wrong = np.flatnonzero(n_fields != n_cols)
+    if wrong.size:
+        raise DataError(f'expected {n_cols} fields as in the header, found '
+                        f'{n_fields[wrong[0]]}', path, int(lineno[wrong[0]]))
+    try:
+        table = np.loadtxt(filled, delimiter=',', dtype=np.float64, ndmin=2, comments=None,
+                           usecols=used)
+    except ValueError:
+        raise _locate_bad_cell(filled, linenos, used, path) from None
+    col = {c: k for k, c in enumerate(used)}
+    time_col = col[time_col]
+    body_col = None if body_col is None else col[body_col]
+    xyz = {j: tuple(col[i] for i in t) for j, t in xyz.items()}
+    conf = {j: col[i] for j, i in conf.items()}
 
     times = table[:, time_col]
     bad = ~np.isfinite(times)

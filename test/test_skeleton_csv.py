@@ -1,0 +1,201 @@
+"""skeleton-csv v1 reader and writer: round trip on real data, contract details, bad input.
+
+Files written by hand in ``tmp_path`` are synthetic edge cases; the round trip uses a real
+slice of MSR Action3D and KARD.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from mhstp_ros.datasets import load_dataset, read_skeleton_csv, write_skeleton_csv
+from mhstp_ros.datasets.axes import kinect_to_internal
+from mhstp_ros.errors import DataError
+from mhstp_ros.skeleton import JOINT_INDEX as J
+from mhstp_ros.skeleton import Dataset
+
+META = {'format': 'skeleton-csv', 'version': 1, 'name': 'synthetic', 'units': 'm',
+        'up_axis': '+z', 'depth_axis': '+x', 'nominal_fps': 30}
+LABELS_HEADER = 'sequence,label,subject,instance,view,start_s,end_s\n'
+
+
+def _make(root, sequences: dict[str, str], labels: str, meta: dict | None = None):
+    """Write a synthetic skeleton-csv folder."""
+    (root / 'sequences').mkdir(parents=True, exist_ok=True)
+    (root / 'dataset.json').write_text(json.dumps(META if meta is None else meta))
+    (root / 'labels.csv').write_text(LABELS_HEADER + labels)
+    for name, text in sequences.items():
+        (root / 'sequences' / f'{name}.csv').write_text(text)
+    return root
+
+
+def _same(a: Dataset, b: Dataset):
+    assert (a.name, a.nominal_fps) == (b.name, b.nominal_fps)
+    assert len(a.samples) == len(b.samples)
+    for x, y in zip(a.samples, b.samples, strict=True):
+        assert (x.sequence_id, x.label, x.subject, x.instance, x.view, x.start_s, x.end_s) == \
+            (y.sequence_id, y.label, y.subject, y.instance, y.view, y.start_s, y.end_s)
+        assert np.array_equal(x.skeleton.times, y.skeleton.times)
+        assert np.array_equal(x.skeleton.positions, y.skeleton.positions, equal_nan=True)
+        if x.skeleton.confidence is None:
+            assert y.skeleton.confidence is None
+        else:
+            assert np.array_equal(x.skeleton.confidence, y.skeleton.confidence, equal_nan=True)
+    assert set(a.recordings) == set(b.recordings)
+
+
+@pytest.mark.dataset
+@pytest.mark.parametrize('spec', ['msr3d-all:', 'kard:'])
+def test_round_trip_of_real_slice_is_exact(datasets, tmp_path, spec):
+    full = load_dataset(spec)
+    keep = full.samples[::40]
+    part = Dataset(full.name, keep, {s.sequence_id: full.recordings[s.sequence_id]
+                                     for s in keep}, full.nominal_fps)
+    write_skeleton_csv(part, tmp_path / 'out')
+    meta = json.loads((tmp_path / 'out' / 'dataset.json').read_text())
+    assert (meta['units'], meta['up_axis'], meta['depth_axis']) == ('m', '+z', '+x')
+    back = load_dataset(str(tmp_path / 'out'))
+    _same(part, back)
+    # writing the re-read dataset again gives the same bytes
+    write_skeleton_csv(back, tmp_path / 'again')
+    for f in (tmp_path / 'out' / 'sequences').iterdir():
+        assert f.read_bytes() == (tmp_path / 'again' / 'sequences' / f.name).read_bytes()
+
+
+def test_synthetic_kinect_axes_and_mm_are_converted(tmp_path):
+    meta = dict(META, units='mm', up_axis='+y', depth_axis='+z')
+    seq = 'time_s,head.x,head.y,head.z,hand_left.x,hand_left.y,hand_left.z\n' \
+          '0.0,100,1600,2500,-200,1000,2400\n'
+    ds = read_skeleton_csv(_make(tmp_path, {'s1': seq}, 's1,wave,1,1,,,\n', meta))
+    p = ds.samples[0].skeleton.positions[0]
+    assert np.allclose(p[J['head']], kinect_to_internal(np.array([100, 1600, 2500]),
+                                                        scale=1e-3))
+    assert np.allclose(p[J['head']], [2.5, 0.1, 1.6])
+    assert np.allclose(p[J['hand_left']], [2.4, -0.2, 1.0])
+    assert np.isnan(p[J['foot_left']]).all()
+
+
+@pytest.mark.parametrize('up,depth,point,expected', [
+    ('+z', '+x', (1, 2, 3), (1, 2, 3)),
+    ('-y', '+z', (1, 2, 3), (3, -1, -2)),    # image-like frame: y down, x right
+    ('+z', '-y', (1, 2, 3), (-2, 1, 3)),     # remaining axis derived right-handed
+    ('+x', '-z', (1, 2, 3), (-3, 2, 1)),
+])
+def test_synthetic_axis_conventions(tmp_path, up, depth, point, expected):
+    meta = dict(META, up_axis=up, depth_axis=depth)
+    seq = 'time_s,head.x,head.y,head.z\n0,' + ','.join(map(str, point)) + '\n'
+    ds = read_skeleton_csv(_make(tmp_path, {'s': seq}, 's,x,,,,,\n', meta))
+    assert np.array_equal(ds.samples[0].skeleton.positions[0, J['head']], expected)
+
+
+def test_synthetic_stream_bodies_repeats_missing_and_aliases(tmp_path):
+    seq = ('time_s,body,neck.x,neck.y,neck.z,neck.conf,head.x,head.y,head.z,note\n'
+           '0.0,0,2,0,1.5,1,2,0,1.7,a\n'
+           '0.0,1,3,1,1.5,,3,1,1.7,b\n'
+           '0.0,0,2,0,1.5,1,2,0,1.7,a\n'        # exact repeat of body 0's previous row
+           '0.1,1,3,1,1.5,0.5,,,,\n'            # body 1 head missing (empty cells)
+           '0.1,0,2,0,1.5,1,nan,nan,nan,c\n'
+           '\n'
+           '0.2,0,2.1,0,1.5,1,2,0,1.7,d\n'
+           '0.3,0,,,,,,,,\n'                    # no valid joint: dropped
+           '0.4,1,3,1,1.5,1,3,1,1.7,e\n'
+           '0.5,1,3,1,1.6,1,3,1,1.8,f\n')
+    labels = ('st,sit_down,7,1,front,0.0,0.25\n'
+              'st,stand_up,7,2,front,0.35,0.5\n')
+    ds = read_skeleton_csv(_make(tmp_path, {'st': seq}, labels))
+    rec = ds.recordings['st']
+    assert sorted(rec) == [0, 1]
+    assert np.allclose(rec[0].times, [0.0, 0.1, 0.2])
+    assert np.allclose(rec[1].times, [0.0, 0.1, 0.4, 0.5])
+    assert np.isnan(rec[1].positions[1, J['head']]).all()
+    assert np.allclose(rec[1].positions[1, J['shoulder_center']], [3, 1, 1.5])
+    assert np.isnan(rec[1].confidence[0, J['shoulder_center']])
+    assert rec[1].confidence[1, J['shoulder_center']] == 0.5
+    sit, stand = ds.samples
+    assert (sit.label, sit.start_s, sit.end_s, sit.skeleton.body) == ('sit_down', 0.0, 0.25, 0)
+    assert (stand.label, stand.skeleton.body) == ('stand_up', 1)  # only body 1 in interval
+    assert len(stand.segment()) == 2 and len(stand.skeleton) == 4  # whole sequence kept
+    assert (sit.subject, sit.instance, sit.view) == ('7', '1', 'front')
+
+
+def test_synthetic_unlabelled_sequence_and_empty_interval(tmp_path):
+    seq = 'time_s,head.x,head.y,head.z\n0,2,0,1.7\n1,2,0,1.7\n'
+    ds = read_skeleton_csv(_make(tmp_path, {'a': seq, 'b': seq}, 'a,wave,1,1,,5,6\n'))
+    assert set(ds.recordings) == {'a', 'b'}   # unlabelled recording kept
+    assert ds.samples == [] and list(ds.excluded) == ['a@5.0-6.0']
+    assert 'labels.csv:2' in ds.excluded['a@5.0-6.0']
+
+
+# ---- bad input (synthetic) --------------------------------------------------------------------
+
+_OK = 'time_s,head.x,head.y,head.z\n0,2,0,1.7\n'
+
+
+@pytest.mark.parametrize('text,pattern', [
+    ('head.x,head.y,head.z\n2,0,1.7\n', r's\.csv:1: required column time_s missing'),
+    ('time_s,head.x,head.y,head.z\n0,2,0,1.7\n0.2,2,0,1.7\n0.1,2,0,1.7\n',
+     r's\.csv:4: time_s goes backwards for body 0'),
+    ('time_s,nose.x,nose.y,nose.z\n0,2,0,1.7\n', r"s\.csv:1: unknown joint name 'nose'"),
+    ('time_s,head.x,head.y\n0,2,0\n', r"s\.csv:1: joint 'head' lacks column\(s\) head\.z"),
+    ('time_s,head.x,head.y,head.z\n0,2,0,1.7\n\n0.1,2,zero,1.7\n', r's\.csv:4: not a number'),
+    ('time_s,head.x,head.y,head.z\n0,2,0,1.7\n0.1,2,0\n', r's\.csv:3: expected 4 fields'),
+    ('time_s,body,head.x,head.y,head.z\n0,1.5,2,0,1.7\n', r's\.csv:2: body must be an int'),
+    ('time_s,head.x,head.x,head.y,head.z\n', r"s\.csv:1: column 'head\.x' appears twice"),
+    ('', r's\.csv:1: empty file'),
+])
+def test_synthetic_bad_sequence_files(tmp_path, text, pattern):
+    root = _make(tmp_path, {'s': text}, 's,wave,1,1,,,\n')
+    with pytest.raises(DataError, match=pattern):
+        load_dataset(str(root))
+
+
+def test_synthetic_quoted_extension_cells(tmp_path):
+    seq = 'time_s,comment,head.x,head.y,head.z\n0,"sits, slowly",2,0,1.7\n0.1,,2,0,1.8\n'
+    ds = load_dataset(str(_make(tmp_path, {'s': seq}, 's,wave,1,1,,,\n')))
+    assert np.allclose(ds.recordings['s'][0].positions[:, J['head'], 2], [1.7, 1.8])
+
+
+def test_synthetic_backwards_time_is_per_body(tmp_path):
+    seq = 'time_s,body,head.x,head.y,head.z\n0.5,0,2,0,1.7\n0.1,1,2,0,1.7\n0.6,0,2,0,1.7\n'
+    ds = load_dataset(str(_make(tmp_path, {'s': seq}, 's,wave,1,1,,,\n')))
+    assert len(ds.recordings['s'][0]) == 2
+
+
+@pytest.mark.parametrize('meta,pattern', [
+    (dict(META, format='csv'), r'dataset\.json: "format" must be'),
+    (dict(META, version=2), r'dataset\.json: unsupported "version" 2'),
+    (dict(META, units='cm'), r'"units" must be one of m, mm'),
+    (dict(META, up_axis='+x', depth_axis='-x'), r'must be different axes'),
+    (dict(META, up_axis='up'), r"unknown axis 'up'"),
+])
+def test_synthetic_bad_dataset_json(tmp_path, meta, pattern):
+    with pytest.raises(DataError, match=pattern):
+        load_dataset(str(_make(tmp_path, {'s': _OK}, 's,wave,1,1,,,\n', meta)))
+
+
+def test_synthetic_missing_or_invalid_dataset_json(tmp_path):
+    root = _make(tmp_path, {'s': _OK}, 's,wave,1,1,,,\n')
+    (root / 'dataset.json').write_text('{"format": "skeleton-csv",\n "version": 1,,}')
+    with pytest.raises(DataError, match=r'dataset\.json:2: invalid JSON'):
+        load_dataset(str(root))
+    (root / 'dataset.json').unlink()
+    with pytest.raises(DataError, match=r'dataset\.json: dataset\.json not found'):
+        load_dataset(str(root))
+
+
+def test_synthetic_labels_errors(tmp_path):
+    root = _make(tmp_path, {'s': _OK}, 's,wave,1,1,,,\nmissing,wave,1,2,,,\n')
+    with pytest.raises(DataError, match=r"labels\.csv:3: sequence 'missing' has no file"):
+        load_dataset(str(root))
+    (root / 'labels.csv').write_text(LABELS_HEADER + 's,wave,1,1,,2,1\n')
+    with pytest.raises(DataError, match=r'labels\.csv:2: end_s 1\.0 is before start_s'):
+        load_dataset(str(root))
+    (root / 'labels.csv').write_text('sequence,subject\ns,1\n')
+    with pytest.raises(DataError, match=r"labels\.csv:1: required column 'label'"):
+        load_dataset(str(root))
+    (root / 'labels.csv').unlink()
+    with pytest.raises(DataError, match=r'labels\.csv: labels\.csv not found'):
+        load_dataset(str(root))
