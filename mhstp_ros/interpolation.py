@@ -174,3 +174,26 @@ def interpolate_frames(points: np.ndarray, step: float, max_substeps: int = 16,
         prev = np.concatenate([previous.reshape(-1, 3), own])[before + n_points]
     sub = prev + s * (cur - prev)
     return np.concatenate([own, sub]), np.concatenate([own_frame, flat // n_points])
+
+
+def interpolate_pair(previous: np.ndarray, current: np.ndarray, step: float,
+                     max_substeps: int = 16) -> np.ndarray:
+    """(N, 3) ``current`` points plus the sub-steps from ``previous`` (streaming fast path).
+
+    Same points as :func:`interpolate_frames` gives for the frame after ``previous``.
+    """
+    d = current - previous
+    d2 = np.einsum('pc,pc->p', d, d)
+    moving = np.flatnonzero(d2 > step * step)  # False for NaN
+    if moving.size == 0:
+        return current
+    k = np.minimum(np.ceil(np.sqrt(d2[moving]) / step - 1e-9), max_substeps).astype(np.intp)
+    extra = k - 1
+    total = int(extra.sum())
+    if total == 0:
+        return current
+    which = np.repeat(np.arange(moving.size), extra)
+    offsets = np.arange(total) - np.repeat(np.cumsum(extra) - extra, extra) + 1
+    s = (offsets / k[which])[:, None]
+    p = moving[which]
+    return np.concatenate([current, previous[p] + s * d[p]])

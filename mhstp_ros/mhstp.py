@@ -36,24 +36,33 @@ from mhstp_ros.errors import ConfigError
 from mhstp_ros.interpolation import (
     PointLayout,
     interpolate_frames,
+    interpolate_pair,
     layout_edges,
     observed_lengths,
     point_layout,
     skeleton_points,
 )
 from mhstp_ros.normalization import (
+    TARGET_YAW,
     THESIS_BONE_LENGTHS,
+    YAW_BINS,
     Normalization,
+    SizeNormalizer,
     effective_length,
+    frame_yaws,
+    hip_centers,
     learn_bone_lengths,
     normalize,
     reference_lengths,
+    rotate_yaw,
+    yaw_from_histogram,
 )
-from mhstp_ros.skeleton import N_JOINTS
+from mhstp_ros.skeleton import JOINT_INDEX, N_JOINTS, NITE_TO_CANONICAL
 
 __all__ = [
     'THESIS_BONE_LENGTHS', 'MHSTPConfig', 'Normalization', 'full_mhstp', 'learn_bone_lengths',
-    'mhstp_features', 'raw_mhstp', 'scale_values',
+    'mhstp_features', 'raw_mhstp', 'scale_values', 'short_mhstps', 'superpose', 'MHSTPStream',
+    'ShortMHSTP',
 ]
 
 HISTORY_MODES = ('continuous', 'per_segment')
@@ -177,17 +186,17 @@ def cell_indices(points: np.ndarray, config: MHSTPConfig) -> tuple[np.ndarray, n
     scale = [n / config.extent for n in (nx, ny, nz)]
     lo = (-half, -half, -half + config.z_offset)
     # per-axis 1-D passes are ~5x faster than (N, 3) reductions over the short axis
-    with np.errstate(invalid='ignore'):
-        f = [(points[:, a] - lo[a]) * scale[a] for a in range(3)]
-        if config.clip_outside:
-            valid = ~np.isnan(points).any(axis=1)
-            f = [np.clip(fa, 0, n - 1) for fa, n in zip(f, (nx, ny, nz), strict=True)]
-        else:
-            valid = ((f[0] >= 0) & (f[0] < nx) & (f[1] >= 0) & (f[1] < ny)
-                     & (f[2] >= 0) & (f[2] < nz))  # False for NaN
-        # truncation == floor for the non-negative values that are kept
-        i, j, k = (fa.astype(np.intp) for fa in f)
-    return ((i * ny + j) * nz + k)[valid], valid
+    f = [(points[:, a] - lo[a]) * scale[a] for a in range(3)]
+    if config.clip_outside:
+        valid = ~np.isnan(points).any(axis=1)
+        f = [np.clip(fa[valid], 0, n - 1) for fa, n in zip(f, (nx, ny, nz), strict=True)]
+    else:
+        valid = ((f[0] >= 0) & (f[0] < nx) & (f[1] >= 0) & (f[1] < ny)
+                 & (f[2] >= 0) & (f[2] < nz))  # False for NaN
+        f = [fa[valid] for fa in f]
+    # truncation == floor for the non-negative values that are kept
+    i, j, k = (fa.astype(np.intp) for fa in f)
+    return (i * ny + j) * nz + k, valid
 
 
 def touches(points: np.ndarray, frame: np.ndarray, n_frames: int,
@@ -364,3 +373,218 @@ def mhstp_features(list_of_positions: Sequence[np.ndarray], config: MHSTPConfig 
     for i, positions in enumerate(list_of_positions):
         out[i] = full_mhstp(positions, config, bone_lengths=bone_lengths).ravel()
     return out
+
+
+# ----------------------------------------------------------------------------- short MH-STPs
+
+
+def short_mhstps(positions: np.ndarray, config: MHSTPConfig | None = None, window: int = 5, *,
+                 bone_lengths: np.ndarray | None = None) -> np.ndarray:
+    """(n_windows, nx, ny, nz) float32 raw short MH-STPs of consecutive ``window``-frame windows.
+
+    The sequence is normalised as a whole (as :func:`full_mhstp` does), window ``k`` covers
+    frames ``[k N, (k+1) N)`` and starts from an empty grid; a trailing partial window is
+    dropped. Sub-steps interpolated between the last frame of one window and the first of the
+    next belong to the later window, so :func:`superpose` of the result equals the raw
+    one-segment MH-STP of the first ``n_windows * N`` frames.
+    """
+    config = config or MHSTPConfig()
+    if window < 1:
+        raise ConfigError(f'window must be >= 1 frame, got {window}')
+    frames, cells, n_frames = sequence_touches(positions, config, bone_lengths)
+    n_windows = n_frames // window
+    if n_windows == 0:
+        return np.zeros((0, *config.shape), dtype=np.float32)
+    keep = frames < n_windows * window
+    bounds = np.arange(n_windows + 1) * window
+    raw = mhi_from_touches(frames[keep], cells[keep], bounds, config.n_cells, config.delay,
+                           'per_segment')
+    return raw.reshape((n_windows, *config.shape))
+
+
+def superpose(shorts: np.ndarray | Sequence[np.ndarray], window: int) -> np.ndarray:
+    """Rebuild the raw full MH-STP from consecutive raw short MH-STPs (thesis 4.4, Fig. 33).
+
+    Start with the first short MH-STP; for each next one subtract ``window`` (the frames it
+    spans) from the accumulated values, clamped at 0, then overwrite the cells where the next
+    short MH-STP is non-zero.
+    """
+    shorts = [np.asarray(s, dtype=np.float32) for s in shorts]
+    if not shorts:
+        raise ValueError('superpose needs at least one short MH-STP')
+    acc = shorts[0].copy()
+    for nxt in shorts[1:]:
+        np.maximum(acc - window, 0, out=acc)
+        np.copyto(acc, nxt, where=nxt > 0)
+    return acc
+
+
+# ----------------------------------------------------------------------------- streaming
+
+
+_NITE_MASK = np.zeros(N_JOINTS, dtype=bool)
+_NITE_MASK[[JOINT_INDEX[c] for c in NITE_TO_CANONICAL.values()]] = True
+
+
+@dataclass
+class ShortMHSTP:
+    """One short MH-STP emitted by :class:`MHSTPStream`.
+
+    Attributes:
+        raw: (nx, ny, nz) float32 raw MHI values (``delay`` = touched in the last frame).
+        t_start: time of the window's first frame, seconds.
+        t_end: time of the window's last frame, seconds.
+        n_frames: frames in the window (``window``, fewer only from :meth:`MHSTPStream.flush`).
+    """
+
+    raw: np.ndarray
+    t_start: float
+    t_end: float
+    n_frames: int
+
+
+class MHSTPStream:
+    """Frame-by-frame builder of short MH-STPs for one tracked body, constant memory.
+
+    ``push`` normalises each frame using past data only, adds the frame's skeleton points
+    (and the sub-steps from the previous frame) to the current window's last-touch grid and
+    returns a :class:`ShortMHSTP` every ``window`` frames (else ``None``).
+
+    Streaming normalisation (causal; otherwise as :func:`~mhstp_ros.normalization.normalize`):
+
+    * size: as in batch (per frame);
+    * location ``'per_frame'``: this frame's hip centre (the last known one when the hips are
+      missing); ``'first_frame'``: the first known; ``'mean'``: running mean of the past;
+    * yaw ``'robust'``: the robust histogram estimate of thesis-method yaws over the past
+      frames, the histogram decaying with half-life ``yaw_halflife`` frames so it follows a
+      person who turns; ``'first'``: the first frame's yaw; ``'none'``.
+
+    The joint layout (20-joint Kinect or 15-joint NiTE) is fixed by the first frame with any
+    joint. Frames more than ``max_gap`` seconds apart are not interpolated between.
+    """
+
+    def __init__(self, config: MHSTPConfig | None = None, window: int = 5,
+                 bone_lengths: np.ndarray | None = None, *, yaw_halflife: float = 300.0,
+                 max_gap: float = 0.5):
+        self.config = config or MHSTPConfig()
+        self.config.validate()
+        if window < 1:
+            raise ConfigError(f'window must be >= 1 frame, got {window}')
+        self.window = int(window)
+        self.bone_lengths = bone_lengths
+        self.yaw_decay = 0.5 ** (1.0 / yaw_halflife) if yaw_halflife > 0 else 1.0
+        self.max_gap = float(max_gap)
+        self._ref = reference_lengths(self.config.normalization, bone_lengths)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget everything (new person or lost track)."""
+        self._layout: PointLayout | None = None
+        self._size: SizeNormalizer | None = None
+        self._last = np.full(self.config.n_cells, -1, dtype=np.int64)
+        self._n = 0
+        self._t_start = 0.0
+        self._t_prev: float | None = None
+        self._prev_points: np.ndarray | None = None
+        self._centre: np.ndarray | None = None
+        self._centre_sum = np.zeros(3)
+        self._centre_count = 0
+        self._yaw_hist = np.zeros((YAW_BINS, 3))
+        self._yaw_first: float | None = None
+
+    def _init_layout(self, pos: np.ndarray) -> None:
+        finite = np.isfinite(pos).all(axis=1)
+        present = np.ones(N_JOINTS, dtype=bool) if (finite & ~_NITE_MASK).any() else _NITE_MASK
+        if self._ref is not None:
+            self._size = SizeNormalizer(present, self._ref)
+            lengths = reference_layout_lengths(present, self._ref)
+        else:
+            lengths = np.full(N_JOINTS, np.nan)
+        bound = 1.5 * reference_layout_lengths(present, THESIS_BONE_LENGTHS)
+        lengths = np.where(np.isfinite(lengths), lengths, bound)
+        self._layout = point_layout(present, lengths, self.config.spacing)
+
+    def _normalize(self, pos: np.ndarray) -> np.ndarray:
+        norm = self.config.normalization
+        if self._size is not None:
+            pos = self._size(pos[None])[0]
+        if norm.location != 'none':
+            centre = hip_centers(pos[None])[0]
+            if np.isfinite(centre).all():
+                self._centre_sum += centre
+                self._centre_count += 1
+                if norm.location == 'per_frame' or self._centre is None:
+                    self._centre = centre
+                if norm.location == 'mean':
+                    self._centre = self._centre_sum / self._centre_count
+            if self._centre is not None:
+                pos = pos - self._centre
+        if norm.yaw != 'none':
+            yaw = float(frame_yaws(pos[None], norm.facing_method)[0])
+            if norm.yaw == 'first':
+                if self._yaw_first is None and np.isfinite(yaw):
+                    self._yaw_first = yaw
+                est = self._yaw_first
+            else:
+                self._yaw_hist *= self.yaw_decay
+                if np.isfinite(yaw):
+                    b = int(np.floor((yaw + np.pi) / (2 * np.pi) * YAW_BINS)) % YAW_BINS
+                    self._yaw_hist[b] += (1.0, np.cos(yaw), np.sin(yaw))
+                est = yaw_from_histogram(self._yaw_hist)
+            if est is not None and np.isfinite(est):
+                pos = rotate_yaw(pos, TARGET_YAW - est)
+        return pos
+
+    def push(self, t: float, positions: np.ndarray) -> ShortMHSTP | None:
+        """Add one frame (``(20, 3)`` joints, internal frame, ``NaN`` = missing) at time ``t``.
+
+        Returns the window's :class:`ShortMHSTP` when this frame completes it, else ``None``.
+        """
+        pos = np.asarray(positions, dtype=np.float64)
+        if pos.shape != (N_JOINTS, 3):
+            raise ValueError(f'positions must have shape ({N_JOINTS}, 3), got {pos.shape}')
+        if self._layout is None:
+            if not np.isfinite(pos).any():
+                return self._advance(t)
+            self._init_layout(pos)
+        pos = self._normalize(pos)
+        points = skeleton_points(pos[None], self._layout)
+        cfg = self.config
+        prev = self._prev_points
+        if prev is not None and self._t_prev is not None and t - self._t_prev > self.max_gap:
+            prev = None
+        if cfg.interframe and prev is not None:
+            xyz = interpolate_pair(prev, points[0], cfg.step, cfg.max_substeps)
+        else:
+            xyz = points[0]
+        index, _ = cell_indices(xyz, cfg)
+        if cfg.noise_p <= 1:
+            self._last[index] = self._n
+        else:
+            counts = np.bincount(index, minlength=cfg.n_cells)
+            self._last[counts >= cfg.noise_p] = self._n
+        self._prev_points = points[0]
+        return self._advance(t)
+
+    def _advance(self, t: float) -> ShortMHSTP | None:
+        if self._n == 0:
+            self._t_start = float(t)
+        self._t_prev = float(t)
+        self._n += 1
+        if self._n < self.window:
+            return None
+        return self._emit()
+
+    def _emit(self) -> ShortMHSTP:
+        cfg = self.config
+        last = self._last
+        raw = np.where(last >= 0, np.maximum(cfg.delay - (self._n - 1 - last), 0), 0)
+        short = ShortMHSTP(raw.astype(np.float32).reshape(cfg.shape), self._t_start,
+                           float(self._t_prev), self._n)
+        self._last = np.full(cfg.n_cells, -1, dtype=np.int64)
+        self._n = 0
+        return short
+
+    def flush(self) -> ShortMHSTP | None:
+        """Emit the current partial window (end of stream), or ``None`` if it is empty."""
+        return self._emit() if self._n > 0 else None

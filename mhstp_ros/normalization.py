@@ -145,6 +145,15 @@ def normalize_location(positions: np.ndarray, mode: str = 'per_frame') -> np.nda
     return pos - offset[:, None, :]
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (np.cross has a large per-call overhead)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
 def facing_vectors(positions: np.ndarray, method: int = 1) -> np.ndarray:
     """(F, 3) direction the body faces per frame (not unit length; ``NaN`` where unknown).
 
@@ -159,12 +168,12 @@ def facing_vectors(positions: np.ndarray, method: int = 1) -> np.ndarray:
     if method == 1:
         a = pos[:, _HL] - pos[:, _SC]
         b = pos[:, _HR] - pos[:, _SC]
-        return np.cross(b, a)
+        return _cross(b, a)
     if method == 2:
         root = hip_centers(pos)
         a = pos[:, _SL] - root
         b = pos[:, _SR] - root
-        return np.cross(a, b)
+        return _cross(a, b)
     if method == 3:
         quad = pos[:, [_HL, _HR, _SL, _SR]]
         out = np.full((pos.shape[0], 3), np.nan)
@@ -173,7 +182,7 @@ def facing_vectors(positions: np.ndarray, method: int = 1) -> np.ndarray:
             q = quad[ok] - quad[ok].mean(axis=1, keepdims=True)
             normal = np.linalg.svd(q)[2][:, 2]  # right singular vector of the smallest value
             left = (quad[ok, 0] - quad[ok, 1]) + (quad[ok, 2] - quad[ok, 3])
-            front = np.cross(left, np.array([0.0, 0.0, 1.0]))
+            front = _cross(left, np.array([0.0, 0.0, 1.0]))
             sign = np.where(np.einsum('ij,ij->i', normal, front) < 0, -1.0, 1.0)
             out[ok] = normal * sign[:, None]
         return out
@@ -192,6 +201,9 @@ def frame_yaws(positions: np.ndarray, method: int = 1) -> np.ndarray:
 #: Width of the histogram bins of :func:`robust_yaw` and the trimming half-width.
 YAW_BINS = 36
 YAW_TRIM = np.deg2rad(45.0)
+_SMOOTH = (np.arange(YAW_BINS)[:, None] + np.arange(-1, 2)) % YAW_BINS
+_W = int(round(YAW_TRIM / (2 * np.pi) * YAW_BINS))
+_TRIM = (np.arange(YAW_BINS)[:, None] + np.arange(-_W, _W + 1)) % YAW_BINS
 
 
 def yaw_histogram(yaws: np.ndarray) -> np.ndarray:
@@ -213,12 +225,11 @@ def yaw_from_histogram(hist: np.ndarray) -> float:
     of flipped frames do not move the estimate. ``NaN`` when the histogram is empty.
     """
     counts = hist[:, 0]
-    if counts.sum() <= 0:
-        return float('nan')
-    smooth = counts + np.roll(counts, 1) + np.roll(counts, -1)
+    smooth = counts[_SMOOTH].sum(axis=1)
     mode = int(np.argmax(smooth))
-    width = int(round(YAW_TRIM / (2 * np.pi) * YAW_BINS))
-    sel = (mode + np.arange(-width, width + 1)) % YAW_BINS
+    if smooth[mode] <= 0:
+        return float('nan')
+    sel = _TRIM[mode]
     c, s = hist[sel, 1].sum(), hist[sel, 2].sum()
     return float(np.arctan2(s, c))
 
@@ -344,36 +355,79 @@ def learn_bone_lengths(list_of_positions: Sequence[np.ndarray]) -> np.ndarray:
     return out
 
 
+class SizeNormalizer:
+    """Precomputed size normalisation for one joint layout (see :func:`normalize_size`).
+
+    The tree walk ``new[child] = new[anc] + L * unit(old[child] - old[anc])`` is evaluated
+    in closed form: every joint is its chain's top (the root, the hip-midpoint anchor, or a
+    present joint without present ancestor, which does not move) plus the sum of the rescaled
+    edge vectors on its path, i.e. one ``(J, E) @ (F, E, 3)`` product for all frames.
+
+    Args:
+        present: (20,) bool mask of the layout's joints.
+        reference: (n_bones,) reference lengths in metres (``NaN`` = keep that bone's length).
+    """
+
+    def __init__(self, present: np.ndarray, reference: np.ndarray):
+        reference = np.asarray(reference, dtype=np.float64)
+        if reference.shape != (len(BONES),):
+            raise ValueError(f'reference bone lengths must have shape ({len(BONES)},), '
+                             f'got {reference.shape}')
+        present = np.asarray(present, dtype=bool)
+        edges = _edges(present)
+        self.start = np.array([a for a, _ in edges], dtype=np.intp)  # -2 = hip midpoint
+        self.end = np.array([j for _, j in edges], dtype=np.intp)
+        self.length = np.array([effective_length(reference, _HC if a == -2 else a, j)
+                                for a, j in edges], dtype=np.float64)
+        edge_of = {j: e for e, (_, j) in enumerate(edges)}
+        n_edges = len(edges)
+        self.paths = np.zeros((N_JOINTS, n_edges))
+        self.top = np.arange(N_JOINTS, dtype=np.intp)  # -2 = anchor
+        for j in range(N_JOINTS):
+            k = j
+            while k in edge_of:
+                e = edge_of[k]
+                self.paths[j, e] = 1.0
+                k = int(self.start[e])
+            self.top[j] = k
+        self.moved = np.flatnonzero(self.paths.any(axis=1))
+        # precomputed for __call__: index N_JOINTS of the extended array is the hip midpoint
+        self._start = np.where(self.start == -2, N_JOINTS, self.start)
+        self._top = np.where(self.top == -2, N_JOINTS, self.top)[self.moved]
+        self._paths = self.paths[self.moved]
+        self._known = np.isfinite(self.length)
+        self._length = np.where(self._known, self.length, 1.0)
+
+    def __call__(self, positions: np.ndarray) -> np.ndarray:
+        """(F, 20, 3) size-normalised copy of ``positions`` (same layout)."""
+        pos = np.asarray(positions, dtype=np.float64)
+        if self.moved.size == 0:
+            return pos.copy()
+        ext = np.empty((pos.shape[0], N_JOINTS + 1, 3))
+        ext[:, :N_JOINTS] = pos
+        ext[:, N_JOINTS] = 0.5 * (pos[:, _HL] + pos[:, _HR])
+        vec = ext[:, self.end] - ext[:, self._start]
+        norm = np.sqrt(np.einsum('fec,fec->fe', vec, vec))
+        factor = np.ones_like(norm)
+        np.divide(self._length, norm, out=factor, where=(norm > 1e-9) & self._known)
+        out = pos.copy()
+        out[:, self.moved] = ext[:, self._top] + self._paths @ (vec * factor[..., None])
+        return out
+
+
 def normalize_size(positions: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Rescale every bone to its reference length, keeping bone directions (thesis 5.2.4.1).
 
     Walks the tree from the root: ``new[child] = new[anc] + L * unit(old[child] - old[anc])``
-    where ``anc`` is the nearest present ancestor and ``L`` its :func:`effective_length`.
-    The root (``hip_center``, or the hip midpoint when it is absent) does not move. Joints
-    whose segment has no reference length or zero length keep their offset from ``anc``.
-    The loop is over the (<= 19) bones, vectorised over frames.
+    where ``anc`` is the nearest present ancestor (of the sequence's layout) and ``L`` its
+    :func:`effective_length`. The root (``hip_center``, or the hip midpoint when it is absent)
+    does not move. Joints whose segment has no reference length or zero length keep their
+    offset from ``anc``. A joint missing in one frame makes its descendants ``NaN`` in that
+    frame (their position relative to the rescaled parent is unknown).
     """
     pos = _check_positions(positions)
-    reference = np.asarray(reference, dtype=np.float64)
-    if reference.shape != (len(BONES),):
-        raise ValueError(f'reference bone lengths must have shape ({len(BONES)},), '
-                         f'got {reference.shape}')
     present = np.isfinite(pos).all(axis=2).any(axis=0)
-    out = pos.copy()
-    anchor = 0.5 * (pos[:, _HL] + pos[:, _HR])
-    for a, j in _edges(present):
-        old_start = anchor if a == -2 else pos[:, a]
-        new_start = anchor if a == -2 else out[:, a]
-        vec = pos[:, j] - old_start
-        length = np.linalg.norm(vec, axis=1, keepdims=True)
-        ref = effective_length(reference, _HC if a == -2 else a, j)
-        if not np.isfinite(ref):
-            out[:, j] = new_start + vec
-            continue
-        with np.errstate(invalid='ignore', divide='ignore'):
-            scaled = np.where(length > 1e-9, vec * (ref / length), vec)
-        out[:, j] = new_start + scaled
-    return out
+    return SizeNormalizer(present, reference)(pos)
 
 
 def reference_lengths(norm: Normalization, bone_lengths: np.ndarray | None) -> np.ndarray | None:
