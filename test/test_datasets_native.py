@@ -189,3 +189,25 @@ def test_unknown_prefix_and_missing_paths(tmp_path):
         load_dataset(str(tmp_path / 'nope'))
     with pytest.raises(DataError, match='no MSR Action3D skeleton files'):
         load_dataset(f'msr3d-all:{tmp_path}')
+
+
+@pytest.mark.dataset
+@pytest.mark.parametrize('spec,label,sign', [('msr3d:', 'draw_tick', 1), ('kard:', 'draw_tick', 1),
+                                             ('utd-mhad:', 'swipe_left', -1)])
+def test_handedness_of_drawn_shapes(loaded, spec, label, sign):
+    """Chirality check independent of joint labels: a tick's long stroke rises to the
+    drawer's right (+y for a person facing -x); swipe_left moves the hand to their left."""
+    moves = []
+    for s in loaded[spec].samples:
+        if s.label != label:
+            continue
+        h = s.skeleton.positions[:, J['hand_right']]
+        if label == 'draw_tick':
+            low = int(np.nanargmin(h[: len(h) * 3 // 4, 2]))
+            high = low + int(np.nanargmax(h[low:, 2]))
+            moves.append(h[high, 1] - h[low, 1])
+        else:
+            d = h[:, 1] - h[0, 1]
+            moves.append(d[np.nanargmax(np.abs(d))])  # largest sideways excursion
+    moves = np.asarray(moves)
+    assert np.mean(np.sign(moves) == sign) > 0.75
