@@ -57,7 +57,7 @@ from mhstp_ros.normalization import (
     rotate_yaw,
     yaw_from_histogram,
 )
-from mhstp_ros.skeleton import JOINT_INDEX, N_JOINTS, NITE_TO_CANONICAL
+from mhstp_ros.skeleton import JOINT_INDEX, N_JOINTS, NITE_TO_CANONICAL, PARENT
 
 __all__ = [
     'THESIS_BONE_LENGTHS', 'MHSTPConfig', 'Normalization', 'full_mhstp', 'learn_bone_lengths',
@@ -301,10 +301,20 @@ def _check_sequence(positions: np.ndarray) -> np.ndarray:
 
 def reference_layout_lengths(present: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """(20,) drawn-bone lengths from reference bone lengths (``NaN`` where unknown)."""
-    out = np.full(N_JOINTS, np.nan)
-    for a, j in layout_edges(present):
-        out[j] = effective_length(reference, a, j)
-    return out
+    present = np.asarray(present, dtype=bool)
+    reference = np.asarray(reference, dtype=np.float64)
+    key = present.tobytes() + reference.tobytes()
+    if key not in _REF_LENGTHS:
+        if len(_REF_LENGTHS) > 64:
+            _REF_LENGTHS.clear()
+        out = np.full(N_JOINTS, np.nan)
+        for a, j in layout_edges(present):
+            out[j] = effective_length(reference, a, j)
+        _REF_LENGTHS[key] = out
+    return _REF_LENGTHS[key].copy()
+
+
+_REF_LENGTHS: dict[bytes, np.ndarray] = {}
 
 
 def sequence_layout(normalized: np.ndarray, config: MHSTPConfig,
@@ -315,11 +325,12 @@ def sequence_layout(normalized: np.ndarray, config: MHSTPConfig,
     (so batch and streaming use identical points), else from the longest observed bone.
     """
     present = np.isfinite(normalized).all(axis=2).any(axis=0)
-    lengths = observed_lengths(normalized, present)
-    if reference is not None:
-        ref = reference_layout_lengths(present, reference)
-        lengths = np.where(np.isfinite(ref), ref, lengths)
-    return point_layout(present, lengths, config.spacing)
+    ref = None if reference is None else reference_layout_lengths(present, reference)
+    drawn = present & (PARENT >= 0)
+    if ref is None or not np.isfinite(ref[drawn]).all():
+        lengths = observed_lengths(normalized, present)
+        ref = lengths if ref is None else np.where(np.isfinite(ref), ref, lengths)
+    return point_layout(present, ref, config.spacing)
 
 
 def sequence_touches(positions: np.ndarray, config: MHSTPConfig,

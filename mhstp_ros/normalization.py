@@ -427,7 +427,22 @@ def normalize_size(positions: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """
     pos = _check_positions(positions)
     present = np.isfinite(pos).all(axis=2).any(axis=0)
-    return SizeNormalizer(present, reference)(pos)
+    return size_normalizer(present, reference)(pos)
+
+
+_SIZERS: dict[bytes, SizeNormalizer] = {}
+
+
+def size_normalizer(present: np.ndarray, reference: np.ndarray) -> SizeNormalizer:
+    """Cached :class:`SizeNormalizer` for a layout mask and reference lengths."""
+    present = np.asarray(present, dtype=bool)
+    reference = np.asarray(reference, dtype=np.float64)
+    key = present.tobytes() + reference.tobytes()
+    if key not in _SIZERS:
+        if len(_SIZERS) > 64:
+            _SIZERS.clear()
+        _SIZERS[key] = SizeNormalizer(present, reference)
+    return _SIZERS[key]
 
 
 def reference_lengths(norm: Normalization, bone_lengths: np.ndarray | None) -> np.ndarray | None:
