@@ -1,0 +1,630 @@
+"""Two-stage online action recognition (thesis 4.3-4.4, Chapter 6).
+
+Per tracked body, frames go through the :class:`~mhstp_ros.streaming.StreamEngine` (one short
+MH-STP every 5 frames or every ``window_s`` seconds). Each window is classified neutral /
+non-neutral by the :class:`~mhstp_ros.neutral.NeutralPoseClassifier`. A *run* of non-neutral
+windows between neutral poses is one action: when the body is back in a neutral pose for
+``confirm_windows`` windows (or the stream ends, the body is forgotten, or the run reaches
+``max_run_windows``) the run is decided:
+
+* **stage 1**: the reduced windows are decoded by the
+  :class:`~mhstp_ros.action_graph.ActionGraph` (global Viterbi by default);
+* **stage 2** (modes ``3a``/``3b``): when stage 1 is *unknown* (every action ``-inf`` or a
+  tie), and in ``3b`` also when the best action is less than ``relative_threshold`` (100)
+  times as likely as the second best, the run's raw short MH-STPs are superposed into one
+  full MH-STP (thesis Figure 33) and classified by the offline mean-cosine classifier.
+
+Modes: ``1`` global matrices as counted; ``2`` zeros smoothed + per-action EM; ``3a``/``3b``
+as ``1`` plus stage 2. Unknown is reported as the label ``'unknown'``, never mapped to a
+class. Optional novelty rejection (off by default): a run whose best stage-1 score per window
+is below the ``novelty_quantile`` of the training runs' is reported unknown (stage 1).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import Counter
+from collections.abc import Iterable, Sequence
+from dataclasses import asdict, dataclass, field, fields
+from pathlib import Path
+
+import numpy as np
+from scipy.special import softmax
+
+from mhstp_ros.action_graph import ActionGraph
+from mhstp_ros.errors import ConfigError, DataError, ModelError
+from mhstp_ros.neutral import (
+    LABEL_METHODS,
+    NeutralPoseClassifier,
+    auto_labels,
+    ground_truth_labels,
+    motion_labels,
+    window_speeds,
+)
+from mhstp_ros.skeleton import Dataset, Sample
+from mhstp_ros.streaming import ShortWindow, StreamEngine, mhstp_grid_fn, superpose_windows
+
+MODES: tuple[str, ...] = ('1', '2', '3a', '3b')
+MODEL_KIND = 'mhstp-online'
+UNKNOWN = 'unknown'
+
+
+@dataclass
+class Decision:
+    """One decided action of one body.
+
+    Attributes:
+        body: body id. label: action name or ``'unknown'``.
+        confidence: 0..1, calibrated (stage 1: temperature-scaled softmax of the
+            per-window action scores; stage 2: the cosine classifier's ``predict_proba``).
+        stage: 1 or 2 (which stage produced ``label``).
+        t_start, t_end: time span of the run's windows (s); t_decided: stream time of the
+            frame that triggered the decision (s).
+        margin: stage-1 log-likelihood margin best minus second best (``inf`` if only one
+            action is possible, ``nan`` if none is).
+        n_windows: short MH-STP windows in the run.
+        stage1_label: stage-1 outcome (``'unknown'`` if it could not decide).
+        reason: why the run ended (``'neutral'``, ``'max_run'``, ``'flush'``, ``'forget'``,
+            ``'gap'``) and, after a ``+``, why stage 2 ran (``'unknown'``/``'low_confidence'``)
+            or why the label is unknown (``'novelty'``).
+    """
+
+    body: int
+    label: str
+    confidence: float
+    stage: int
+    t_start: float
+    t_end: float
+    t_decided: float
+    margin: float
+    n_windows: int
+    stage1_label: str = UNKNOWN
+    reason: str = ''
+
+
+@dataclass
+class OnlineConfig:
+    """Parameters of the online model (saved in the model file).
+
+    Attributes mirror the thesis defaults: 5-frame windows, neutral SVM on 20-D PCA, action
+    graph on 15-D OCL with 45 salient poses, relative threshold 100, stage 2 on 40-D OCL.
+    """
+
+    mode: str = '3b'
+    window_frames: int = 5
+    window_s: float | None = None
+    max_gap_s: float = 1.0
+    labels: str = 'auto'
+    n_edge: int = 3
+    neutral_classes: tuple[str, ...] = ()
+    neutral_dim: int = 20
+    neutral_max_samples: int = 3000
+    graph_dim: int = 15
+    graph_reducer: str = 'ocl'
+    n_poses: int = 45
+    covariance_type: str = 'diag'
+    decoder: str = 'global-viterbi'
+    smoothing: float = 1e-3
+    em_iter: int = 10
+    relative_threshold: float = 100.0
+    stage2_dim: int = 40
+    min_run_windows: int = 2
+    confirm_windows: int = 1
+    max_run_windows: int = 200
+    novelty: bool = False
+    novelty_quantile: float = 0.01
+    random_state: int = 0
+
+    def validate(self) -> OnlineConfig:
+        """Raise :class:`ConfigError` naming the first invalid value; returns self."""
+        if self.mode not in MODES:
+            raise ConfigError(f'mode must be one of {MODES}, got {self.mode!r}')
+        if self.labels not in LABEL_METHODS:
+            raise ConfigError(f'labels must be one of {LABEL_METHODS}, got {self.labels!r}')
+        if self.graph_reducer not in ('ocl', 'pca'):
+            raise ConfigError(f"graph_reducer must be 'ocl' or 'pca', got {self.graph_reducer!r}")
+        for name in ('window_frames', 'neutral_dim', 'graph_dim', 'n_poses', 'stage2_dim',
+                     'min_run_windows', 'confirm_windows', 'max_run_windows'):
+            if int(getattr(self, name)) < 1:
+                raise ConfigError(f'{name} must be >= 1, got {getattr(self, name)}')
+        if not self.relative_threshold >= 1.0:
+            raise ConfigError(f'relative_threshold must be >= 1, got {self.relative_threshold}')
+        if not 0.0 <= self.novelty_quantile < 1.0:
+            raise ConfigError(f'novelty_quantile must be in [0, 1), got {self.novelty_quantile}')
+        self.neutral_classes = tuple(self.neutral_classes)
+        return self
+
+    @classmethod
+    def from_dict(cls, d: dict) -> OnlineConfig:
+        """From saved metadata, ignoring unknown keys."""
+        names = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in names}).validate()
+
+
+# ------------------------------------------------------------------ MH-STP feature glue
+def _mhstp():
+    from mhstp_ros import mhstp
+    return mhstp
+
+
+def window_vector(raw: np.ndarray) -> np.ndarray:
+    """Feature vector of one raw (short or superposed) MH-STP, flattened.
+
+    Values are scaled as the offline MH-STP's (:func:`mhstp_ros.mhstp.scale_values`:
+    non-zero cells to (0, 1]).
+    """
+    return _mhstp().scale_values(raw).ravel().astype(np.float64)
+
+
+def superposed_vector(raws: Sequence[np.ndarray], n_frames: Sequence[int]) -> np.ndarray:
+    """Stage-2 feature of a run: its superposed raw windows (thesis Figure 33), scaled."""
+    return window_vector(superpose_windows(np.stack(raws), n_frames))
+
+
+@dataclass
+class _Run:
+    raws: list = field(default_factory=list)      # every window from the run's start
+    n_frames: list = field(default_factory=list)
+    vecs: list = field(default_factory=list)      # non-neutral windows only
+    pending: list = field(default_factory=list)   # neutral windows not yet confirmed
+    t_start: float = math.nan
+    t_end: float = math.nan
+
+
+@dataclass
+class _Body:
+    run: _Run | None = None
+
+
+# ---------------------------------------------------------------------------- recognizer
+class OnlineRecognizer:
+    """Trainable two-stage online recognizer (see the module docstring).
+
+    Args:
+        config: :class:`OnlineConfig` (defaults: thesis parameters, mode ``3b``).
+        mhstp_config: the :class:`mhstp_ros.mhstp.MHSTPConfig` of the short MH-STPs
+            (``None``: its defaults).
+    """
+
+    def __init__(self, config: OnlineConfig | None = None, mhstp_config=None):
+        self.config = config or OnlineConfig()
+        self.mhstp_config = mhstp_config
+
+    # ------------------------------------------------------------ features of samples
+    def new_engine(self) -> StreamEngine:
+        """A stream engine with this model's window settings and MH-STP grid."""
+        c = self.config
+        grid = mhstp_grid_fn(self.mhstp_config_, getattr(self, 'bone_lengths_', None))
+        return StreamEngine(grid, window_frames=c.window_frames,
+                            window_s=c.window_s, max_gap_s=c.max_gap_s)
+
+    def sample_windows(self, times: np.ndarray, positions: np.ndarray,
+                       engine: StreamEngine | None = None) -> tuple[list[ShortWindow],
+                                                                    np.ndarray, int]:
+        """Short windows of one recorded sequence, fed frame by frame through an engine.
+
+        Returns:
+            ``(windows, bounds, n_rejected)``: the windows, (n, 2) frame index ``[start,
+            stop)`` of each within ``times``, and how many frames were rejected (e.g. all-NaN
+            frames of MSR Action3D's zero padding).
+        """
+        engine = engine or self.new_engine()
+        engine.reset()
+        wins, bounds, rejected, first = [], [], 0, None
+        for i, (t, p) in enumerate(zip(times, positions, strict=True)):
+            try:
+                w = engine.push(0, t, p)
+            except DataError:
+                rejected += 1
+                continue
+            if first is None:
+                first = i
+            if w is not None:
+                wins.append(w)
+                bounds.append((first, i + 1))
+                first = None
+        engine.reset()
+        return wins, np.asarray(bounds, dtype=np.int64).reshape(-1, 2), rejected
+
+    # ------------------------------------------------------------------------- fit
+    def fit(self, data: Dataset | Iterable[Sample], *, verbose: bool = False) -> OnlineRecognizer:
+        """Train the neutral SVM, the action graph and the stage-2 classifier.
+
+        ``data`` is a :class:`Dataset` or its samples. Samples with ``start_s``/``end_s``
+        (continuous streams) contribute their interval plus up to 1 s of context each side.
+        """
+        from mhstp_ros.classifiers import MeanCosineClassifier, fit_temperature
+        from mhstp_ros.normalization import learn_bone_lengths
+
+        c = self.config.validate()
+        samples = list(data.samples if isinstance(data, Dataset) else data)
+        if not samples:
+            raise ConfigError('no training samples')
+        t0 = time.perf_counter()
+        m = _mhstp()
+        self.mhstp_config_ = self.mhstp_config if self.mhstp_config is not None \
+            else m.MHSTPConfig()
+        seqs = []
+        for s in samples:
+            if s.start_s is None and s.end_s is None:
+                seqs.append((s.skeleton, None))
+            else:
+                a = -np.inf if s.start_s is None else s.start_s
+                b = np.inf if s.end_s is None else s.end_s
+                seqs.append((s.skeleton.crop(a - 1.0, b + 1.0), (a, b)))
+        self.bone_lengths_ = learn_bone_lengths([q.positions for q, _ in seqs])
+        engine = self.new_engine()
+        per_sample, n_rejected = [], 0
+        for (seq, interval), s in zip(seqs, samples, strict=True):
+            wins, bounds, rej = self.sample_windows(seq.times, seq.positions, engine)
+            n_rejected += rej
+            if not wins:
+                continue
+            if c.labels == 'ground-truth' and interval is None:
+                raise ConfigError('labels=ground-truth needs samples with start_s/end_s '
+                                  '(a skeleton-csv stream); use auto or motion')
+            per_sample.append((s, seq, wins, bounds, interval))
+        if not per_sample:
+            raise ConfigError('no training sample produced a short MH-STP window')
+        labels = [s.label for s, *_ in per_sample]
+        counts = [len(w) for _, _, w, _, _ in per_sample]
+        if c.labels == 'auto':
+            neutral = auto_labels(counts, labels, n_edge=c.n_edge,
+                                  neutral_classes=c.neutral_classes)
+        elif c.labels == 'motion':
+            speeds = [window_speeds(q.times, q.positions, b) for _, q, _, b, _ in per_sample]
+            neutral = motion_labels(speeds, labels, neutral_classes=c.neutral_classes)
+        else:
+            neutral = np.concatenate([
+                ground_truth_labels([w.t_start for w in wins], [w.t_end for w in wins],
+                                    [iv]) | (s.label in c.neutral_classes)
+                for s, _, wins, _, iv in per_sample])
+        vecs = np.stack([window_vector(w.raw) for _, _, ws, _, _ in per_sample for w in ws])
+        self.neutral_ = NeutralPoseClassifier(
+            c.neutral_dim, max_samples=c.neutral_max_samples,
+            random_state=c.random_state).fit(vecs, neutral)
+        # non-neutral runs of the action classes
+        run_idx, run_lab, offset = [], [], 0
+        for (s, *_), n in zip(per_sample, counts, strict=True):
+            mask = ~neutral[offset:offset + n]
+            idx = offset + np.flatnonzero(mask)
+            offset += n
+            if s.label in c.neutral_classes or idx.size == 0:
+                continue
+            run_idx.append(idx)
+            run_lab.append(s.label)
+        if len({*run_lab}) < 1 or not run_idx:
+            raise ConfigError('no non-neutral windows to train the action graph on')
+        wins_all = [w for _, _, ws, _, _ in per_sample for w in ws]
+        flat_idx = np.concatenate(run_idx)
+        win_lab = np.concatenate([[lab] * len(ix) for ix, lab in
+                                  zip(run_idx, run_lab, strict=True)])
+        self.graph_reducer_ = _make_reducer(c.graph_reducer, c.graph_dim, len(flat_idx),
+                                            len(set(run_lab))).fit(vecs[flat_idx], win_lab)
+        z = self.graph_reducer_.transform(vecs[flat_idx])
+        lengths = np.array([len(ix) for ix in run_idx])
+        n_poses = min(c.n_poses, len(flat_idx))
+        self.graph_ = ActionGraph(n_poses, covariance_type=c.covariance_type,
+                                  transitions='em' if c.mode == '2' else 'counts',
+                                  decoder=c.decoder, smoothing=c.smoothing, n_iter=c.em_iter,
+                                  random_state=c.random_state).fit(z, lengths, run_lab)
+        self.classes_ = [str(x) for x in self.graph_.classes_]
+        # stage-1 calibration and novelty threshold on the training runs
+        scores = self.graph_.score(z, lengths) / lengths[:, None]
+        y_idx = np.searchsorted(self.graph_.classes_, run_lab)
+        ok = np.isfinite(scores[np.arange(len(y_idx)), y_idx])
+        finite = np.where(np.isfinite(scores), scores, -1e6)
+        self.temperature_ = fit_temperature(finite[ok], y_idx[ok]) if ok.sum() > 1 else 1.0
+        best = np.max(scores, axis=1)
+        best = best[np.isfinite(best)]
+        self.novelty_threshold_ = float(np.quantile(best, c.novelty_quantile)) \
+            if best.size else -np.inf
+        # stage 2: the offline classifier on superposed training runs
+        spans = [wins_all[ix[0]:ix[-1] + 1] for ix in run_idx]
+        full = np.stack([superposed_vector([w.raw for w in ws], [w.n_frames for w in ws])
+                         for ws in spans])
+        self.stage2_reducer_ = _make_reducer('ocl', c.stage2_dim, len(run_idx),
+                                             len(set(run_lab))).fit(full, run_lab)
+        self.stage2_ = MeanCosineClassifier().fit(self.stage2_reducer_.transform(full),
+                                                  np.asarray(run_lab))
+        self.train_info_ = {
+            'n_samples': len(samples), 'n_used': len(per_sample), 'n_windows': int(len(vecs)),
+            'n_neutral_windows': int(neutral.sum()), 'n_runs': len(run_idx),
+            'rejected_frames': int(n_rejected), 'neutral_cv_accuracy': self.neutral_.cv_accuracy_,
+            'neutral_params': self.neutral_.best_params_,
+            'train_seconds': round(time.perf_counter() - t0, 3),
+        }
+        if verbose:
+            print(f'trained online model: {self.train_info_}')
+        return self
+
+    # ---------------------------------------------------------------------- decide
+    def _check_fitted(self) -> None:
+        if not hasattr(self, 'graph_'):
+            raise ModelError('the online recognizer is not trained (fit or load it first)')
+
+    def neutral_windows(self, vecs: np.ndarray) -> np.ndarray:
+        """(n,) bool neutral decision of window vectors."""
+        return self.neutral_.decision_function(vecs) > 0
+
+    def decide(self, vecs: np.ndarray, raws: Sequence[np.ndarray], n_frames: Sequence[int], *,
+               body: int = 0, t_start: float = math.nan, t_end: float = math.nan,
+               t_decided: float = math.nan, reason: str = '') -> Decision:
+        """Classify one run (stage 1, then stage 2 if the mode says so).
+
+        Args:
+            vecs: (T, D) :func:`window_vector` of the run's non-neutral windows (stage 1).
+            raws: raw grids of all the run's windows from its first to its last non-neutral
+                one (stage 2 superposes them).
+            n_frames: frames of each of those windows.
+            body: body id, copied into the decision.
+            t_start: start of the run (s).
+            t_end: end of the run (s).
+            t_decided: stream time of the decision (s).
+            reason: why the run ended (copied into the decision).
+        """
+        self._check_fitted()
+        c = self.config
+        vecs = np.atleast_2d(np.asarray(vecs, dtype=np.float64))
+        z = _linear(self.graph_reducer_, vecs)
+        res = self.graph_.classify_run(z)
+        n = len(vecs)
+        per_win = res.scores / n
+        s1 = UNKNOWN if res.label is None else res.label
+        conf1 = 0.0
+        if res.label is not None:
+            p = softmax(np.where(np.isfinite(per_win), per_win, -np.inf) / self.temperature_)
+            conf1 = float(p[list(self.graph_.classes_).index(res.label)])
+        common = dict(body=body, t_start=float(t_start), t_end=float(t_end),
+                      t_decided=float(t_decided), margin=float(res.margin), n_windows=n,
+                      stage1_label=s1)
+        if c.novelty and res.label is not None and np.max(per_win) < self.novelty_threshold_:
+            return Decision(label=UNKNOWN, confidence=0.0, stage=1,
+                            reason=f'{reason}+novelty', **common)
+        why = ''
+        if c.mode in ('3a', '3b') and res.label is None:
+            why = 'unknown'
+        elif c.mode == '3b' and res.margin < math.log(c.relative_threshold):
+            why = 'low_confidence'
+        if why:
+            full = superposed_vector(list(raws), list(n_frames))
+            f = _linear(self.stage2_reducer_, full[None])
+            proba = self.stage2_.predict_proba(f)[0]
+            k = int(np.argmax(proba))
+            return Decision(label=str(self.stage2_.classes_[k]), confidence=float(proba[k]),
+                            stage=2, reason=f'{reason}+{why}', **common)
+        return Decision(label=s1, confidence=conf1, stage=1, reason=reason, **common)
+
+    def classify_sequence(self, times: np.ndarray, positions: np.ndarray) -> Decision:
+        """Segmented evaluation (thesis 6.3): one decision for a whole pre-segmented sample.
+
+        The run is every window from the first to the last window the SVM calls non-neutral
+        (neutral windows inside are dropped, as in a live run); if the SVM finds none, all
+        windows are used and ``reason`` says ``'no_motion'``.
+        """
+        self._check_fitted()
+        wins, _, _ = self.sample_windows(times, positions)
+        if not wins:
+            return Decision(0, UNKNOWN, 0.0, 1, math.nan, math.nan, math.nan, math.nan, 0,
+                            reason='no_window')
+        vecs = np.stack([window_vector(w.raw) for w in wins])
+        neutral = self.neutral_windows(vecs)
+        keep = np.flatnonzero(~neutral)
+        reason = 'segment'
+        if keep.size == 0:
+            keep, reason = np.arange(len(wins)), 'no_motion'
+        span = wins[keep[0]:keep[-1] + 1]
+        return self.decide(vecs[keep], [w.raw for w in span], [w.n_frames for w in span],
+                           t_start=wins[keep[0]].t_start, t_end=wins[keep[-1]].t_end,
+                           t_decided=wins[-1].t_end, reason=reason)
+
+    def new_session(self, **overrides) -> RecognitionSession:
+        """A live session (one per stream); ``overrides`` change run-segmentation settings."""
+        self._check_fitted()
+        return RecognitionSession(self, **overrides)
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path: str | Path) -> Path:
+        """Write the whole model (npz arrays + JSON metadata, no pickle)."""
+        from mhstp_ros import model_io
+
+        self._check_fitted()
+        arrays: dict[str, np.ndarray] = {}
+        n_arr, n_meta = self.neutral_.to_arrays()
+        g_arr, g_params = self.graph_.to_arrays()
+        for prefix, arr in (('neutral', n_arr), ('graph', g_arr),
+                            ('greduce', self.graph_reducer_.to_arrays()),
+                            ('s2reduce', self.stage2_reducer_.to_arrays()),
+                            ('stage2', self.stage2_.to_arrays())):
+            for k, v in arr.items():
+                arrays[f'{prefix}__{k}'] = np.asarray(v)
+        arrays['bone_lengths'] = np.asarray(self.bone_lengths_, dtype=np.float64)
+        meta = {
+            'kind': MODEL_KIND, 'config': _jsonable_config(self.config),
+            'mhstp_config': _dataclass_dict(self.mhstp_config_),
+            'classes': self.classes_, 'neutral': n_meta, 'graph_params': g_params,
+            'graph_reducer': type(self.graph_reducer_).__name__,
+            'graph_reducer_params': self.graph_reducer_.get_params(),
+            'stage2_reducer_params': self.stage2_reducer_.get_params(),
+            'stage2_params': self.stage2_.get_params(),
+            'temperature': self.temperature_,
+            'novelty_threshold': self.novelty_threshold_ if np.isfinite(
+                self.novelty_threshold_) else None,
+            'train_info': self.train_info_,
+        }
+        return model_io.save_model(path, arrays, meta)
+
+    @classmethod
+    def load(cls, path: str | Path) -> OnlineRecognizer:
+        """Read a model written by :meth:`save` (refuses pickle, other kinds, bad schema)."""
+        from mhstp_ros import model_io
+        from mhstp_ros.classifiers import MeanCosineClassifier
+        from mhstp_ros.reduction import OrthogonalClassLearning, PCAReducer
+
+        arrays, meta = model_io.load_model(path, MODEL_KIND)
+        try:
+            def part(prefix: str) -> dict[str, np.ndarray]:
+                p = prefix + '__'
+                return {k[len(p):]: v for k, v in arrays.items() if k.startswith(p)}
+
+            m = _mhstp()
+            self = cls(OnlineConfig.from_dict(meta['config']),
+                       m.MHSTPConfig(**_tuples(meta['mhstp_config'])))
+            self.mhstp_config_ = self.mhstp_config
+            self.bone_lengths_ = arrays['bone_lengths']
+            self.neutral_ = NeutralPoseClassifier.from_arrays(part('neutral'), meta['neutral'])
+            self.graph_ = ActionGraph.from_arrays(part('graph'), meta['graph_params'])
+            red_cls = {'OrthogonalClassLearning': OrthogonalClassLearning,
+                       'PCAReducer': PCAReducer}[meta['graph_reducer']]
+            self.graph_reducer_ = red_cls.from_arrays(part('greduce'),
+                                                      meta['graph_reducer_params'])
+            self.stage2_reducer_ = OrthogonalClassLearning.from_arrays(
+                part('s2reduce'), meta['stage2_reducer_params'])
+            self.stage2_ = MeanCosineClassifier.from_arrays(part('stage2'),
+                                                            meta['stage2_params'])
+            self.classes_ = list(meta['classes'])
+            self.temperature_ = float(meta['temperature'])
+            nt = meta.get('novelty_threshold')
+            self.novelty_threshold_ = -np.inf if nt is None else float(nt)
+            self.train_info_ = meta.get('train_info', {})
+        except (KeyError, TypeError, ValueError) as exc:
+            if isinstance(exc, ModelError):
+                raise
+            raise ModelError(f'{path}: online model is incomplete or inconsistent '
+                             f'({type(exc).__name__}: {exc})') from None
+        return self
+
+
+class RecognitionSession:
+    """Live recognition over one stream of many bodies (not thread-safe).
+
+    Args:
+        recognizer: a trained :class:`OnlineRecognizer`.
+        confirm_windows, min_run_windows, max_run_windows: override the model's run
+            segmentation (see :class:`OnlineConfig`).
+    """
+
+    def __init__(self, recognizer: OnlineRecognizer, *, confirm_windows: int | None = None,
+                 min_run_windows: int | None = None, max_run_windows: int | None = None):
+        c = recognizer.config
+        self.recognizer = recognizer
+        self.confirm_windows = int(confirm_windows or c.confirm_windows)
+        self.min_run_windows = int(min_run_windows or c.min_run_windows)
+        self.max_run_windows = int(max_run_windows or c.max_run_windows)
+        self.engine = recognizer.new_engine()
+        self._bodies: dict[int, _Body] = {}
+        self._resets_seen: Counter[int] = Counter()
+        self.n_windows = 0
+        self.n_discarded_runs = 0
+
+    @property
+    def rejected(self) -> Counter[str]:
+        """Rejected frames by reason (see :data:`mhstp_ros.streaming.REJECT_REASONS`)."""
+        return self.engine.rejected
+
+    def push(self, body: int, t: float, positions: np.ndarray) -> list[Decision]:
+        """Feed one frame of one body; returns the decisions it triggered (usually none).
+
+        Raises:
+            DataError: malformed frame (counted in :attr:`rejected`; state unchanged).
+        """
+        out: list[Decision] = []
+        before = self.engine.resets[body]
+        last = self.engine.last_time(body)
+        win = self.engine.push(body, t, positions)
+        st = self._bodies.setdefault(body, _Body())
+        if self.engine.resets[body] != before and st.run is not None:
+            # tracking gap: decide what was running, at the time the body was last seen
+            out.extend(self._end_run(body, st, last if last is not None else t, 'gap'))
+        if win is None:
+            return out
+        self.n_windows += 1
+        vec = window_vector(win.raw)
+        neutral = bool(self.recognizer.neutral_.decision_function(vec[None])[0] > 0)
+        run = st.run
+        if neutral:
+            if run is not None:
+                run.pending.append(win)
+                if len(run.pending) >= self.confirm_windows:
+                    out.extend(self._end_run(body, st, win.t_end, 'neutral'))
+            return out
+        if run is None:
+            run = st.run = _Run(t_start=win.t_start)
+        for w in run.pending:   # a neutral blip inside the action: history only
+            run.raws.append(w.raw)
+            run.n_frames.append(w.n_frames)
+        run.pending.clear()
+        run.raws.append(win.raw)
+        run.n_frames.append(win.n_frames)
+        run.vecs.append(vec)
+        run.t_end = win.t_end
+        if len(run.vecs) >= self.max_run_windows:
+            out.extend(self._end_run(body, st, win.t_end, 'max_run'))
+        return out
+
+    def _end_run(self, body: int, st: _Body, t: float, reason: str) -> list[Decision]:
+        run, st.run = st.run, None
+        if run is None or not run.vecs:
+            return []
+        if len(run.vecs) < self.min_run_windows:
+            self.n_discarded_runs += 1
+            return []
+        return [self.recognizer.decide(np.stack(run.vecs), run.raws, run.n_frames, body=body,
+                                       t_start=run.t_start, t_end=run.t_end, t_decided=t,
+                                       reason=reason)]
+
+    def flush(self, t: float) -> list[Decision]:
+        """End of stream: decide every body's pending run (decided at time ``t``)."""
+        out = []
+        for body, st in list(self._bodies.items()):
+            out.extend(self._end_run(body, st, t, 'flush'))
+        return out
+
+    def forget(self, body: int) -> list[Decision]:
+        """The body left: decide its pending run and drop its state."""
+        st = self._bodies.pop(body, None)
+        last = self.engine.last_time(body)
+        self.engine.forget(body)
+        if st is None:
+            return []
+        return self._end_run(body, st, math.nan if last is None else last, 'forget')
+
+    @property
+    def bodies(self) -> list[int]:
+        """Bodies with state."""
+        return list(self._bodies)
+
+
+# ---------------------------------------------------------------------------- helpers
+def _make_reducer(name: str, dim: int, n_samples: int, n_classes: int):
+    from mhstp_ros.reduction import OrthogonalClassLearning, PCAReducer
+
+    d = max(1, min(int(dim), n_samples - 1))
+    if name == 'pca':
+        return PCAReducer(d)
+    return OrthogonalClassLearning(d)
+
+
+def _linear(reducer, x: np.ndarray) -> np.ndarray:
+    """Apply a fitted linear reducer without sklearn's per-call validation (hot path)."""
+    return (x - reducer.mean_) @ reducer.components_.T - reducer.offset_
+
+
+def _dataclass_dict(obj) -> dict:
+    try:
+        d = asdict(obj)
+    except TypeError:
+        d = dict(vars(obj))
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+
+def _tuples(d: dict) -> dict:
+    return {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
+
+
+def _jsonable_config(c: OnlineConfig) -> dict:
+    d = asdict(c)
+    d['neutral_classes'] = list(c.neutral_classes)
+    return d
+

@@ -1,0 +1,162 @@
+"""Stream engine: windowing, bodies, gaps, malformed frames, superposition (synthetic data)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _mhstp_synth import wave
+
+from mhstp_ros.errors import ConfigError, DataError
+from mhstp_ros.mhstp import MHSTPConfig, Normalization, raw_mhstp
+from mhstp_ros.streaming import StreamEngine, mhstp_grid_fn, superpose_windows
+
+
+def _count_grid(times, positions):
+    """Synthetic grid function: records the window's frame count and first time."""
+    return np.array([len(times), times[0]])
+
+
+def _frame(v=0.0):
+    return np.full((20, 3), v)
+
+
+def test_frame_count_windows_and_spans():
+    eng = StreamEngine(_count_grid, window_frames=5)
+    out = [eng.push(0, i / 30.0, _frame(i)) for i in range(12)]
+    wins = [w for w in out if w is not None]
+    assert [i for i, w in enumerate(out) if w is not None] == [4, 9]
+    assert wins[0].n_frames == 5 and wins[0].t_start == 0.0
+    assert wins[0].t_end == pytest.approx(4 / 30) and wins[1].index == 1
+    assert eng.pending_frames(0) == 2
+
+
+def test_time_windows_for_low_rate_driver():
+    # 5 Hz driver, 1/6 s windows: every window needs two frames, spans 0.2 s
+    eng = StreamEngine(_count_grid, window_s=1 / 6)
+    wins = [w for w in (eng.push(3, 0.2 * i, _frame()) for i in range(10)) if w is not None]
+    assert len(wins) == 5 and all(w.n_frames == 2 for w in wins)
+    # irregular 30 Hz stream: windows close once they span 1/6 s
+    eng = StreamEngine(_count_grid, window_s=1 / 6)
+    t = np.cumsum(np.random.default_rng(0).uniform(0.02, 0.05, 200))
+    wins = [w for w in (eng.push(0, ti, _frame()) for ti in t) if w is not None]
+    spans = np.array([w.t_end - w.t_start for w in wins])
+    assert np.all(spans >= 1 / 6 - 1e-9) and np.all(spans < 1 / 6 + 0.05)
+
+
+def test_bodies_are_independent_and_forgotten():
+    eng = StreamEngine(_count_grid, window_frames=3)
+    for i in range(3):
+        eng.push(1, i, _frame())
+        w2 = eng.push(2, i + 0.5, _frame())
+    assert w2 is not None and w2.body == 2 and sorted(eng.bodies) == [1, 2]
+    eng.forget(1)
+    assert eng.bodies == [2]
+    eng.forget(99)  # unknown ids are ignored
+    assert eng.push(1, 0.0, _frame()) is None  # a re-appearing body starts afresh
+
+
+def test_long_gap_resets_the_body():
+    eng = StreamEngine(_count_grid, window_frames=5, max_gap_s=0.5)
+    for i in range(3):
+        eng.push(0, i * 0.03, _frame())
+    eng.push(0, 5.0, _frame())
+    assert eng.resets[0] == 1 and eng.pending_frames(0) == 1
+    wins = [eng.push(0, 5.0 + 0.03 * i, _frame()) for i in range(1, 5)]
+    assert wins[-1] is not None and wins[-1].t_start == 5.0 and wins[-1].index == 0
+
+
+@pytest.mark.parametrize('bad,reason', [
+    (np.zeros((15, 3)), 'bad_shape'),
+    (np.full((20, 3), np.nan), 'no_joints'),
+    ('junk', 'bad_shape'),
+])
+def test_malformed_frames_are_rejected_and_counted(bad, reason):
+    eng = StreamEngine(_count_grid, window_frames=3)
+    eng.push(0, 0.0, _frame())
+    with pytest.raises(DataError, match=reason):
+        eng.push(0, 0.1, bad)
+    assert eng.rejected[reason] == 1
+    eng.push(0, 0.2, _frame())
+    w = eng.push(0, 0.3, _frame())
+    assert w is not None and w.n_frames == 3  # the bad frame changed nothing
+
+
+def test_time_backwards_and_bad_time():
+    eng = StreamEngine(_count_grid, window_frames=3)
+    eng.push(0, 1.0, _frame())
+    for t in (0.5, 1.0):
+        with pytest.raises(DataError, match='time_backwards'):
+            eng.push(0, t, _frame())
+    with pytest.raises(DataError, match='bad_time'):
+        eng.push(0, float('nan'), _frame())
+    assert eng.rejected == {'time_backwards': 2, 'bad_time': 1}
+    assert eng.pending_frames(0) == 1 and eng.last_time(0) == 1.0
+    eng.push(1, 0.5, _frame())  # another body has its own clock
+
+
+def test_constant_memory_on_an_endless_stream():
+    eng = StreamEngine(_count_grid, window_s=0.1, max_window_frames=8)
+    eng.push(0, 0.0, _frame())
+    st = eng._bodies[0]
+    ids = (id(st.times), id(st.positions), st.times.shape, st.positions.shape)
+    n = 0
+    for i in range(1, 20000):
+        n += eng.push(0, i / 1000.0, _frame()) is not None   # 1 kHz: capped at 8 frames
+    st = eng._bodies[0]
+    assert (id(st.times), id(st.positions), st.times.shape, st.positions.shape) == ids
+    assert n == 20000 // 8
+
+
+def test_config_errors():
+    with pytest.raises(ConfigError):
+        StreamEngine(_count_grid, window_frames=0)
+    with pytest.raises(ConfigError):
+        StreamEngine(_count_grid, window_s=-1)
+    with pytest.raises(ConfigError):
+        StreamEngine(_count_grid, max_gap_s=0)
+
+
+def test_superpose_windows_matches_thesis_figure_33():
+    # 1-D cells: 4 shorts of 3 frames, delay 100 (thesis Figure 33, ring of 12 cells)
+    shorts = np.zeros((4, 12))
+    for w in range(4):
+        for f in range(3):
+            shorts[w, 3 * w + f] = 98 + f
+    full = superpose_windows(shorts, [3, 3, 3, 3])
+    assert full.tolist() == list(range(89, 101))
+    # variable window lengths age by the frames of every later window
+    full = superpose_windows(shorts[:2], [3, 5])
+    assert full[:3].tolist() == [93, 94, 95]
+    assert superpose_windows(np.zeros((2, 4)), [5, 5]).tolist() == [0, 0, 0, 0]
+    with pytest.raises(ValueError):
+        superpose_windows(shorts, [3, 3])
+
+
+@pytest.mark.parametrize('window', [5, 7])
+def test_stream_superposition_equals_one_segment_full_mhstp(window):
+    # Exact when the normalisation is per frame and no inter-frame sweep crosses a window
+    # boundary (yaw 'none', interframe off): see docs/online.md.
+    cfg = MHSTPConfig(interframe=False, normalization=Normalization(yaw='none'))
+    pos = wave(40, seed=1)
+    n = (len(pos) // window) * window
+    eng = StreamEngine(mhstp_grid_fn(cfg), window_frames=window)
+    wins = [w for w in (eng.push(0, i / 30.0, pos[i]) for i in range(n)) if w is not None]
+    assert len(wins) == n // window
+    sup = superpose_windows(np.stack([w.raw for w in wins]), [w.n_frames for w in wins])
+    from dataclasses import replace
+    ref = raw_mhstp(pos[:n], replace(cfg, segments=1))[0]
+    assert ref.max() > 0 and np.array_equal(sup, ref)
+
+
+def test_stream_superposition_with_defaults_is_close():
+    # with the default (robust yaw per window, inter-frame sweep) the superposition differs
+    # from the batch MH-STP only in a few cells
+    from dataclasses import replace
+    cfg = MHSTPConfig()
+    pos = wave(40, seed=2)
+    eng = StreamEngine(mhstp_grid_fn(cfg), window_frames=5)
+    wins = [w for w in (eng.push(0, i / 30.0, pos[i]) for i in range(40)) if w is not None]
+    sup = superpose_windows(np.stack([w.raw for w in wins]), [5] * len(wins))
+    ref = raw_mhstp(pos, replace(cfg, segments=1))[0]
+    agree = ((sup > 0) == (ref > 0)).mean()
+    assert agree > 0.97
