@@ -55,6 +55,8 @@ def load_dataset(spec: str, *, progress: bool = False) -> Dataset:
         from mhstp_ros.datasets.kard import load_kard
         return load_kard(root, progress=progress)
     root = Path(spec).expanduser()
+    if root.is_file() and root.name == 'dataset.json':
+        root = root.parent
     if not root.exists():
         raise DataError('dataset path not found (expected a skeleton-csv folder or a spec '
                         f'such as {", ".join(p + ":PATH" for p in DEFAULT_FOLDERS)})', root)

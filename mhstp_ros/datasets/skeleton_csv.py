@@ -58,7 +58,8 @@ _EMPTY_FIELD = re.compile(r'(^|,)(?=,|$)', re.MULTILINE)
 def _read_meta(root: Path) -> dict:
     path = root / 'dataset.json'
     if not path.is_file():
-        raise DataError('dataset.json not found: not a skeleton-csv dataset folder', path)
+        raise DataError('dataset.json not found: not a skeleton-csv dataset folder (native '
+                        'datasets need a prefix: msr3d:, msr3d-all:, utd-mhad:, kard:)', path)
     try:
         meta = json.loads(path.read_text(encoding='utf-8'))
     except json.JSONDecodeError as exc:
