@@ -10,12 +10,14 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from mhstp_ros.datasets import load_dataset, read_skeleton_csv, write_skeleton_csv
 from mhstp_ros.datasets.axes import kinect_to_internal
 from mhstp_ros.errors import DataError
 from mhstp_ros.skeleton import JOINT_INDEX as J
-from mhstp_ros.skeleton import Dataset
+from mhstp_ros.skeleton import Dataset, Sample, SkeletonSequence
 
 META = {'format': 'skeleton-csv', 'version': 1, 'name': 'synthetic', 'units': 'm',
         'up_axis': '+z', 'depth_axis': '+x', 'nominal_fps': 30}
@@ -199,3 +201,35 @@ def test_synthetic_labels_errors(tmp_path):
     (root / 'labels.csv').unlink()
     with pytest.raises(DataError, match=r'labels\.csv: labels\.csv not found'):
         load_dataset(str(root))
+
+
+@settings(max_examples=25, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_synthetic_random_round_trip_is_exact(tmp_path_factory, data):
+    """Property: any internal-frame recording (random floats, NaN gaps, several bodies,
+    confidences) survives write + read bit for bit."""
+    floats = st.floats(-1e6, 1e6, allow_nan=False, allow_subnormal=True, width=64)
+    bodies = {}
+    for body in data.draw(st.lists(st.integers(0, 5), min_size=1, max_size=3, unique=True)):
+        n = data.draw(st.integers(1, 6))
+        times = np.cumsum(data.draw(st.lists(st.floats(1e-3, 10.0), min_size=n, max_size=n)))
+        pos = np.array(data.draw(st.lists(floats, min_size=n * 60, max_size=n * 60)))
+        pos = pos.reshape(n, 20, 3)
+        gaps = np.array(data.draw(st.lists(st.booleans(), min_size=n * 20, max_size=n * 20)))
+        gaps = gaps.reshape(n, 20)
+        gaps[:, 0] = False  # at least one valid joint per frame
+        pos[gaps] = np.nan
+        conf = np.where(gaps, np.nan, np.linspace(0, 1, n * 20).reshape(n, 20))
+        bodies[body] = SkeletonSequence(times, pos, conf, body=body)
+    first = min(bodies)
+    ds = Dataset('prop', [Sample('rec', 'act', bodies[first], subject='1')], {'rec': bodies})
+    root = tmp_path_factory.mktemp('prop')
+    write_skeleton_csv(ds, root)
+    back = read_skeleton_csv(root)
+    assert sorted(back.recordings['rec']) == sorted(bodies)
+    for b, seq in bodies.items():
+        got = back.recordings['rec'][b]
+        assert np.array_equal(got.times, seq.times)
+        assert np.array_equal(got.positions, seq.positions, equal_nan=True)
+        assert np.array_equal(got.confidence, seq.confidence, equal_nan=True)
