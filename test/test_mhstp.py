@@ -9,14 +9,18 @@ from _mhstp_synth import wave
 from mhstp_ros.errors import ConfigError
 from mhstp_ros.mhstp import (
     MHSTPConfig,
+    MHSTPStream,
     full_mhstp,
     mhi_from_touches,
     mhstp_features,
     raw_mhstp,
     scale_values,
     segment_bounds,
+    short_mhstps,
+    superpose,
 )
 from mhstp_ros.normalization import Normalization
+from mhstp_ros.skeleton import JOINTS, NITE_TO_CANONICAL
 
 NO_NORM = Normalization(location='none', yaw='none', size='none')
 
@@ -112,3 +116,127 @@ def test_config_dict_roundtrip():
     assert MHSTPConfig.from_dict(cfg.to_dict()) == cfg
     with pytest.raises(ConfigError):
         MHSTPConfig.from_dict({'cellz': 10})
+
+
+# ------------------------------------------------------------------ short MH-STPs (thesis 4.4)
+
+FIG33_PATH = [(0, 0), (1, 0), (2, 0), (3, 0), (3, 1), (3, 2),
+              (3, 3), (2, 3), (1, 3), (0, 3), (0, 2), (0, 1)]
+FIG33_CFG = MHSTPConfig(cells=(4, 4, 1), segments=1, delay=100, interframe=False,
+                        normalization=NO_NORM)
+
+
+def fig33_positions():
+    """12 frames, all joints at one point that visits the cells around a 4x4 square."""
+    pos = np.zeros((12, 20, 3))
+    for f, (r, c) in enumerate(FIG33_PATH):
+        pos[f, :, 0] = -1 + 0.25 + 0.5 * r
+        pos[f, :, 1] = -1 + 0.25 + 0.5 * c
+    return pos
+
+
+def grid(rows):
+    return np.array(rows, dtype=np.float32)[:, :, None]
+
+
+def test_figure_33_full_and_short_mhstps():
+    pos = fig33_positions()
+    full = raw_mhstp(pos, FIG33_CFG)[0]
+    np.testing.assert_array_equal(full, grid([[89, 100, 99, 98], [90, 0, 0, 97],
+                                              [91, 0, 0, 96], [92, 93, 94, 95]]))
+    shorts = short_mhstps(pos, FIG33_CFG, window=3)
+    assert shorts.shape == (4, 4, 4, 1)
+    np.testing.assert_array_equal(shorts[0], grid([[98, 0, 0, 0], [99, 0, 0, 0],
+                                                   [100, 0, 0, 0], [0, 0, 0, 0]]))
+    np.testing.assert_array_equal(shorts[1], grid([[0] * 4, [0] * 4, [0] * 4,
+                                                   [98, 99, 100, 0]]))
+    np.testing.assert_array_equal(shorts[2], grid([[0] * 4, [0, 0, 0, 100], [0, 0, 0, 99],
+                                                   [0, 0, 0, 98]]))
+    np.testing.assert_array_equal(shorts[3], grid([[0, 100, 99, 98], [0] * 4, [0] * 4,
+                                                   [0] * 4]))
+    # the intermediate superposition states of Figure 33
+    np.testing.assert_array_equal(superpose(shorts[:2], 3), grid(
+        [[95, 0, 0, 0], [96, 0, 0, 0], [97, 0, 0, 0], [98, 99, 100, 0]]))
+    np.testing.assert_array_equal(superpose(shorts[:3], 3), grid(
+        [[92, 0, 0, 0], [93, 0, 0, 100], [94, 0, 0, 99], [95, 96, 97, 98]]))
+    np.testing.assert_array_equal(superpose(shorts, 3), full)
+
+
+def test_superposition_clamps_at_zero():
+    a = np.array([[[5.0]], [[0.0]]])
+    b = np.array([[[0.0]], [[7.0]]])
+    np.testing.assert_array_equal(superpose([a, b], 10), [[[0.0]], [[7.0]]])
+
+
+@pytest.mark.parametrize('window', [3, 5, 8])
+def test_superposed_shorts_equal_one_segment_full_mhstp(window):
+    pos = wave(40 - 40 % window, speed=1.5)  # whole windows: same normalisation for both
+    cfg = MHSTPConfig(segments=1)
+    shorts = short_mhstps(pos, cfg, window)
+    assert len(shorts) * window == len(pos)
+    full = raw_mhstp(pos, cfg)[0]
+    np.testing.assert_array_equal(superpose(shorts, window), full)
+    assert (full > 0).sum() > 30
+
+
+def _stream(pos, cfg, window, **kw):
+    st = MHSTPStream(cfg, window, **kw)
+    return [o for o in (st.push(i / 15.0, p) for i, p in enumerate(pos)) if o is not None], st
+
+
+def test_stream_equals_batch_short_mhstps_with_causal_normalisation():
+    pos = wave(42, speed=1.5)
+    cfg = MHSTPConfig(segments=1, normalization=Normalization(yaw='first'))
+    outs, st = _stream(pos, cfg, 5)
+    batch = short_mhstps(pos, cfg, 5)
+    assert len(outs) == len(batch) == 8
+    np.testing.assert_array_equal(np.stack([o.raw for o in outs]), batch)
+    np.testing.assert_array_equal(superpose([o.raw for o in outs], 5),
+                                  raw_mhstp(pos[:40], cfg)[0])
+    assert outs[0].t_start == 0.0 and outs[0].t_end == pytest.approx(4 / 15)
+    assert outs[1].t_start == pytest.approx(5 / 15) and outs[1].n_frames == 5
+    tail = st.flush()
+    assert tail.n_frames == 2 and tail.t_end == pytest.approx(41 / 15)
+    assert st.flush() is None
+
+
+def test_stream_with_running_yaw_is_close_to_batch():
+    pos = wave(60)
+    cfg = MHSTPConfig(segments=1)
+    outs, _ = _stream(pos, cfg, 5)
+    streamed = superpose([o.raw for o in outs], 5) > 0
+    batch = raw_mhstp(pos, cfg)[0] > 0
+    jaccard = (streamed & batch).sum() / (streamed | batch).sum()
+    assert jaccard > 0.8
+
+
+def test_stream_reset_and_bad_input():
+    pos = wave(10)
+    cfg = MHSTPConfig(segments=1, normalization=Normalization(yaw='first'))
+    st = MHSTPStream(cfg, 5)
+    first = [st.push(i, p) for i, p in enumerate(pos[:5])][-1]
+    st.reset()
+    again = [st.push(i, p) for i, p in enumerate(pos[:5])][-1]
+    np.testing.assert_array_equal(first.raw, again.raw)
+    with pytest.raises(ValueError, match='shape'):
+        st.push(0.0, np.zeros((15, 3)))
+    with pytest.raises(ConfigError, match='window'):
+        MHSTPStream(cfg, 0)
+
+
+def test_stream_skips_empty_frames_and_handles_nite_layout():
+    pos = wave(10)
+    nite = np.array([j in set(NITE_TO_CANONICAL.values()) for j in JOINTS])
+    pos[:, ~nite] = np.nan
+    pos[2] = np.nan
+    outs, _ = _stream(pos, MHSTPConfig(segments=1), 5)
+    assert len(outs) == 2 and all((o.raw > 0).sum() > 20 for o in outs)
+
+
+def test_soft_vicinity_update_adds_weaker_neighbours():
+    pos = wave(30)
+    hard = raw_mhstp(pos, MHSTPConfig())
+    soft = raw_mhstp(pos, MHSTPConfig(soft=0.5))
+    assert np.all(soft >= hard)
+    new = (soft > 0) & (hard == 0)
+    assert new.any() and soft[new].max() <= 0.5 * hard.max()
