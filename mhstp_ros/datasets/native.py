@@ -104,8 +104,3 @@ def list_files(root: Path, pattern: re.Pattern[str], what: str) -> list[Path]:
         raise DataError(f'no {what} files found (expected names like {pattern.pattern})', root)
     return files
 
-
-def snake(text: str) -> str:
-    """'pick up & throw' -> 'pick_up_and_throw'."""
-    text = text.lower().replace('&', ' and ').replace('-', ' ')
-    return '_'.join(re.findall(r'[a-z0-9]+', text))
