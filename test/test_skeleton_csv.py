@@ -192,6 +192,9 @@ def test_synthetic_labels_errors(tmp_path):
     root = _make(tmp_path, {'s': _OK}, 's,wave,1,1,,,\nmissing,wave,1,2,,,\n')
     with pytest.raises(DataError, match=r"labels\.csv:3: sequence 'missing' has no file"):
         load_dataset(str(root))
+    (root / 'labels.csv').write_text(LABELS_HEADER + '../s,wave,1,1,,,\n')
+    with pytest.raises(DataError, match=r"labels\.csv:2: sequence '\.\./s' must be a file stem"):
+        load_dataset(str(root))
     (root / 'labels.csv').write_text(LABELS_HEADER + 's,wave,1,1,,2,1\n')
     with pytest.raises(DataError, match=r'labels\.csv:2: end_s 1\.0 is before start_s'):
         load_dataset(str(root))

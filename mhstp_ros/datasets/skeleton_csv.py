@@ -299,6 +299,9 @@ def _read_labels(root: Path) -> list[tuple[int, dict]]:
         rec = {k: v.strip() for k, v in zip(header, row, strict=True)}
         if not rec['sequence'] or not rec['label']:
             raise DataError('sequence and label must not be empty', path, lineno)
+        if any(ch in rec['sequence'] for ch in '/\\') or rec['sequence'].startswith('.'):
+            raise DataError(f'sequence {rec["sequence"]!r} must be a file stem in sequences/, '
+                            'not a path', path, lineno)
         start = _parse_time(rec.get('start_s', ''), 'start_s', path, lineno)
         end = _parse_time(rec.get('end_s', ''), 'end_s', path, lineno)
         if start is not None and end is not None and end < start:
