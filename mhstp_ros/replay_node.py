@@ -10,6 +10,7 @@ the bag is :mod:`mhstp_ros.bag_io` (pure rosbags); this module only does the ROS
 from __future__ import annotations
 
 import importlib
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -130,7 +131,8 @@ class ReplayNode(Node):
             f'replaying {self.bag_path}: {self.n_messages} messages on '
             f'{[t.name for t in self.topics]}, rate {self.rate}, loop {self.loop}, '
             f'start offset {self.start_offset_s} s; ROS_DOMAIN_ID '
-            f'{self.context.get_domain_id()}')
+            f'{self.context.get_domain_id()}, ROS_AUTOMATIC_DISCOVERY_RANGE '
+            f'{os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "(unset)")}')
 
     def _declare_parameters(self) -> None:
         ro = {'read_only': True}
@@ -166,8 +168,8 @@ class ReplayNode(Node):
         """Publish the current playback time (bag clock) on /clock."""
         if self._clock_ns is None:
             return
-        now_ns = self._bag0_ns + int((time.monotonic() - self._wall0) * self.rate * 1e9)
-        self._publish_clock(max(now_ns, self._clock_ns))
+        self._publish_clock(
+            self._bag0_ns + int((time.monotonic() - self._wall0) * self.rate * 1e9))
 
     # -- playback ----------------------------------------------------------------------
     def run(self) -> int:
@@ -223,7 +225,10 @@ class ReplayNode(Node):
         return True
 
     def _publish_clock(self, stamp_ns: int) -> None:
+        """Publish ``stamp_ns`` on /clock; never backwards within one pass of the bag."""
         from builtin_interfaces.msg import Time
+        if self._clock_ns is not None:
+            stamp_ns = max(int(stamp_ns), self._clock_ns)
         sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
         self.clock_pub.publish(self._clock_cls(clock=Time(sec=sec, nanosec=nanosec)))
         self._clock_ns = stamp_ns
@@ -233,6 +238,7 @@ class ReplayNode(Node):
         self._wall0 = time.monotonic()
         self._bag0_ns = start_ns
         if self.clock_pub is not None:
+            self._clock_ns = None  # a new pass (loop) starts the clock again
             self._publish_clock(start_ns)
         for topic, t_ns, raw in bag_io.iter_raw_messages(
                 self.bag_path, [t.name for t in self.topics], start_ns=start_ns):
