@@ -261,3 +261,30 @@ def test_node_parameter_validation(context, tmp_path):
         assert skel_qos.depth == bag_io.SKELETON_DEPTH
     finally:
         node.destroy_node()
+
+
+def test_config_yaml_matches_declared_parameters(context, tmp_path):
+    """config/replay.yaml: right node name, every key declared, defaults equal the node's."""
+    import yaml
+    from rclpy.parameter import Parameter
+    from test_bag_io import synthetic_dataset  # synthetic: parameter plumbing only
+
+    from mhstp_ros.paths import REPO_ROOT
+    from mhstp_ros.replay_node import ReplayNode
+
+    params = yaml.safe_load((REPO_ROOT / 'config' / 'replay.yaml').read_text())
+    values = params['/mhstp_replay']['ros__parameters']
+    bag = tmp_path / 'b'
+    bag_io.write_skeleton_bag(synthetic_dataset(), bag)
+    node = ReplayNode(context=context,
+                      parameter_overrides=[Parameter('bag_path', value=str(bag))])
+    try:
+        declared = {name: node.get_parameter(name).value
+                    for name in node._parameters
+                    if name not in ('use_sim_time', 'start_type_description_service')}
+    finally:
+        node.destroy_node()
+    assert set(values) == set(declared)
+    for name, value in values.items():
+        if name != 'bag_path':
+            assert declared[name] == value, name
