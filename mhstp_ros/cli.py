@@ -18,8 +18,11 @@ from mhstp_ros.errors import MhstpError
 #: Verb modules, in the order ``mhstp --help`` lists them.
 COMMANDS: tuple[str, ...] = (
     'mhstp_ros.commands.convert',
+    'mhstp_ros.commands.bench',
     'mhstp_ros.commands.eval',
+    'mhstp_ros.commands.render',
     'mhstp_ros.commands.replay',
+    'mhstp_ros.commands.demo',
 )
 
 

@@ -240,3 +240,89 @@ def test_soft_vicinity_update_adds_weaker_neighbours():
     assert np.all(soft >= hard)
     new = (soft > 0) & (hard == 0)
     assert new.any() and soft[new].max() <= 0.5 * hard.max()
+
+
+# ------------------------------------------------------------------ plotting, render, bench
+
+def test_render_mhstp_writes_a_png(tmp_path):
+    from mhstp_ros.plotting import projections, render_mhstp
+
+    m = full_mhstp(wave(30))
+    out = render_mhstp(m, tmp_path / 'sub' / 'm.png', title='synthetic wave')
+    assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    views = projections(m[0])
+    assert views['front'].shape == (10, 10) and views['top'].shape == (10, 10)
+    # the front view is seen from the sensor: the body's right arm (+y) is on the image left
+    grid = np.zeros((4, 4, 4))
+    grid[0, 3, 1] = 1.0  # y = +max (sensor's left), z low
+    front = projections(grid)['front']
+    assert front[1, 0] == 1.0
+    with pytest.raises(ValueError, match='shape'):
+        render_mhstp(np.zeros((3, 3)), tmp_path / 'bad.png')
+
+
+def test_bench_cli_on_synthetic_data(tmp_path, capsys):
+    import json
+
+    from mhstp_ros.cli import main
+
+    out = tmp_path / 'bench.json'
+    code = main(['bench', '--dataset', 'synthetic', '--sequences', '2', '--repeats', '1',
+                 '--only', 'mhstp.batch.10', 'mhstp.stream.10', '--json', str(out)])
+    assert code == 0
+    text = capsys.readouterr().out
+    assert 'SYNTHETIC' in text and 'mhstp.stream.10' in text and '~2 ms/frame' in text
+    results = json.loads(out.read_text())['results']
+    assert [r['name'] for r in results] == ['mhstp.batch.10', 'mhstp.stream.10']
+    assert all(r['median'] > 0 and r['result'] in ('PASS', 'MISS') for r in results)
+    assert main(['bench', '--only', 'nothing.here']) == 2
+
+
+def test_bench_registry_accepts_entries_from_other_modules():
+    from mhstp_ros.commands import bench
+
+    bench.add_benchmark(bench.Benchmark('test.dummy', lambda ctx: [1.0, 3.0, 2.0], 'ms', 2.5))
+    try:
+        assert bench.REGISTRY['test.dummy'].run(None) == [1.0, 3.0, 2.0]
+        assert 'mhstp.batch.20' in bench.load_registry()
+    finally:
+        bench.REGISTRY.pop('test.dummy')
+
+
+@pytest.mark.dataset
+def test_render_cli_on_a_real_sequence(datasets, tmp_path, capsys):
+    from mhstp_ros.cli import main
+
+    out = tmp_path / 'kick.png'
+    assert main(['render', '--dataset', f'msr3d:{datasets / "MSRAction3D"}', '--sequence',
+                 'a14_s02_e01', '--out', str(out), '--cells', '20']) == 0
+    assert out.stat().st_size > 10_000
+    assert main(['render', '--dataset', f'msr3d:{datasets / "MSRAction3D"}', '--sequence',
+                 'a99_s01_e01', '--out', str(out)]) == 2
+    assert "no sequence 'a99_s01_e01'" in capsys.readouterr().err
+
+
+@pytest.mark.dataset
+def test_real_msr_sequences_give_sane_mhstps(datasets):
+    from mhstp_ros.datasets import load_dataset
+    from mhstp_ros.normalization import frame_yaws, learn_bone_lengths, normalize
+
+    ds = load_dataset(f'msr3d:{datasets / "MSRAction3D"}')
+    samples = ds.samples[::40]
+    seqs = [s.segment().positions for s in samples]
+    bones = learn_bone_lengths(seqs)
+    assert np.all((bones > 0.03) & (bones < 0.7))
+    feats = mhstp_features(seqs, MHSTPConfig(), bones)
+    touched = (feats > 0).sum(axis=1)
+    assert np.all(touched > 60) and np.all(touched < 1500)
+    # after normalisation the bodies face the sensor (-x) in most frames
+    yaws = np.concatenate([frame_yaws(normalize(p, bone_lengths=bones)) for p in seqs])
+    yaws = yaws[np.isfinite(yaws)]
+    facing = np.abs((yaws - np.pi + np.pi) % (2 * np.pi) - np.pi) < np.deg2rad(30)
+    assert facing.mean() > 0.8
+    # streaming superposition equals the batch one-segment MH-STP on real data too
+    cfg = MHSTPConfig(segments=1, normalization=Normalization(yaw='first'))
+    pos = seqs[0][: len(seqs[0]) // 5 * 5]
+    st = MHSTPStream(cfg, 5, bones)
+    shorts = [o.raw for o in (st.push(i / 15, p) for i, p in enumerate(pos)) if o is not None]
+    np.testing.assert_array_equal(superpose(shorts, 5), raw_mhstp(pos, cfg, bone_lengths=bones)[0])

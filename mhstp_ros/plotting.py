@@ -1,0 +1,90 @@
+"""PNG pictures of MH-STPs for humans (matplotlib, Agg backend: no display needed).
+
+Each time segment is shown as three orthogonal max-projections of the grid, as seen by the
+sensor looking at a person who faces it (the normalised body faces ``-x``):
+
+* front: along ``x``, as the sensor sees the person: image right = the body's own left
+  (``-y``), image up = ``z``;
+* side: along ``y``; image right = ``+x`` (from the body's front towards its back), up = ``z``;
+* top: along ``z``; image right = the body's own left, image up = ``+x`` (away from the sensor).
+
+Brighter = more recent motion (MHI value); black = never touched.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use('Agg', force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def projections(segment: np.ndarray) -> dict[str, np.ndarray]:
+    """Front, side and top max-projections of one ``(nx, ny, nz)`` segment, image-ready.
+
+    Each image is indexed ``[row, column]`` with row 0 at the bottom (``origin='lower'``).
+    The internal ``y`` axis points to the *sensor's* left, i.e. to the right of an image
+    seen from the sensor, so the front and top views flip ``y``.
+    """
+    seg = np.asarray(segment)
+    front = seg.max(axis=0)[::-1].T       # (nz, ny) with y flipped: columns = -y ... +y
+    side = seg.max(axis=1).T              # (nz, nx)
+    top = seg.max(axis=2)[:, ::-1]        # (nx, ny) with y flipped
+    return {'front': front, 'side': side, 'top': top}
+
+
+def render_mhstp(mhstp: np.ndarray, path: str | Path, title: str = '',
+                 *, dpi: int = 110) -> Path:
+    """Write a PNG of an MH-STP: one row per time segment, front/side/top projections.
+
+    Args:
+        mhstp: (segments, nx, ny, nz) or (nx, ny, nz) values (scaled or raw).
+        path: output PNG path (parent folders are created).
+        title: figure title.
+        dpi: resolution.
+
+    Returns:
+        The written path.
+    """
+    grid = np.asarray(mhstp, dtype=np.float64)
+    if grid.ndim == 3:
+        grid = grid[None]
+    if grid.ndim != 4:
+        raise ValueError(f'mhstp must have shape (segments, nx, ny, nz), got {grid.shape}')
+    plt = _pyplot()
+    n_seg = grid.shape[0]
+    vmax = float(grid.max()) if grid.max() > 0 else 1.0
+    fig, axes = plt.subplots(n_seg, 3, figsize=(8.4, 2.8 * n_seg + 0.6), squeeze=False)
+    labels = {'front': ("body's right  <->  body's left", 'up'),
+              'side': ('front  <->  back', 'up'),
+              'top': ("body's right  <->  body's left", 'front  <->  back')}
+    image = None
+    for s in range(n_seg):
+        for c, (name, img) in enumerate(projections(grid[s]).items()):
+            ax = axes[s, c]
+            image = ax.imshow(img, origin='lower', cmap='inferno', vmin=0, vmax=vmax,
+                              interpolation='nearest')
+            ax.set_xticks([])
+            ax.set_yticks([])
+            ax.set_xlabel(labels[name][0], fontsize=7)
+            ax.set_ylabel(labels[name][1], fontsize=7)
+            if s == 0:
+                ax.set_title(name, fontsize=10)
+        axes[s, 0].annotate(f'segment {s + 1}', xy=(-0.32, 0.5), xycoords='axes fraction',
+                            rotation=90, va='center', fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=11)
+    fig.colorbar(image, ax=axes, shrink=0.8, label='motion history (recent = bright)')
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
