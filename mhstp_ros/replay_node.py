@@ -106,6 +106,10 @@ class ReplayNode(Node):
         if self.n_messages == 0:
             raise DataError(f'no messages on {[t.name for t in self.topics]}', self.bag_path)
         self.bag_start_ns, self.bag_end_ns = bag_io.bag_time_range(self.bag_path)
+        duration_s = (self.bag_end_ns - self.bag_start_ns) / 1e9
+        if self.start_offset_s > duration_s:
+            raise ConfigError(f'start_offset {self.start_offset_s} s is beyond the end of '
+                              f'the bag ({duration_s:.3f} s long)')
 
         self.publishers_by_topic = {}
         for t in self.topics:

@@ -295,3 +295,25 @@ def test_cli_convert_real(datasets, tmp_path, capsys):
         err = capsys.readouterr().err.strip()
         assert err.startswith('mhstp: error:') and match in err and '\n' not in err
     assert not (tmp_path / 'x').exists() and not (tmp_path / 'y').exists()
+
+
+def test_cli_convert_multibody_skeleton_csv(tmp_path, capsys):
+    """A skeleton-csv recording with a ``body`` column keeps its body ids (synthetic data)."""
+    from mhstp_ros.datasets import write_skeleton_csv
+
+    ds = synthetic_dataset()
+    root = tmp_path / 'csv'
+    write_skeleton_csv(ds, root)
+    assert 'body' in (root / 'sequences' / 'c.csv').read_text().splitlines()[0]
+    out = tmp_path / 'bag'
+    assert cli_main(['convert', str(root), '--out', str(out), '--quiet']) == 0
+    assert capsys.readouterr().out == ''
+    bag = bag_io.read_skeleton_bag(out)
+    seqs = bag.sequences()
+    reread = load_dataset(str(root))
+    for seq_id, bodies in reread.recordings.items():
+        assert_sequences_equal(seqs[seq_id], bodies)
+    assert sorted(seqs['c']) == [2, 5]
+    labels = sorted((g.sequence_id, g.label, g.body) for g in bag.ground_truth)
+    assert labels == [('a', 'wave', 0), ('b', 'bend', 0), ('c', 'sit_down', 2),
+                      ('c', 'stand_up', 2)]

@@ -77,6 +77,7 @@ def load_received(out: Path):
 
 @pytest.mark.dataset
 @pytest.mark.slow
+@pytest.mark.timeout(60)
 def test_replay_node_delivers_real_sequence_exactly(kard, real_bag, tmp_path):
     bag = bag_io.read_skeleton_bag(real_bag)
     n = len(bag.frames)
@@ -125,6 +126,7 @@ def test_replay_node_delivers_real_sequence_exactly(kard, real_bag, tmp_path):
 
 @pytest.mark.dataset
 @pytest.mark.slow
+@pytest.mark.timeout(60)
 def test_mhstp_replay_isolated_before_init_with_remap_and_clock(real_bag, tmp_path):
     """``--isolated`` must set loopback + the domain before rclpy.init.
 
@@ -166,6 +168,7 @@ def test_mhstp_replay_isolated_before_init_with_remap_and_clock(real_bag, tmp_pa
 
 
 @pytest.mark.dataset
+@pytest.mark.timeout(60)
 def test_replay_node_ctrl_c_is_clean(real_bag):
     proc = subprocess.Popen(
         [str(BIN / 'replay_node'), '--ros-args', '-p', f'bag_path:={real_bag}',
@@ -183,6 +186,7 @@ def test_replay_node_ctrl_c_is_clean(real_bag):
 
 
 @pytest.mark.dataset
+@pytest.mark.timeout(60)
 def test_replay_without_subscribers_times_out(real_bag):
     proc = subprocess.Popen(
         [str(BIN / 'mhstp'), 'replay', str(real_bag), '--wait-for-subscribers', '1',
@@ -193,6 +197,7 @@ def test_replay_without_subscribers_times_out(real_bag):
     assert 'not replaying' in log and 'Traceback' not in log
 
 
+@pytest.mark.timeout(60)
 def test_replay_node_rejects_bad_parameter_one_line(tmp_path):
     proc = subprocess.Popen(
         [str(BIN / 'replay_node'), '--ros-args', '-p', f'bag_path:={tmp_path}',
@@ -239,6 +244,10 @@ def test_node_parameter_validation(context, tmp_path):
         _node(context, bag_path=str(bag), rate=0.0)
     with pytest.raises(ConfigError, match='out of range'):
         _node(context, bag_path=str(bag), start_offset=-1.0)
+    with pytest.raises(ConfigError, match='beyond the end of the bag'):
+        _node(context, bag_path=str(bag), start_offset=1000.0)
+    with pytest.raises(ConfigError, match='out of range'):
+        _node(context, bag_path=str(bag), wait_for_subscribers=-1)
     with pytest.raises(ConfigError, match='invalid parameter'):
         _node(context, bag_path=str(bag), rate='fast')
     with pytest.raises(DataError, match='not in the bag'):
