@@ -103,6 +103,8 @@ class RecognizerNode(Node):
         except (MhstpError, ValueError, TypeError, AttributeError) as exc:
             self._reject(f'malformed MarkerArray: {exc}')
             return
+        if not bodies:
+            return  # nobody tracked in this frame; stale bodies are handled by the timer
         decisions = []
         for body, positions in bodies.items():
             try:
