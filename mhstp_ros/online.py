@@ -470,7 +470,7 @@ class OnlineRecognizer:
 
             m = _mhstp()
             self = cls(OnlineConfig.from_dict(meta['config']),
-                       m.MHSTPConfig(**_tuples(meta['mhstp_config'])))
+                       m.MHSTPConfig.from_dict(meta['mhstp_config']))
             self.mhstp_config_ = self.mhstp_config
             self.bone_lengths_ = arrays['bone_lengths']
             self.neutral_ = NeutralPoseClassifier.from_arrays(part('neutral'), meta['neutral'])
