@@ -1,0 +1,145 @@
+"""The recognizer node as a real process over DDS (loopback): actions, alerts, bad input.
+
+A small online model is trained on real KARD recordings (4 actions, 4 subjects); a test
+node publishes held-out real recordings as ``MarkerArray`` messages and reads what the
+recognizer publishes. Malformed messages are sent in between: they must be rejected and
+counted on ``/diagnostics`` while the node keeps recognising.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+pytestmark = [pytest.mark.ros, pytest.mark.dataset, pytest.mark.slow]
+
+LABELS = ('bend', 'hand_clap', 'walk', 'drink')
+
+
+@pytest.fixture(scope='module')
+def kard(datasets):
+    from mhstp_ros.datasets import load_dataset
+    return load_dataset(f'kard:{datasets / "KARD"}')
+
+
+@pytest.fixture(scope='module')
+def model_path(kard, tmp_path_factory):
+    from mhstp_ros.online import OnlineConfig, OnlineRecognizer
+    train = [s for s in kard.samples if s.label in LABELS and s.subject in {'1', '3', '5', '7'}]
+    path = tmp_path_factory.mktemp('model') / 'small.npz'
+    OnlineRecognizer(OnlineConfig(n_poses=12)).fit(train).save(path)
+    return path
+
+
+@pytest.fixture()
+def ros_node():
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = Node('recognizer_test_peer', context=ctx)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    yield node, executor
+    executor.shutdown()
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+
+
+def _spin_until(executor, predicate, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+        if predicate():
+            return True
+    return False
+
+
+def test_recognizer_publishes_actions_and_alerts_and_survives_bad_input(
+        kard, model_path, ros_node):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from std_msgs.msg import String
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
+    from mhstp_ros.recognizer_node import ACTIONS_QOS, ALERTS_QOS, SKELETON_QOS
+
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    node, executor = ros_node
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'mhstp_ros.recognizer_node', '--ros-args',
+         '-p', f'model_path:={model_path}',
+         '-p', 'danger_labels:=[' + ','.join(LABELS) + ']',  # every decision is an alert
+         '-p', 'diagnostics_period_s:=0.2', '-p', 'body_timeout_s:=0.5'],
+        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    actions, alerts, diags = [], [], []
+    node.create_subscription(String, 'actions', lambda m: actions.append(json.loads(m.data)),
+                             ACTIONS_QOS)
+    node.create_subscription(String, 'alerts', lambda m: alerts.append(json.loads(m.data)),
+                             ALERTS_QOS)
+    node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    pub = node.create_publisher(MarkerArray, 'body_tracking_data', SKELETON_QOS)
+    try:
+        assert _spin_until(executor, lambda: pub.get_subscription_count() > 0, 60), \
+            'recognizer did not subscribe'
+        builder = MarkerArrayBuilder.for_rclpy()
+        test = [s for s in kard.samples if s.label in LABELS and s.subject == '2'][:4]
+        t_offset = 0.0
+        for k, sample in enumerate(test):
+            seq = sample.skeleton
+            for t, pos in zip(seq.times, seq.positions, strict=True):
+                pub.publish(builder.build(int((t + t_offset) * 1e9), {0: pos}))
+                executor.spin_once(timeout_sec=0.0)
+                time.sleep(0.002)
+            if k == 1:  # malformed: a joint index that does not exist, then a NaN position
+                bad = MarkerArray(markers=[Marker(id=57)])
+                pub.publish(bad)
+                nan = builder.build(int((t + t_offset) * 1e9), {0: pos})
+                nan.markers[0].pose.position.x = float('nan')
+                pub.publish(nan)
+            t_offset += seq.times[-1] + 2.0
+        assert _spin_until(executor, lambda: len(actions) >= len(test), 30), \
+            f'only {len(actions)} actions for {len(test)} recordings'
+        assert _spin_until(
+            executor, lambda: any(int(_kv(d, 'rejected')) >= 2 for d in diags), 10)
+    finally:
+        proc.terminate()
+        out, _ = proc.communicate(timeout=20)
+    assert proc.returncode in (0, -15), out
+    assert all(a['label'] in LABELS + ('unknown',) for a in actions)
+    assert {json.dumps(a, sort_keys=True) for a in alerts if a['label'] != 'unknown'} == \
+        {json.dumps(a, sort_keys=True) for a in actions if a['label'] != 'unknown'}
+    for a in actions:
+        assert a['t_start'] <= a['t_end'] <= a['t_decided'] + 1e-9
+        assert 0.0 <= a['confidence'] <= 1.0 and a['stage'] in (1, 2)
+    assert 'marker id 57' in out  # the rejection names what was wrong
+    correct = np.mean([_truth_of(a, test) == a['label'] for a in actions])
+    assert correct >= 0.5, actions
+
+
+def _kv(diag, key: str) -> str:
+    for status in diag.status:
+        for kv in status.values:
+            if kv.key == key:
+                return kv.value
+    return '0'
+
+
+def _truth_of(action: dict, test: list) -> str:
+    """Label of the recording whose (offset) time span contains the action's start."""
+    t_offset = 0.0
+    for sample in test:
+        t0, t1 = sample.skeleton.times[0] + t_offset, sample.skeleton.times[-1] + t_offset
+        if t0 - 1.0 <= action['t_start'] <= t1 + 1.0:
+            return sample.label
+        t_offset += sample.skeleton.times[-1] + 2.0
+    return ''
