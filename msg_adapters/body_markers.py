@@ -137,24 +137,31 @@ class MarkerArrayBuilder:
     """Builds ``MarkerArray`` objects for one message backend (rosbags or rclpy).
 
     Use :meth:`for_rosbags` (objects for ``typestore.serialize_cdr``) or :meth:`for_rclpy`
-    (objects for an rclpy publisher).
+    (objects for an rclpy publisher). With ``share_constants`` the markers of a builder share
+    their constant parts (orientation, scale, colour, lifetime, empty texture and mesh) and
+    the markers of one frame share their header: about twice as fast, for objects that are
+    serialised and dropped (the rosbags writer), not edited afterwards.
     """
 
-    def __init__(self, classes: Mapping[str, type], empty_bytes: Callable[[], Any]) -> None:
+    def __init__(self, classes: Mapping[str, type], empty_bytes: Callable[[], Any], *,
+                 share_constants: bool = False) -> None:
         self.classes = dict(classes)
         self.empty_bytes = empty_bytes
+        self.share_constants = share_constants
         missing = [t for t in _MARKER_TYPES if t not in self.classes]
         if missing:
             raise TypeError(f'message classes missing: {missing}')
+        self._shared: dict[str, Any] = {}
+        self._colors: dict[int, Any] = {}
 
     @classmethod
     def for_rosbags(cls, typestore: Any = None) -> MarkerArrayBuilder:
-        """Builder for rosbags objects (default typestore: ROS 2 Jazzy)."""
+        """Builder for rosbags objects (default typestore: ROS 2 Jazzy), constants shared."""
         if typestore is None:
             from rosbags.typesys import Stores, get_typestore
             typestore = get_typestore(Stores.ROS2_JAZZY)
         return cls({t: typestore.types[t] for t in _MARKER_TYPES},
-                   lambda: np.zeros(0, dtype=np.uint8))
+                   lambda: np.zeros(0, dtype=np.uint8), share_constants=True)
 
     @classmethod
     def for_rclpy(cls) -> MarkerArrayBuilder:
@@ -176,13 +183,18 @@ class MarkerArrayBuilder:
             frame_id: ``header.frame_id`` of every marker.
             fill: mark the frame as synthesised gap filler (namespace :data:`FILL_NS`).
         """
-        c = self.classes
         stamp_ns = int(stamp_ns)
         if stamp_ns < 0:
             raise ValueError(f'stamp must be >= 0 ns, got {stamp_ns}')
         sec, nanosec = divmod(stamp_ns, 1_000_000_000)
+        c = self.classes
         time_cls = c['builtin_interfaces/msg/Time']
         header_cls = c['std_msgs/msg/Header']
+
+        def header() -> Any:
+            return header_cls(stamp=time_cls(sec=sec, nanosec=nanosec), frame_id=frame_id)
+
+        frame_header = header() if self.share_constants else None
         ns = FILL_NS if fill else ''
         markers = []
         for body in sorted(bodies):
@@ -193,39 +205,60 @@ class MarkerArrayBuilder:
                 raise ValueError(f'body {body}: positions must be ({N_JOINTS}, 3), '
                                  f'got {pos.shape}')
             present = np.flatnonzero(np.isfinite(pos).all(axis=1))
-            r, g, b = BODY_COLORS[int(body) % len(BODY_COLORS)]
             if present.size == 0:
-                markers.append(self._marker(
-                    header_cls(stamp=time_cls(sec=sec, nanosec=nanosec), frame_id=frame_id),
-                    ns, marker_id(body, 0), DELETE, (0.0, 0.0, 0.0), (r, g, b)))
+                markers.append(self._marker(frame_header or header(), ns, marker_id(body, 0),
+                                            DELETE, (0.0, 0.0, 0.0), int(body)))
                 continue
-            for j in present.tolist():
-                markers.append(self._marker(
-                    header_cls(stamp=time_cls(sec=sec, nanosec=nanosec), frame_id=frame_id),
-                    ns, marker_id(body, j), ADD, pos[j].tolist(), (r, g, b)))
+            for j, xyz in zip(present.tolist(), pos[present].tolist(), strict=True):
+                markers.append(self._marker(frame_header or header(), ns, marker_id(body, j),
+                                            ADD, xyz, int(body)))
         return c['visualization_msgs/msg/MarkerArray'](markers=markers)
 
-    def _marker(self, header: Any, ns: str, mid: int, action: int,
-                xyz: Any, rgb: tuple[float, float, float]) -> Any:
+    def _constant(self, name: str) -> Any:
+        """A constant sub-message (shared when ``share_constants``)."""
+        if self.share_constants and name in self._shared:
+            return self._shared[name]
+        c = self.classes
+        if name == 'orientation':
+            obj = c['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)
+        elif name == 'scale':
+            obj = c['geometry_msgs/msg/Vector3'](x=MARKER_SCALE, y=MARKER_SCALE,
+                                                 z=MARKER_SCALE)
+        elif name == 'lifetime':
+            obj = c['builtin_interfaces/msg/Duration'](sec=0, nanosec=MARKER_LIFETIME_NS)
+        elif name == 'texture':
+            obj = c['sensor_msgs/msg/CompressedImage'](
+                header=c['std_msgs/msg/Header'](
+                    stamp=c['builtin_interfaces/msg/Time'](sec=0, nanosec=0), frame_id=''),
+                format='', data=self.empty_bytes())
+        else:  # mesh_file
+            obj = c['visualization_msgs/msg/MeshFile'](filename='', data=self.empty_bytes())
+        if self.share_constants:
+            self._shared[name] = obj
+        return obj
+
+    def _color(self, body: int) -> Any:
+        if self.share_constants and body in self._colors:
+            return self._colors[body]
+        r, g, b = BODY_COLORS[body % len(BODY_COLORS)]
+        obj = self.classes['std_msgs/msg/ColorRGBA'](r=r, g=g, b=b, a=1.0)
+        if self.share_constants:
+            self._colors[body] = obj
+        return obj
+
+    def _marker(self, header: Any, ns: str, mid: int, action: int, xyz: Any,
+                body: int) -> Any:
         c = self.classes
         x, y, z = xyz
         return c['visualization_msgs/msg/Marker'](
             header=header, ns=ns, id=mid, type=SPHERE, action=action,
             pose=c['geometry_msgs/msg/Pose'](
                 position=c['geometry_msgs/msg/Point'](x=x, y=y, z=z),
-                orientation=c['geometry_msgs/msg/Quaternion'](x=0.0, y=0.0, z=0.0, w=1.0)),
-            scale=c['geometry_msgs/msg/Vector3'](x=MARKER_SCALE, y=MARKER_SCALE,
-                                                 z=MARKER_SCALE),
-            color=c['std_msgs/msg/ColorRGBA'](r=rgb[0], g=rgb[1], b=rgb[2], a=1.0),
-            lifetime=c['builtin_interfaces/msg/Duration'](sec=0, nanosec=MARKER_LIFETIME_NS),
-            frame_locked=False, points=[], colors=[], texture_resource='',
-            texture=c['sensor_msgs/msg/CompressedImage'](
-                header=c['std_msgs/msg/Header'](
-                    stamp=c['builtin_interfaces/msg/Time'](sec=0, nanosec=0), frame_id=''),
-                format='', data=self.empty_bytes()),
-            uv_coordinates=[], text='', mesh_resource='',
-            mesh_file=c['visualization_msgs/msg/MeshFile'](filename='',
-                                                           data=self.empty_bytes()),
+                orientation=self._constant('orientation')),
+            scale=self._constant('scale'), color=self._color(body),
+            lifetime=self._constant('lifetime'), frame_locked=False, points=[], colors=[],
+            texture_resource='', texture=self._constant('texture'), uv_coordinates=[],
+            text='', mesh_resource='', mesh_file=self._constant('mesh_file'),
             mesh_use_embedded_materials=False)
 
 
