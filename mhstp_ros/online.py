@@ -87,8 +87,11 @@ class Decision:
 class OnlineConfig:
     """Parameters of the online model (saved in the model file).
 
-    Attributes mirror the thesis defaults: 5-frame windows, neutral SVM on 20-D PCA, action
-    graph on 15-D OCL with 45 salient poses, relative threshold 100, stage 2 on 40-D OCL.
+    Defaults are the thesis' (5-frame windows, neutral SVM on 20-D PCA, action graph on 15-D
+    features with 45 salient poses, relative threshold 100, stage 2 on 40-D OCL) except:
+    the graph's 15-D reduction is PCA (``graph_reducer='pca'``: OCL fitted on single windows
+    overfits, 17% vs 44% per-window nearest-mean accuracy on KARD cross-subject) and stage 2
+    superposes into ``stage2_segments=3`` segments (86% vs 73% for one segment, same test).
     """
 
     mode: str = '3b'
@@ -101,7 +104,7 @@ class OnlineConfig:
     neutral_dim: int = 20
     neutral_max_samples: int = 3000
     graph_dim: int = 15
-    graph_reducer: str = 'ocl'
+    graph_reducer: str = 'pca'
     n_poses: int = 45
     covariance_type: str = 'diag'
     decoder: str = 'global-viterbi'
@@ -109,6 +112,7 @@ class OnlineConfig:
     em_iter: int = 10
     relative_threshold: float = 100.0
     stage2_dim: int = 40
+    stage2_segments: int = 3
     min_run_windows: int = 2
     confirm_windows: int = 1
     max_run_windows: int = 200
@@ -125,6 +129,7 @@ class OnlineConfig:
         if self.graph_reducer not in ('ocl', 'pca'):
             raise ConfigError(f"graph_reducer must be 'ocl' or 'pca', got {self.graph_reducer!r}")
         for name in ('window_frames', 'neutral_dim', 'graph_dim', 'n_poses', 'stage2_dim',
+                     'stage2_segments',
                      'min_run_windows', 'confirm_windows', 'max_run_windows'):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f'{name} must be >= 1, got {getattr(self, name)}')
@@ -157,9 +162,21 @@ def window_vector(raw: np.ndarray) -> np.ndarray:
     return _mhstp().scale_values(raw).ravel().astype(np.float64)
 
 
-def superposed_vector(raws: Sequence[np.ndarray], n_frames: Sequence[int]) -> np.ndarray:
-    """Stage-2 feature of a run: its superposed raw windows (thesis Figure 33), scaled."""
-    return window_vector(superpose_windows(np.stack(raws), n_frames))
+def superposed_vector(raws: Sequence[np.ndarray], n_frames: Sequence[int],
+                      segments: int = 3) -> np.ndarray:
+    """Stage-2 feature of a run: its windows superposed into a ``segments``-segment MH-STP.
+
+    Segment ``s`` is the superposition (thesis Figure 33) of the windows up to the end of
+    the ``s``-th of ``segments`` equal parts of the run, i.e. the continuous-history MH-STP
+    state at that time, as :func:`mhstp_ros.mhstp.full_mhstp` computes it in batch; values
+    are scaled over all segments together. One segment is the thesis' 10x10x10x1 stage 2.
+    """
+    raws = np.stack(raws)
+    n_frames = np.asarray(n_frames)
+    w = len(raws)
+    ends = np.maximum((np.arange(1, segments + 1) * w) // segments, 1)
+    grid = np.stack([superpose_windows(raws[:e], n_frames[:e]) for e in ends])
+    return window_vector(grid)
 
 
 @dataclass
@@ -322,8 +339,8 @@ class OnlineRecognizer:
             if best.size else -np.inf
         # stage 2: the offline classifier on superposed training runs
         spans = [wins_all[ix[0]:ix[-1] + 1] for ix in run_idx]
-        full = np.stack([superposed_vector([w.raw for w in ws], [w.n_frames for w in ws])
-                         for ws in spans])
+        full = np.stack([superposed_vector([w.raw for w in ws], [w.n_frames for w in ws],
+                                           c.stage2_segments) for ws in spans])
         self.stage2_reducer_ = _make_reducer('ocl', c.stage2_dim, len(run_idx),
                                              len(set(run_lab))).fit(full, run_lab)
         self.stage2_ = MeanCosineClassifier().fit(self.stage2_reducer_.transform(full),
@@ -388,7 +405,7 @@ class OnlineRecognizer:
         elif c.mode == '3b' and res.margin < math.log(c.relative_threshold):
             why = 'low_confidence'
         if why:
-            full = superposed_vector(list(raws), list(n_frames))
+            full = superposed_vector(list(raws), list(n_frames), c.stage2_segments)
             f = _linear(self.stage2_reducer_, full[None])
             proba = self.stage2_.predict_proba(f)[0]
             k = int(np.argmax(proba))
@@ -442,7 +459,7 @@ class OnlineRecognizer:
         arrays['bone_lengths'] = np.asarray(self.bone_lengths_, dtype=np.float64)
         meta = {
             'kind': MODEL_KIND, 'config': _jsonable_config(self.config),
-            'mhstp_config': _dataclass_dict(self.mhstp_config_),
+            'mhstp_config': self.mhstp_config_.to_dict(),
             'classes': self.classes_, 'neutral': n_meta, 'graph_params': g_params,
             'graph_reducer': type(self.graph_reducer_).__name__,
             'graph_reducer_params': self.graph_reducer_.get_params(),
@@ -609,18 +626,6 @@ def _make_reducer(name: str, dim: int, n_samples: int, n_classes: int):
 def _linear(reducer, x: np.ndarray) -> np.ndarray:
     """Apply a fitted linear reducer without sklearn's per-call validation (hot path)."""
     return (x - reducer.mean_) @ reducer.components_.T - reducer.offset_
-
-
-def _dataclass_dict(obj) -> dict:
-    try:
-        d = asdict(obj)
-    except TypeError:
-        d = dict(vars(obj))
-    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
-
-
-def _tuples(d: dict) -> dict:
-    return {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()}
 
 
 def _jsonable_config(c: OnlineConfig) -> dict:
