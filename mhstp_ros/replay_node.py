@@ -274,7 +274,11 @@ def run_replay(args: Sequence[str] | None = None, *,
         return node.run()
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is not None:
-            node.get_logger().info(f'interrupted after {node.n_published} messages')
+            text = f'interrupted after {node.n_published} messages'
+            if node.context.ok():
+                node.get_logger().info(text)
+            else:  # the context is already shut down: /rosout is gone, log to stderr
+                print(f'[mhstp_replay] {text}', file=sys.stderr)
         return 0
     finally:
         if node is not None:

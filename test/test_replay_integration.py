@@ -169,7 +169,8 @@ def test_mhstp_replay_isolated_before_init_with_remap_and_clock(real_bag, tmp_pa
 
 @pytest.mark.dataset
 @pytest.mark.timeout(60)
-def test_replay_node_ctrl_c_is_clean(real_bag):
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=['SIGINT', 'SIGTERM'])
+def test_replay_node_ctrl_c_is_clean(real_bag, sig):
     proc = subprocess.Popen(
         [str(BIN / 'replay_node'), '--ros-args', '-p', f'bag_path:={real_bag}',
          '-p', 'loop:=true', '-p', 'rate:=2.0'],
@@ -177,12 +178,13 @@ def test_replay_node_ctrl_c_is_clean(real_bag):
     try:
         ros_helpers.wait_for_line(proc, 'replaying', timeout=20)
         time.sleep(0.5)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         code, log = finish(proc, timeout=15)
     finally:
         ros_helpers.stop(proc)
     assert code == 0, log
-    assert 'Traceback' not in log
+    assert 'interrupted after' in log
+    assert 'Traceback' not in log and 'Failed to publish' not in log
 
 
 @pytest.mark.dataset

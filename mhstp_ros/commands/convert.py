@@ -63,4 +63,7 @@ def run(args: argparse.Namespace) -> int:
               f'{args.ground_truth_topic}, {summary.duration_s:.1f} s')
         if summary.skipped:
             print(f'not written (no frame): {", ".join(summary.skipped)}')
+        if dataset.excluded:
+            print(f'left out by the dataset loader: '
+                  f'{"; ".join(f"{k} ({v})" for k, v in dataset.excluded.items())}')
     return 0
