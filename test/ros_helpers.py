@@ -59,12 +59,13 @@ def stop(proc: subprocess.Popen, timeout: float = 5.0) -> None:
 def _subscribe(args: argparse.Namespace) -> int:
     env_report = {k: os.environ.get(k) for k in REPORTED_ENV}  # before rclpy.init
     import rclpy
-    from mhstp_ros.msg_adapters.body_markers import is_fill_frame, markers_to_frame
     from rclpy.executors import ExternalShutdownException
     from rclpy.node import Node
     from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import String
     from visualization_msgs.msg import MarkerArray
+
+    from mhstp_ros.msg_adapters.body_markers import is_fill_frame, markers_to_frame
 
     out = Path(args.out)
     stamps: list[int] = []
@@ -86,7 +87,9 @@ def _subscribe(args: argparse.Namespace) -> int:
 
     rclpy.init()
     node = Node('mhstp_test_subscriber')
-    skeleton_qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+    # deep reader queue: the test checks what the replay delivers, so a Python callback
+    # lagging behind on a loaded machine must not drop samples on the reader side
+    skeleton_qos = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE,
                               durability=DurabilityPolicy.VOLATILE,
                               history=HistoryPolicy.KEEP_LAST)
     gt_qos = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE,

@@ -299,3 +299,37 @@ def test_config_yaml_matches_declared_parameters(context, tmp_path):
     for name, value in values.items():
         if name != 'bag_path':
             assert declared[name] == value, name
+
+
+@pytest.mark.dataset
+@pytest.mark.slow
+@pytest.mark.timeout(60)
+def test_loop_and_start_offset(real_bag, tmp_path):
+    """Each pass starts at bag start + start_offset and the loop replays the same stamps."""
+    bag = bag_io.read_skeleton_bag(real_bag)
+    start_ns, _ = bag_io.bag_time_range(real_bag)
+    expected = bag.stamps_ns[bag.stamps_ns >= start_ns + 2_000_000_000]
+    assert 0 < expected.size < len(bag.frames)
+    sub = start_subscriber(tmp_path / 'rx', 2 * expected.size)
+    replay = None
+    try:
+        replay = subprocess.Popen(
+            [str(BIN / 'replay_node'), '--ros-args', '-p', f'bag_path:={real_bag}',
+             '-p', 'rate:=10.0', '-p', 'loop:=true', '-p', 'start_offset:=2.0',
+             '-p', 'wait_for_subscribers:=1', '-p', 'wait_timeout:=20.0'],
+            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=dict(os.environ))
+        sub_code, sub_log = finish(sub, timeout=40)
+        assert sub_code == 0, sub_log
+        assert replay.poll() is None  # still looping
+        replay.send_signal(signal.SIGINT)
+        code, log = finish(replay, timeout=15)
+        assert code == 0, log
+    finally:
+        for p in (sub, replay):
+            if p is not None:
+                ros_helpers.stop(p)
+    rx, _ = load_received(tmp_path / 'rx')
+    n = expected.size
+    np.testing.assert_array_equal(rx['stamps_ns'][:n], expected)
+    np.testing.assert_array_equal(rx['stamps_ns'][n:2 * n], expected)
+    assert 'starting again (loop)' in log
