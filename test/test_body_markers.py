@@ -11,6 +11,9 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from rosbags.typesys import Stores, get_typestore
+
+from mhstp_ros.errors import DataError
 from mhstp_ros.msg_adapters.body_markers import (
     DELETE,
     DELETEALL,
@@ -23,9 +26,6 @@ from mhstp_ros.msg_adapters.body_markers import (
     markers_to_bodies,
     markers_to_frame,
 )
-from rosbags.typesys import Stores, get_typestore
-
-from mhstp_ros.errors import DataError
 
 TS = get_typestore(Stores.ROS2_JAZZY)
 MA = 'visualization_msgs/msg/MarkerArray'
