@@ -1,0 +1,267 @@
+"""Two-stage online recognizer and live sessions on a labelled SYNTHETIC two-action stream.
+
+The synthetic body stands still (neutral), then raises its right or left arm sideways and
+lowers it again; every sample starts and ends with 15 still frames (3 windows), like the
+rest-to-rest clips of KARD and UTD-MHAD.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from _mhstp_synth import REST
+
+from mhstp_ros.action_graph import GraphResult
+from mhstp_ros.errors import ConfigError, DataError, ModelError
+from mhstp_ros.online import Decision, OnlineConfig, OnlineRecognizer
+from mhstp_ros.skeleton import JOINT_INDEX, Sample, SkeletonSequence
+
+FPS = 30.0
+
+
+def _rest(n, rng):
+    pos = np.repeat(REST[None], n, axis=0) + rng.normal(scale=0.004, size=(n, 20, 3))
+    return pos
+
+
+def _raise(side, n, rng):
+    """One arm raised sideways to the horizontal and lowered (body frame)."""
+    pos = _rest(n, rng)
+    sign = -1.0 if side == 'right' else 1.0
+    ang = (math.pi / 2) * np.sin(np.linspace(0, math.pi, n)) ** 2
+    sh = REST[JOINT_INDEX[f'shoulder_{side}']]
+    for name, r in (('elbow', 0.27), ('wrist', 0.52), ('hand', 0.6)):
+        j = JOINT_INDEX[f'{name}_{side}']
+        pos[:, j, 0] = sh[0]
+        pos[:, j, 1] = sh[1] + sign * r * np.sin(ang)
+        pos[:, j, 2] = sh[2] - r * np.cos(ang)
+    return pos
+
+
+def _to_sensor(pos):
+    out = pos.copy()
+    out[..., :2] *= -1.0
+    return out + np.array([2.5, 0.1, 1.0])
+
+
+LABELS = {'right': 'raise_right', 'left': 'raise_left'}
+
+
+def _sample(side, i, rng, rest=15):
+    n_act = int(rng.integers(26, 36))
+    pos = np.concatenate([_rest(rest, rng), _raise(side, n_act, rng), _rest(rest, rng)])
+    seq = SkeletonSequence(np.arange(len(pos)) / FPS, _to_sensor(pos))
+    return Sample(f'{side}{i}', LABELS[side], seq, subject=str(i % 4 + 1))
+
+
+def _config(**kw):
+    base = dict(n_poses=6, neutral_dim=10, graph_dim=5, stage2_dim=5, n_edge=3,
+                neutral_max_samples=600)
+    base.update(kw)
+    return OnlineConfig(**base)
+
+
+@pytest.fixture(scope='module')
+def samples():
+    rng = np.random.default_rng(0)
+    return [_sample(side, i, rng) for side in ('right', 'left') for i in range(10)]
+
+
+@pytest.fixture(scope='module')
+def recognizer(samples):
+    return OnlineRecognizer(_config()).fit(samples)
+
+
+def _stream(rng, order=('right', 'left', 'right')):
+    """Rest / action / rest ... at 30 fps; returns positions, times, true (label, start, end)."""
+    parts, truth, n = [_rest(30, rng)], [], 30
+    for side in order:
+        act = _raise(side, 30, rng)
+        truth.append((LABELS[side], n / FPS, (n + len(act) - 1) / FPS))
+        parts += [act, _rest(30, rng)]
+        n += len(act) + 30
+    pos = _to_sensor(np.concatenate(parts))
+    return pos, np.arange(len(pos)) / FPS, truth
+
+
+def _run(session, pos, times, body=0):
+    out = []
+    for t, p in zip(times, pos, strict=True):
+        out += session.push(body, t, p)
+    return out + session.flush(times[-1])
+
+
+def test_segmented_samples_are_classified(recognizer):
+    rng = np.random.default_rng(5)
+    test = [_sample(side, i, rng) for side in ('right', 'left') for i in range(4)]
+    for s in test:
+        d = recognizer.classify_sequence(s.skeleton.times, s.skeleton.positions)
+        assert isinstance(d, Decision) and d.label == s.label
+        assert 0.0 <= d.confidence <= 1.0 and d.stage in (1, 2)
+    assert recognizer.classes_ == ['raise_left', 'raise_right']
+
+
+def test_two_action_stream_is_segmented_at_the_right_boundaries(recognizer):
+    pos, times, truth = _stream(np.random.default_rng(1))
+    decisions = _run(recognizer.new_session(), pos, times)
+    assert [d.label for d in decisions] == [lab for lab, _, _ in truth]
+    win = 5 / FPS
+    for d, (_, start, end) in zip(decisions, truth, strict=True):
+        # the run covers the movement to within two windows at each end
+        assert abs(d.t_start - start) <= 2 * win + 1e-9
+        assert abs(d.t_end - end) <= 2 * win + 1e-9
+        # decided at most one window plus the neutral confirmation after the true end
+        assert 0 <= d.t_decided - end <= 3 * win + 1e-9
+        assert d.reason.startswith('neutral') and d.n_windows >= 2
+        assert np.isfinite(d.margin) or d.margin == math.inf
+
+
+def test_bodies_are_recognised_independently(recognizer):
+    rng = np.random.default_rng(2)
+    pos_a, times, truth_a = _stream(rng, ('right', 'left'))
+    pos_b, _, truth_b = _stream(rng, ('left', 'right'))
+    session = recognizer.new_session()
+    out = []
+    for i, t in enumerate(times):   # interleaved frames of two bodies at the same stamps
+        out += session.push(7, t, pos_a[i])
+        out += session.push(9, t, pos_b[i])
+    out += session.flush(times[-1])
+    assert [d.label for d in out if d.body == 7] == [lab for lab, _, _ in truth_a]
+    assert [d.label for d in out if d.body == 9] == [lab for lab, _, _ in truth_b]
+
+
+def test_malformed_frames_do_not_change_the_decisions(recognizer):
+    pos, times, _ = _stream(np.random.default_rng(3), ('left',))
+    clean = _run(recognizer.new_session(), pos, times)
+    session = recognizer.new_session()
+    out = []
+    for i, (t, p) in enumerate(zip(times, pos, strict=True)):
+        if i == 50:
+            for bad_t, bad in ((t, np.full((20, 3), np.nan)), (t, p[:15]),
+                               (times[i - 3], p)):
+                with pytest.raises(DataError):
+                    session.push(0, bad_t, bad)
+        out += session.push(0, t, p)
+    out += session.flush(times[-1])
+    assert session.rejected == {'no_joints': 1, 'bad_shape': 1, 'time_backwards': 1}
+    assert [(d.label, d.t_start, d.t_end) for d in out] == \
+        [(d.label, d.t_start, d.t_end) for d in clean]
+
+
+def test_forget_and_flush_decide_the_pending_run(recognizer):
+    pos, times, truth = _stream(np.random.default_rng(4), ('right',))
+    cut = int(truth[0][2] * FPS) - 3       # stop just before the action ends
+    session = recognizer.new_session()
+    for t, p in zip(times[:cut], pos[:cut], strict=True):
+        assert session.push(0, t, p) == []
+    out = session.forget(0)
+    assert len(out) == 1 and out[0].reason.startswith('forget') and session.bodies == []
+    assert out[0].label == 'raise_right'
+    assert session.forget(0) == []
+    session2 = recognizer.new_session()
+    for t, p in zip(times[:cut], pos[:cut], strict=True):
+        session2.push(0, t, p)
+    out2 = session2.flush(times[cut])
+    assert len(out2) == 1 and out2[0].reason.startswith('flush')
+
+
+def test_tracking_gap_decides_and_resets(recognizer):
+    pos, times, truth = _stream(np.random.default_rng(6), ('left',))
+    cut = int(truth[0][2] * FPS) - 3
+    session = recognizer.new_session()
+    for t, p in zip(times[:cut], pos[:cut], strict=True):
+        session.push(0, t, p)
+    out = session.push(0, times[cut] + 10.0, pos[0])
+    assert len(out) == 1 and out[0].reason.startswith('gap')
+    assert out[0].t_decided == pytest.approx(times[cut - 1])
+
+
+def _fake_stage1(label, margin, scores=(0.0, -1.0)):
+    def classify_run(z, decoder=None):
+        return GraphResult(label, np.array(scores, dtype=float), margin, np.zeros(len(z), int))
+    return classify_run
+
+
+@pytest.mark.parametrize('mode,stage1,margin,expect_stage,expect_reason', [
+    ('1', None, float('nan'), 1, ''),
+    ('2', None, float('nan'), 1, ''),
+    ('3a', None, float('nan'), 2, '+unknown'),
+    ('3a', 'raise_left', 1.0, 1, ''),
+    ('3b', 'raise_left', 1.0, 2, '+low_confidence'),
+    ('3b', 'raise_left', 10.0, 1, ''),
+])
+def test_modes_route_to_stage_two(recognizer, samples, monkeypatch, mode, stage1, margin,
+                                  expect_stage, expect_reason):
+    s = samples[0]
+    monkeypatch.setattr(recognizer.config, 'mode', mode)
+    scores = (-np.inf, -np.inf) if stage1 is None else (0.0, -margin)
+    monkeypatch.setattr(recognizer.graph_, 'classify_run', _fake_stage1(stage1, margin, scores))
+    d = recognizer.classify_sequence(s.skeleton.times, s.skeleton.positions)
+    assert d.stage == expect_stage and d.reason.endswith(expect_reason)
+    if expect_stage == 2:
+        assert d.label == s.label and d.stage1_label == (stage1 or 'unknown')
+    elif stage1 is None:
+        assert d.label == 'unknown' and d.confidence == 0.0   # never mapped to a class
+    else:
+        assert d.label == stage1
+
+
+def test_novelty_rejection_is_off_by_default_and_works(recognizer, samples, monkeypatch):
+    s = samples[3]
+    assert recognizer.config.novelty is False
+    d = recognizer.classify_sequence(s.skeleton.times, s.skeleton.positions)
+    assert d.label == s.label
+    monkeypatch.setattr(recognizer.config, 'novelty', True)
+    monkeypatch.setattr(recognizer, 'novelty_threshold_', 1e9)
+    d = recognizer.classify_sequence(s.skeleton.times, s.skeleton.positions)
+    assert d.label == 'unknown' and d.reason.endswith('+novelty')
+
+
+def test_mode2_fits_and_has_no_zero_transitions(samples):
+    rec = OnlineRecognizer(_config(mode='2')).fit(samples)
+    assert np.all(rec.graph_.transmat_ > 0)
+    rng = np.random.default_rng(8)
+    s = _sample('left', 0, rng)
+    assert rec.classify_sequence(s.skeleton.times, s.skeleton.positions).label == s.label
+
+
+def test_time_windows_for_a_5hz_driver():
+    # 5 Hz (every 6th frame of 30 fps): 1/6 s windows of 2 frames each, 30 rest frames
+    # (5 at 5 Hz, 2 windows) before and after every training action
+    rng = np.random.default_rng(11)
+    sub = []
+    for side in ('right', 'left'):
+        for i in range(20):
+            s = _sample(side, i, rng, rest=30)
+            sub.append(Sample(s.sequence_id, s.label, SkeletonSequence(
+                s.skeleton.times[::6], s.skeleton.positions[::6])))
+    rec = OnlineRecognizer(_config(window_s=1 / 6, n_edge=2, n_poses=4)).fit(sub)
+    pos, times, truth = _stream(np.random.default_rng(9), ('right', 'left'))
+    out = _run(rec.new_session(), pos[::6], times[::6])
+    assert [d.label for d in out] == [lab for lab, _, _ in truth]
+
+
+def test_save_load_round_trip(recognizer, tmp_path):
+    path = recognizer.save(tmp_path / 'online.npz')
+    rec2 = OnlineRecognizer.load(path)
+    pos, times, _ = _stream(np.random.default_rng(10))
+    a = _run(recognizer.new_session(), pos, times)
+    b = _run(rec2.new_session(), pos, times)
+    assert a == b and len(a) == 3
+    with np.load(path, allow_pickle=False) as npz:
+        assert all(npz[k].dtype != object for k in npz.files)
+    with pytest.raises(ModelError):
+        OnlineRecognizer.load(tmp_path / 'missing.npz')
+
+
+def test_errors(samples):
+    with pytest.raises(ModelError, match='not trained'):
+        OnlineRecognizer().new_session()
+    with pytest.raises(ConfigError, match='mode'):
+        OnlineRecognizer(OnlineConfig(mode='4')).fit(samples)
+    with pytest.raises(ConfigError, match='ground-truth'):
+        OnlineRecognizer(_config(labels='ground-truth')).fit(samples)
+    with pytest.raises(ConfigError, match='no training samples'):
+        OnlineRecognizer(_config()).fit([])
