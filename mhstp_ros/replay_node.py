@@ -77,6 +77,13 @@ class ReplayNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__('mhstp_replay', **kwargs)
         try:
+            self._setup()
+        except BaseException:
+            self.destroy_node()  # a half-built node must not linger in the context
+            raise
+
+    def _setup(self) -> None:
+        try:
             self._declare_parameters()
         except ParameterException as exc:
             raise ConfigError(f'invalid parameter: {exc}') from None
