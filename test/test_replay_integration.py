@@ -333,3 +333,23 @@ def test_loop_and_start_offset(real_bag, tmp_path):
     np.testing.assert_array_equal(rx['stamps_ns'][:n], expected)
     np.testing.assert_array_equal(rx['stamps_ns'][n:2 * n], expected)
     assert 'starting again (loop)' in log
+
+
+@pytest.mark.timeout(60)
+def test_replay_node_with_params_file(tmp_path):
+    """config/replay.yaml loads in rcl (types included) and a whole bag replays to exit 0."""
+    from test_bag_io import synthetic_dataset  # synthetic: plumbing only
+
+    from mhstp_ros.paths import REPO_ROOT
+
+    bag = tmp_path / 'b'
+    bag_io.write_skeleton_bag(synthetic_dataset(), bag, gap_s=0.1)
+    proc = subprocess.Popen(
+        [str(BIN / 'replay_node'), '--ros-args', '--params-file',
+         str(REPO_ROOT / 'config' / 'replay.yaml'), '-p', f'bag_path:={bag}',
+         '-p', 'rate:=20.0'],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=dict(os.environ))
+    code, log = finish(proc, timeout=30)
+    assert code == 0, log
+    n = sum(t.count for t in bag_io.bag_topics(bag))
+    assert f'end of bag: {n} messages published' in log
