@@ -50,7 +50,6 @@ from mhstp_ros.normalization import (
     SizeNormalizer,
     effective_length,
     frame_yaws,
-    hip_centers,
     learn_bone_lengths,
     normalize,
     reference_lengths,
@@ -433,6 +432,29 @@ def superpose(shorts: np.ndarray | Sequence[np.ndarray], window: int) -> np.ndar
 # ----------------------------------------------------------------------------- streaming
 
 
+_HC, _SC = JOINT_INDEX['hip_center'], JOINT_INDEX['shoulder_center']
+_HL, _HR = JOINT_INDEX['hip_left'], JOINT_INDEX['hip_right']
+_SL, _SR = JOINT_INDEX['shoulder_left'], JOINT_INDEX['shoulder_right']
+
+
+def _frame_yaw(pos: np.ndarray, method: int) -> float:
+    """Facing yaw of one (20, 3) frame; same value as :func:`frame_yaws`, less overhead."""
+    if method == 3:
+        return float(frame_yaws(pos[None], 3)[0])
+    if method == 1:
+        o, p, q = pos[_SC].tolist(), pos[_HR].tolist(), pos[_HL].tolist()  # cross(b, a)
+    else:
+        o = pos[_HC] if not np.isnan(pos[_HC]).any() else 0.5 * (pos[_HL] + pos[_HR])
+        o, p, q = o.tolist(), pos[_SL].tolist(), pos[_SR].tolist()  # cross(a, b)
+    b0, b1, b2 = p[0] - o[0], p[1] - o[1], p[2] - o[2]
+    a0, a1, a2 = q[0] - o[0], q[1] - o[1], q[2] - o[2]
+    fx = b1 * a2 - b2 * a1
+    fy = b2 * a0 - b0 * a2
+    if not np.hypot(fx, fy) > 1e-9:  # also False for NaN
+        return float('nan')
+    return float(np.arctan2(fy, fx))
+
+
 _NITE_MASK = np.zeros(N_JOINTS, dtype=bool)
 _NITE_MASK[[JOINT_INDEX[c] for c in NITE_TO_CANONICAL.values()]] = True
 
@@ -520,8 +542,10 @@ class MHSTPStream:
         if self._size is not None:
             pos = self._size(pos[None])[0]
         if norm.location != 'none':
-            centre = hip_centers(pos[None])[0]
-            if np.isfinite(centre).all():
+            centre = pos[_HC]
+            if np.isnan(centre).any():
+                centre = 0.5 * (pos[_HL] + pos[_HR])
+            if not np.isnan(centre).any():
                 self._centre_sum += centre
                 self._centre_count += 1
                 if norm.location == 'per_frame' or self._centre is None:
@@ -531,7 +555,7 @@ class MHSTPStream:
             if self._centre is not None:
                 pos = pos - self._centre
         if norm.yaw != 'none':
-            yaw = float(frame_yaws(pos[None], norm.facing_method)[0])
+            yaw = _frame_yaw(pos, norm.facing_method)
             if norm.yaw == 'first':
                 if self._yaw_first is None and np.isfinite(yaw):
                     self._yaw_first = yaw

@@ -326,3 +326,22 @@ def test_real_msr_sequences_give_sane_mhstps(datasets):
     st = MHSTPStream(cfg, 5, bones)
     shorts = [o.raw for o in (st.push(i / 15, p) for i, p in enumerate(pos)) if o is not None]
     np.testing.assert_array_equal(superpose(shorts, 5), raw_mhstp(pos, cfg, bone_lengths=bones)[0])
+
+
+def test_very_short_sequences():
+    assert not full_mhstp(np.zeros((0, 20, 3))).any()
+    one = full_mhstp(wave(1))
+    # fewer frames than segments: the empty leading segments hold the state before any frame
+    assert not one[:2].any() and one[2].any()
+    assert short_mhstps(wave(4), window=5).shape == (0, 10, 10, 10)
+
+
+def test_streaming_frame_yaw_matches_batch_yaws():
+    from mhstp_ros.mhstp import _frame_yaw
+    from mhstp_ros.normalization import frame_yaws
+
+    pos = wave(20)
+    pos[3, 12] = np.nan
+    for method in (1, 2, 3):
+        fast = np.array([_frame_yaw(p, method) for p in pos])
+        np.testing.assert_array_equal(fast, frame_yaws(pos, method))
