@@ -345,3 +345,20 @@ def test_streaming_frame_yaw_matches_batch_yaws():
     for method in (1, 2, 3):
         fast = np.array([_frame_yaw(p, method) for p in pos])
         np.testing.assert_array_equal(fast, frame_yaws(pos, method))
+
+
+@pytest.mark.dataset
+def test_real_kard_15_joint_layout(datasets):
+    from mhstp_ros.datasets import load_dataset
+    from mhstp_ros.normalization import learn_bone_lengths
+
+    ds = load_dataset(f'kard:{datasets / "KARD"}')
+    seqs = [s.segment().positions for s in ds.samples[::60]]
+    assert np.isfinite(seqs[0]).all(axis=2).any(axis=0).sum() == 15
+    bones = learn_bone_lengths(seqs)
+    assert np.isnan(bones).sum() == 4  # the wrist and ankle bones of the 20-joint tree
+    feats = mhstp_features(seqs, MHSTPConfig(), bones)
+    assert np.all((feats > 0).sum(axis=1) > 60)
+    st = MHSTPStream(MHSTPConfig(), 5, bones)
+    outs = [o for o in (st.push(i / 30, p) for i, p in enumerate(seqs[0])) if o is not None]
+    assert len(outs) == len(seqs[0]) // 5 and all((o.raw > 0).sum() > 20 for o in outs)
