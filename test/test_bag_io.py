@@ -317,3 +317,22 @@ def test_cli_convert_multibody_skeleton_csv(tmp_path, capsys):
     labels = sorted((g.sequence_id, g.label, g.body) for g in bag.ground_truth)
     assert labels == [('a', 'wave', 0), ('b', 'bend', 0), ('c', 'sit_down', 2),
                       ('c', 'stand_up', 2)]
+
+
+def test_failed_write_removes_the_partial_bag(tmp_path, monkeypatch):
+    """A write error mid-way (simulated disk error) -> DataError, no half-written bag."""
+    real_build = bag_io.MarkerArrayBuilder.build
+    calls = []
+
+    def failing_build(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 5:
+            raise OSError(28, 'No space left on device')
+        return real_build(self, *args, **kwargs)
+
+    monkeypatch.setattr(bag_io.MarkerArrayBuilder, 'build', failing_build)
+    out = tmp_path / 'bag'
+    with pytest.raises(DataError, match='No space left') as err:
+        bag_io.write_skeleton_bag(synthetic_dataset(), out)
+    assert str(out) in str(err.value)
+    assert not out.exists()
