@@ -21,6 +21,7 @@ COMMANDS: tuple[str, ...] = (
     'mhstp_ros.commands.bench',
     'mhstp_ros.commands.eval',
     'mhstp_ros.commands.render',
+    'mhstp_ros.commands.train',
     'mhstp_ros.commands.replay',
     'mhstp_ros.commands.demo',
 )

@@ -633,3 +633,14 @@ def _jsonable_config(c: OnlineConfig) -> dict:
     d['neutral_classes'] = list(c.neutral_classes)
     return d
 
+
+
+def register_benchmarks(add) -> None:
+    """``mhstp bench`` hook: per-frame cost of the whole online core (see eval_online)."""
+    from mhstp_ros.commands.bench import Benchmark
+    from mhstp_ros.eval_online import bench_push
+
+    add(Benchmark('online.push', bench_push, 'ms/frame', 0.5,
+                  'thesis reports no per-frame online figure',
+                  'RecognitionSession.push per frame (MH-STP window, SVM, graph, stage 2), '
+                  'mean per sequence'))

@@ -1,0 +1,165 @@
+"""``mhstp eval online``: thesis 6.3 breakdown and continuous-stream detection.
+
+Registered by :mod:`mhstp_ros.commands.eval` (``register(eval_subparsers)``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+
+def add_model_arguments(p: argparse.ArgumentParser) -> None:
+    """Online-model options shared by ``mhstp train`` and ``mhstp eval online``."""
+    from mhstp_ros.action_graph import DECODERS
+    from mhstp_ros.neutral import LABEL_METHODS
+    from mhstp_ros.online import MODES, OnlineConfig
+
+    d = OnlineConfig()
+    p.add_argument('--mode', choices=MODES, default=d.mode,
+                   help='1: global graph as counted; 2: smoothed + per-action EM; 3a: 1 + '
+                        'stage 2 for unknown runs; 3b: 3a + stage 2 for low confidence')
+    p.add_argument('--decoder', choices=DECODERS, default=d.decoder)
+    p.add_argument('--labels', choices=LABEL_METHODS, default=d.labels,
+                   help='neutral training labels: auto (first/last --n-edge windows), motion '
+                        '(joint speed rule), ground-truth (skeleton-csv start_s/end_s)')
+    p.add_argument('--n-edge', type=int, default=d.n_edge,
+                   help='auto labels: neutral windows at each end of a sample')
+    p.add_argument('--neutral-classes', nargs='+', default=[], metavar='LABEL',
+                   help='classes whose every window is neutral (e.g. stand_still)')
+    p.add_argument('--poses', type=int, default=d.n_poses, help='salient poses')
+    p.add_argument('--graph-dim', type=int, default=d.graph_dim,
+                   help='dimension of the graph features')
+    p.add_argument('--graph-reducer', choices=('pca', 'ocl'), default=d.graph_reducer)
+    p.add_argument('--neutral-dim', type=int, default=d.neutral_dim)
+    p.add_argument('--stage2-dim', type=int, default=d.stage2_dim)
+    p.add_argument('--stage2-segments', type=int, default=d.stage2_segments)
+    p.add_argument('--relative-threshold', type=float, default=d.relative_threshold,
+                   help='3b: a best action less than this many times as likely as the second '
+                        'goes to stage 2')
+    p.add_argument('--em-iter', type=int, default=d.em_iter, help='mode 2 EM iterations')
+    p.add_argument('--window-frames', type=int, default=d.window_frames)
+    p.add_argument('--window-s', type=float, default=None,
+                   help='time-based windows of this many seconds (low-rate drivers)')
+    p.add_argument('--confirm-windows', type=int, default=d.confirm_windows,
+                   help='neutral windows that end a run')
+    p.add_argument('--min-run-windows', type=int, default=d.min_run_windows)
+    p.add_argument('--novelty', action='store_true',
+                   help="report runs scoring below the training runs' --novelty-quantile "
+                        'as unknown')
+    p.add_argument('--novelty-quantile', type=float, default=d.novelty_quantile)
+    p.add_argument('--cells', type=int, default=10, help='cells per axis of the short MH-STP')
+    p.add_argument('--seed', type=int, default=0, help='random state (GMM, SVM, splits)')
+
+
+def config_from_args(args: argparse.Namespace):
+    """``(OnlineConfig, MHSTPConfig)`` from the parsed options."""
+    import dataclasses
+
+    from mhstp_ros.mhstp import MHSTPConfig
+    from mhstp_ros.online import OnlineConfig
+
+    cfg = OnlineConfig(
+        mode=args.mode, decoder=args.decoder, labels=args.labels, n_edge=args.n_edge,
+        neutral_classes=tuple(args.neutral_classes), n_poses=args.poses,
+        graph_dim=args.graph_dim, graph_reducer=args.graph_reducer,
+        neutral_dim=args.neutral_dim, stage2_dim=args.stage2_dim,
+        stage2_segments=args.stage2_segments, relative_threshold=args.relative_threshold,
+        em_iter=args.em_iter, window_frames=args.window_frames, window_s=args.window_s,
+        confirm_windows=args.confirm_windows, min_run_windows=args.min_run_windows,
+        novelty=args.novelty, novelty_quantile=args.novelty_quantile,
+        random_state=args.seed).validate()
+    mcfg = dataclasses.replace(MHSTPConfig(), cells=args.cells)
+    mcfg.validate()
+    return cfg, mcfg
+
+
+def register(eval_subparsers: argparse._SubParsersAction) -> None:
+    """Add the ``online`` sub-verb of ``mhstp eval``."""
+    p = eval_subparsers.add_parser(
+        'online', help='online recognition: thesis Tables 9-17 breakdown and stream detection',
+        description='Train the whole online model per split on the training samples; decide '
+                    'every test sample frame by frame (thesis 6.3 breakdown), then detect '
+                    'actions in continuous streams of the test subjects (precision, recall, '
+                    'F1, latency).',
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument('--dataset', required=True, metavar='SPEC',
+                   help='msr3d:PATH, utd-mhad:PATH, kard:PATH (empty PATH = default folder) '
+                        'or a skeleton-csv folder')
+    p.add_argument('--protocol', choices=('thesis', 'cross-subject', 'loso'),
+                   default='cross-subject')
+    p.add_argument('--repeats', type=int, default=1,
+                   help='seeded repeats (random splits for thesis, model seeds otherwise)')
+    p.add_argument('--no-segmented', action='store_true', help='skip the segmented breakdown')
+    p.add_argument('--no-stream', action='store_true', help='skip the stream evaluation')
+    p.add_argument('--gap-s', type=float, default=1.0,
+                   help='neutral gap between concatenated test samples (s)')
+    p.add_argument('--labels-only', nargs='+', metavar='LABEL',
+                   help='evaluate only these action labels')
+    p.add_argument('--json', metavar='OUT', help='write the results as JSON')
+    p.add_argument('--quiet', action='store_true', help='no per-split progress lines')
+    add_model_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the online evaluation and print the tables."""
+    from mhstp_ros import eval_online as ev
+    from mhstp_ros.datasets import load_dataset
+    from mhstp_ros.errors import ConfigError
+    from mhstp_ros.skeleton import Dataset
+
+    if args.repeats < 1:
+        raise ConfigError(f'--repeats must be >= 1, got {args.repeats}')
+    cfg, mcfg = config_from_args(args)
+    dataset = load_dataset(args.dataset)
+    if args.labels_only:
+        keep = set(args.labels_only)
+        missing = keep - set(dataset.labels)
+        if missing:
+            raise ConfigError(f'--labels-only: {sorted(missing)} not in the dataset '
+                              f'(labels: {", ".join(dataset.labels)})')
+        dataset = Dataset(dataset.name, [s for s in dataset.samples if s.label in keep],
+                          dataset.recordings, dataset.nominal_fps)
+    progress = None if args.quiet else (lambda msg: print('  ' + msg, flush=True))
+    print(f'{dataset.name}: {len(dataset.samples)} samples, {len(dataset.labels)} actions, '
+          f'{len(dataset.subjects)} subjects; protocol {args.protocol}; mode {cfg.mode}; '
+          f'decoder {cfg.decoder}; labels {cfg.labels}; {cfg.n_poses} poses, graph dim '
+          f'{cfg.graph_dim}; grid {mcfg.shape[0]}^3; repeats {args.repeats}, seed {args.seed}',
+          flush=True)
+    t0 = time.perf_counter()
+    seg, streams = [], []
+    if not args.no_segmented:
+        seg = ev.evaluate_segmented(dataset, args.protocol, cfg, repeats=args.repeats,
+                                    seed=args.seed, mhstp_config=mcfg, progress=progress)
+        print('segmented samples (thesis Tables 9-17 layout; % of samples, stage-2 miscls '
+              '% of stage-2 decisions):')
+        print(ev.format_segmented(seg, args.protocol))
+        for r in seg:
+            fit_s = sum(r.train_seconds) / len(r.train_seconds)
+            dec_ms = 1e3 * sum(r.decide_seconds) / len(r.decide_seconds)
+            print(f'  {r.subset} {r.test}: training {fit_s:.1f} s per split, {dec_ms:.1f} ms '
+                  'per test sample (windows + decision)')
+    if not args.no_stream:
+        streams = ev.evaluate_streams(dataset, args.protocol, cfg, repeats=args.repeats,
+                                      seed=args.seed, gap_s=args.gap_s, mhstp_config=mcfg,
+                                      progress=progress)
+        print(f'continuous streams (test samples concatenated with {args.gap_s:g} s neutral '
+              'gaps, or skeleton-csv recordings):')
+        print(ev.format_streams(streams))
+    print(f'took {time.perf_counter() - t0:.0f} s')
+    if args.json:
+        from dataclasses import asdict
+        params = {'dataset': args.dataset, 'protocol': args.protocol, 'repeats': args.repeats,
+                  'seed': args.seed, 'config': asdict(cfg), 'mhstp_config': mcfg.to_dict(),
+                  'gap_s': args.gap_s, 'command': ' '.join(sys.argv)}
+        params['config']['neutral_classes'] = list(cfg.neutral_classes)
+        doc = ev.results_json(seg, streams, args.protocol, params)
+        out = Path(args.json)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(doc, indent=2) + '\n')
+        print(f'wrote {out}')
+    return 0
