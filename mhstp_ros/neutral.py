@@ -148,6 +148,30 @@ def neutral_profile(neutral: Sequence[np.ndarray], n_bins: int = 10) -> np.ndarr
 
 
 # ---------------------------------------------------------------------------- classifier
+def fast_pca(X: np.ndarray, n_components: int) -> tuple[np.ndarray, np.ndarray]:
+    """Mean (D,) and top principal directions (d, D) of ``X`` (n, D).
+
+    Uses the eigenvectors of the smaller Gram/covariance matrix (``min(n, D)`` squared)
+    instead of a full SVD: for thousands of 1000-D windows this is about 10x faster and the
+    leading directions are the same up to sign (made deterministic: largest loading > 0).
+    """
+    X = np.asarray(X, dtype=np.float64)
+    mean = X.mean(axis=0)
+    xc = X - mean
+    d = int(min(n_components, *xc.shape))
+    if xc.shape[0] >= xc.shape[1]:
+        w, v = np.linalg.eigh(xc.T @ xc)
+        comps = v[:, ::-1][:, :d].T
+    else:
+        w, u = np.linalg.eigh(xc @ xc.T)
+        u = u[:, ::-1][:, :d]
+        sv = np.sqrt(np.maximum(w[::-1][:d], 0.0))
+        comps = (xc.T @ u / np.where(sv > 0, sv, 1.0)).T
+    signs = np.sign(comps[np.arange(d), np.argmax(np.abs(comps), axis=1)])
+    signs[signs == 0] = 1.0
+    return mean, comps * signs[:, None]
+
+
 class NeutralPoseClassifier(ClassifierMixin, BaseEstimator):
     """PCA + RBF SVC deciding neutral (``True``) vs non-neutral short MH-STP windows.
 
@@ -186,10 +210,7 @@ class NeutralPoseClassifier(ClassifierMixin, BaseEstimator):
         if X.shape[0] > self.max_samples:
             keep = _stratified_subsample(y, self.max_samples, rng)
             X, y = X[keep], y[keep]
-        d = min(int(self.n_components), X.shape[0], X.shape[1])
-        self.mean_ = X.mean(axis=0)
-        _, _, vt = np.linalg.svd(X - self.mean_, full_matrices=False)
-        self.components_ = vt[:d]
+        self.mean_, self.components_ = fast_pca(X, int(self.n_components))
         z = self._reduce(X)
         scale = 1.0 / (z.shape[1] * max(float(z.var()), 1e-12))
         grid = {'C': [float(c) for c in self.C_grid],

@@ -38,6 +38,7 @@ from mhstp_ros.neutral import (
     LABEL_METHODS,
     NeutralPoseClassifier,
     auto_labels,
+    fast_pca,
     ground_truth_labels,
     motion_labels,
     window_speeds,
@@ -251,6 +252,14 @@ class OnlineRecognizer:
         ``data`` is a :class:`Dataset` or its samples. Samples with ``start_s``/``end_s``
         (continuous streams) contribute their interval plus up to 1 s of context each side.
         """
+        from threadpoolctl import threadpool_limits
+
+        # BLAS threads fight over shared cores (eigh of a 1000x1000 matrix: 0.4 s on one
+        # thread vs 1.8 s with every core busy); training is sized for one core.
+        with threadpool_limits(1):
+            return self._fit(data, verbose=verbose)
+
+    def _fit(self, data, *, verbose: bool) -> OnlineRecognizer:
         from mhstp_ros.classifiers import MeanCosineClassifier, fit_temperature
         from mhstp_ros.normalization import learn_bone_lengths
 
@@ -317,9 +326,16 @@ class OnlineRecognizer:
         flat_idx = np.concatenate(run_idx)
         win_lab = np.concatenate([[lab] * len(ix) for ix, lab in
                                   zip(run_idx, run_lab, strict=True)])
-        self.graph_reducer_ = _make_reducer(c.graph_reducer, c.graph_dim, len(flat_idx),
-                                            len(set(run_lab))).fit(vecs[flat_idx], win_lab)
-        z = self.graph_reducer_.transform(vecs[flat_idx])
+        if c.graph_reducer == 'pca':
+            from mhstp_ros.reduction import PCAReducer
+            mean, comps = fast_pca(vecs[flat_idx], c.graph_dim)
+            self.graph_reducer_ = PCAReducer.from_arrays(
+                {'mean': mean, 'components': comps, 'offset': np.zeros(len(comps))},
+                {'n_components': len(comps)})
+        else:
+            self.graph_reducer_ = _make_reducer('ocl', c.graph_dim, len(flat_idx),
+                                                len(set(run_lab))).fit(vecs[flat_idx], win_lab)
+        z = _linear(self.graph_reducer_, vecs[flat_idx])
         lengths = np.array([len(ix) for ix in run_idx])
         n_poses = min(c.n_poses, len(flat_idx))
         self.graph_ = ActionGraph(n_poses, covariance_type=c.covariance_type,
