@@ -1,0 +1,89 @@
+"""Real-data regression floors for the online recognizer on small KARD / UTD-MHAD slices.
+
+The floors are deliberately below what the full benchmarks reach (docs/results_online.md):
+they catch a broken pipeline, not a 2 % drift. Slices: 5 actions, 6 subjects, alternating
+subjects train/test, so each test trains on ~45 samples and decides ~45.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mhstp_ros.eval_online import build_test_streams, match_decisions, run_stream
+from mhstp_ros.online import OnlineConfig, OnlineRecognizer
+from mhstp_ros.skeleton import Dataset
+
+pytestmark = [pytest.mark.dataset, pytest.mark.slow]
+
+SLICES = {
+    'kard': ('KARD', ['bend', 'sit_down', 'stand_up', 'drink', 'high_arm_wave']),
+    'utd-mhad': ('UTD-MHAD', ['wave', 'clap', 'sit_to_stand', 'stand_to_sit', 'squat']),
+}
+#: floors per dataset: segmented mode-3b accuracy, stream recall (measured 2026-12-14:
+#: KARD 1.000 / 0.956, UTD-MHAD 0.983 / 0.967)
+FLOORS = {'kard': (0.85, 0.8), 'utd-mhad': (0.85, 0.8)}
+
+
+def _slice(datasets, key):
+    from mhstp_ros.datasets import load_dataset
+
+    folder, labels = SLICES[key]
+    ds = load_dataset(f'{key}:{datasets / folder}')
+    missing = set(labels) - set(ds.labels)
+    assert not missing, f'{key}: labels {missing} not found; have {ds.labels}'
+    subjects = sorted(ds.subjects, key=int)[:6]
+    samples = [s for s in ds.samples if s.label in labels and s.subject in subjects]
+    train = [s for s in samples if subjects.index(s.subject) % 2 == 0]
+    test = [s for s in samples if subjects.index(s.subject) % 2 == 1]
+    return ds, train, test
+
+
+@pytest.fixture(scope='module', params=sorted(SLICES))
+def trained(request, datasets):
+    ds, train, test = _slice(datasets, request.param)
+    cfg = OnlineConfig(mode='3b', n_poses=20)
+    return request.param, ds, OnlineRecognizer(cfg).fit(train), test
+
+
+def test_segmented_accuracy_floor(trained):
+    key, _, rec, test = trained
+    decisions = [rec.classify_sequence(s.skeleton.times, s.skeleton.positions) for s in test]
+    acc = np.mean([d.label == s.label for d, s in zip(decisions, test, strict=True)])
+    print(f'{key}: mode-3b segmented accuracy {acc:.3f}')
+    assert acc >= FLOORS[key][0], f'{key}: mode-3b accuracy {acc:.3f}'
+    assert all(0.0 <= d.confidence <= 1.0 for d in decisions)
+    assert {d.stage for d in decisions} <= {1, 2}
+
+
+def test_stream_detection_floor(trained):
+    key, ds, rec, test = trained
+    sub = Dataset(ds.name, test, ds.recordings, ds.nominal_fps)
+    streams = build_test_streams(sub, range(len(test)), gap_s=1.0, seed=0)
+    hits = total = 0
+    for stream in streams:
+        decisions, cost, rejected = run_stream(rec, stream)
+        matches, _, _ = match_decisions(decisions, stream.truth)
+        hits += len(matches)
+        total += len(stream.truth)
+        assert rejected == 0
+        # decisions are ordered in time and never before their run ends
+        assert all(d.t_decided >= d.t_end for d in decisions)
+    print(f'{key}: stream recall {hits / total:.3f} ({hits}/{total})')
+    assert hits / total >= FLOORS[key][1], f'{key}: stream recall {hits / total:.3f}'
+
+
+def test_model_file_round_trip_on_real_data(trained, tmp_path):
+    _, _, rec, test = trained
+    rec2 = OnlineRecognizer.load(rec.save(tmp_path / 'm.npz'))
+    for s in test[:5]:
+        a = rec.classify_sequence(s.skeleton.times, s.skeleton.positions)
+        b = rec2.classify_sequence(s.skeleton.times, s.skeleton.positions)
+        assert _same(a, b)
+
+
+def _same(a, b) -> bool:
+    """Decisions equal field by field, NaN equal to NaN (an undecidable stage-1 margin)."""
+    from dataclasses import astuple
+    return all(x == y or (isinstance(x, float) and np.isnan(x) and np.isnan(y))
+               for x, y in zip(astuple(a), astuple(b), strict=True))
