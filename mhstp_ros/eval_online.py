@@ -415,6 +415,95 @@ def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
     return out
 
 
+# ------------------------------------------------------------------------ neutral SVM
+@dataclass
+class NeutralReport:
+    """Neutral-pose SVM trained with one label method, checked on the test samples."""
+
+    method: str
+    cv_accuracy: float
+    params: dict
+    agreement: dict[str, float]            # reference label method -> % windows agreeing
+    profiles: dict[str, np.ndarray]        # action -> (n_bins,) % neutral, time-normalised
+    n_windows: int
+
+
+def neutral_report(dataset: Dataset, protocol: str, config: OnlineConfig, *,
+                   methods: Sequence[str] = ('auto', 'motion'), seed: int = 0,
+                   mhstp_config=None, n_bins: int = 10) -> list[NeutralReport]:
+    """Thesis 6.2: the SVM under each label method on the first split's test samples.
+
+    Segment accuracy is the agreement of the SVM's test-window decisions with each label
+    rule applied to the test samples (there is no manual neutral ground truth for KARD or
+    UTD-MHAD; skeleton-csv streams add ``ground-truth`` from their intervals). Profiles are
+    the % of windows called neutral at ``n_bins`` time-normalised points (Figures 45-48).
+    """
+    from mhstp_ros.neutral import (
+        auto_labels,
+        ground_truth_labels,
+        motion_labels,
+        neutral_profile,
+        window_speeds,
+    )
+
+    _, _, samples, jobs = _plan(dataset, protocol, 1, seed)[0]
+    sp = jobs[0][0]
+    train = [samples[i] for i in sp.train]
+    test = [samples[i] for i in sp.test]
+    has_gt = all(s.start_s is not None for s in samples)
+    out = []
+    for method in methods:
+        cfg = dataclasses.replace(config, labels=method, random_state=seed)
+        rec = OnlineRecognizer(cfg, mhstp_config).fit(train)
+        preds, refs = [], {m: [] for m in ('auto', 'motion') + (('ground-truth',)
+                                                                  if has_gt else ())}
+        per_label: dict[str, list[np.ndarray]] = {}
+        for s in test:
+            seq = s.skeleton if s.start_s is None else s.skeleton.crop(s.start_s - 1.0,
+                                                                      s.end_s + 1.0)
+            wins, bounds, _ = rec.sample_windows(seq.times, seq.positions)
+            if not wins:
+                continue
+            vecs = np.stack([window_vector(w.raw) for w in wins])
+            p = rec.neutral_windows(vecs)
+            preds.append(p)
+            per_label.setdefault(s.label, []).append(p)
+            refs['auto'].append(auto_labels([len(wins)], [s.label], n_edge=cfg.n_edge))
+            refs['motion'].append(motion_labels(
+                [window_speeds(seq.times, seq.positions, bounds)], [s.label]))
+            if has_gt:
+                refs['ground-truth'].append(ground_truth_labels(
+                    [w.t_start for w in wins], [w.t_end for w in wins], [(s.start_s, s.end_s)]))
+        allp = np.concatenate(preds)
+        agreement = {m: 100.0 * float(np.mean(allp == np.concatenate(r)))
+                     for m, r in refs.items()}
+        profiles = {lab: 100.0 * neutral_profile(v, n_bins)
+                    for lab, v in sorted(per_label.items())}
+        profiles['(all actions)'] = 100.0 * neutral_profile(preds, n_bins)
+        out.append(NeutralReport(method, 100.0 * rec.neutral_.cv_accuracy_,
+                                 rec.neutral_.best_params_, agreement, profiles, int(allp.size)))
+    return out
+
+
+def format_neutral(reports: Sequence[NeutralReport], actions: Sequence[str] | None = None
+                   ) -> str:
+    """Thesis Figures 45-48 as text: % neutral from start to stop, per label method."""
+    lines = []
+    for r in reports:
+        agree = ', '.join(f'{m} {v:.1f}%' for m, v in r.agreement.items())
+        lines.append(f'labels={r.method}: SVM C={r.params["C"]:g} gamma={r.params["gamma"]:.3g}, '
+                     f'training CV accuracy {r.cv_accuracy:.1f}%; {r.n_windows} test windows, '
+                     f'agreement with {agree}')
+        names = ['(all actions)'] + [a for a in (actions or sorted(r.profiles)) if a in
+                                     r.profiles and a != '(all actions)']
+        lines.append('  % neutral  ' + ' '.join(f'{n[:12]:>12}' for n in names))
+        n_bins = len(r.profiles['(all actions)'])
+        for b in range(n_bins):
+            tag = 'start' if b == 0 else ('stop' if b == n_bins - 1 else '.')
+            lines.append(f'  {tag:9}  ' + ' '.join(f'{r.profiles[n][b]:11.0f}%' for n in names))
+    return '\n'.join(lines)
+
+
 # ---------------------------------------------------------------------------- reports
 def _pct(v) -> str:
     return '   -  ' if v is None or (isinstance(v, float) and math.isnan(v)) else f'{v:5.1f}%'
@@ -474,7 +563,7 @@ def format_streams(results: Sequence[StreamResult]) -> str:
 
 
 def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult],
-                 protocol: str, params: dict) -> dict:
+                 protocol: str, params: dict, neutral: Sequence[NeutralReport] = ()) -> dict:
     """The ``--json`` document (offline schema plus online fields)."""
     res = []
     for r in seg:
@@ -513,7 +602,15 @@ def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult]
             'n_truth': r.n_truth, 'n_decisions': r.n_decisions, 'n_unknown': r.n_unknown,
             'n_frames': r.n_frames, 'push_cost_us': r.push_cost_us(),
             'per_class': r.per_class()})
-    return {'protocol': protocol, 'results': _finite(res), 'params': params}
+    doc = {'protocol': protocol, 'results': _finite(res), 'params': params}
+    if neutral:
+        doc['neutral'] = _finite([{'labels': r.method, 'cv_accuracy': r.cv_accuracy,
+                                   'params': r.params, 'agreement': r.agreement,
+                                   'n_test_windows': r.n_windows,
+                                   'profiles': {k: [float(x) for x in v]
+                                                for k, v in r.profiles.items()}}
+                                  for r in neutral])
+    return doc
 
 
 def _finite(x):

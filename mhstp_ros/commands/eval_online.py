@@ -95,6 +95,10 @@ def register(eval_subparsers: argparse._SubParsersAction) -> None:
                    help='seeded repeats (random splits for thesis, model seeds otherwise)')
     p.add_argument('--no-segmented', action='store_true', help='skip the segmented breakdown')
     p.add_argument('--no-stream', action='store_true', help='skip the stream evaluation')
+    p.add_argument('--neutral-report', nargs='*', metavar='ACTION',
+                   help='also report the neutral SVM per label method (auto, motion, and '
+                        'ground-truth for skeleton-csv streams) on the first split: segment '
+                        'agreement and thesis Figures 45-48 profiles, for these actions')
     p.add_argument('--gap-s', type=float, default=1.0,
                    help='neutral gap between concatenated test samples (s)')
     p.add_argument('--labels-only', nargs='+', metavar='LABEL',
@@ -131,7 +135,15 @@ def run(args: argparse.Namespace) -> int:
           f'{cfg.graph_dim}; grid {mcfg.shape[0]}^3; repeats {args.repeats}, seed {args.seed}',
           flush=True)
     t0 = time.perf_counter()
-    seg, streams = [], []
+    seg, streams, neutral = [], [], []
+    if args.neutral_report is not None:
+        methods = ['auto', 'motion']
+        if all(s.start_s is not None for s in dataset.samples):
+            methods.append('ground-truth')
+        neutral = ev.neutral_report(dataset, args.protocol, cfg, methods=methods,
+                                    seed=args.seed, mhstp_config=mcfg)
+        print('neutral-pose SVM (first split; test windows):')
+        print(ev.format_neutral(neutral, args.neutral_report or None))
     if not args.no_segmented:
         seg = ev.evaluate_segmented(dataset, args.protocol, cfg, repeats=args.repeats,
                                     seed=args.seed, mhstp_config=mcfg, progress=progress)
@@ -157,7 +169,7 @@ def run(args: argparse.Namespace) -> int:
                   'seed': args.seed, 'config': asdict(cfg), 'mhstp_config': mcfg.to_dict(),
                   'gap_s': args.gap_s, 'command': ' '.join(sys.argv)}
         params['config']['neutral_classes'] = list(cfg.neutral_classes)
-        doc = ev.results_json(seg, streams, args.protocol, params)
+        doc = ev.results_json(seg, streams, args.protocol, params, neutral)
         out = Path(args.json)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(doc, indent=2) + '\n')
