@@ -464,7 +464,7 @@ def neutral_report(dataset: Dataset, protocol: str, config: OnlineConfig, *,
             wins, bounds, _ = rec.sample_windows(seq.times, seq.positions)
             if not wins:
                 continue
-            vecs = np.stack([window_vector(w.raw) for w in wins])
+            vecs = np.stack([rec.window_vector(w.raw) for w in wins])
             p = rec.neutral_windows(vecs)
             preds.append(p)
             per_label.setdefault(s.label, []).append(p)

@@ -114,6 +114,7 @@ class OnlineConfig:
     relative_threshold: float = 100.0
     stage2_dim: int = 40
     stage2_segments: int = 3
+    pool: int = 1
     min_run_windows: int = 2
     confirm_windows: int = 1
     max_run_windows: int = 200
@@ -130,7 +131,7 @@ class OnlineConfig:
         if self.graph_reducer not in ('ocl', 'pca'):
             raise ConfigError(f"graph_reducer must be 'ocl' or 'pca', got {self.graph_reducer!r}")
         for name in ('window_frames', 'neutral_dim', 'graph_dim', 'n_poses', 'stage2_dim',
-                     'stage2_segments',
+                     'stage2_segments', 'pool',
                      'min_run_windows', 'confirm_windows', 'max_run_windows'):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f'{name} must be >= 1, got {getattr(self, name)}')
@@ -154,13 +155,29 @@ def _mhstp():
     return mhstp
 
 
-def window_vector(raw: np.ndarray) -> np.ndarray:
+def pool_grid(raw: np.ndarray, factor: int) -> np.ndarray:
+    """Max-pool the last three (cell) axes of a raw MH-STP by ``factor``.
+
+    With ``noise_p = 1`` the raw MHI of a grid ``factor`` times coarser (same cube) is
+    exactly this: a coarse cell's last touch is the latest last touch of its sub-cells.
+    """
+    if factor == 1:
+        return raw
+    *lead, nx, ny, nz = raw.shape
+    if nx % factor or ny % factor or nz % factor:
+        raise ConfigError(f'grid {nx}x{ny}x{nz} is not divisible by pool factor {factor}')
+    r = raw.reshape(*lead, nx // factor, factor, ny // factor, factor, nz // factor, factor)
+    n = len(lead)
+    return r.max(axis=(n + 1, n + 3, n + 5))
+
+
+def window_vector(raw: np.ndarray, pool: int = 1) -> np.ndarray:
     """Feature vector of one raw (short or superposed) MH-STP, flattened.
 
     Values are scaled as the offline MH-STP's (:func:`mhstp_ros.mhstp.scale_values`:
-    non-zero cells to (0, 1]).
+    non-zero cells to (0, 1]); ``pool`` > 1 first max-pools the grid (:func:`pool_grid`).
     """
-    return _mhstp().scale_values(raw).ravel().astype(np.float64)
+    return _mhstp().scale_values(pool_grid(raw, pool)).ravel().astype(np.float64)
 
 
 def superposed_vector(raws: Sequence[np.ndarray], n_frames: Sequence[int],
@@ -306,7 +323,8 @@ class OnlineRecognizer:
                 ground_truth_labels([w.t_start for w in wins], [w.t_end for w in wins],
                                     [iv]) | (s.label in c.neutral_classes)
                 for s, _, wins, _, iv in per_sample])
-        vecs = np.stack([window_vector(w.raw) for _, _, ws, _, _ in per_sample for w in ws])
+        vecs = np.stack([window_vector(w.raw, c.pool) for _, _, ws, _, _ in per_sample
+                         for w in ws])
         self.neutral_ = NeutralPoseClassifier(
             c.neutral_dim, max_samples=c.neutral_max_samples,
             random_state=c.random_state).fit(vecs, neutral)
@@ -377,6 +395,10 @@ class OnlineRecognizer:
         if not hasattr(self, 'graph_'):
             raise ModelError('the online recognizer is not trained (fit or load it first)')
 
+    def window_vector(self, raw: np.ndarray) -> np.ndarray:
+        """Stage-1 feature (SVM and graph) of one raw short window (pooled by ``pool``)."""
+        return window_vector(raw, self.config.pool)
+
     def neutral_windows(self, vecs: np.ndarray) -> np.ndarray:
         """(n,) bool neutral decision of window vectors."""
         return self.neutral_.decision_function(vecs) > 0
@@ -441,7 +463,7 @@ class OnlineRecognizer:
         if not wins:
             return Decision(0, UNKNOWN, 0.0, 1, math.nan, math.nan, math.nan, math.nan, 0,
                             reason='no_window')
-        vecs = np.stack([window_vector(w.raw) for w in wins])
+        vecs = np.stack([self.window_vector(w.raw) for w in wins])
         neutral = self.neutral_windows(vecs)
         keep = np.flatnonzero(~neutral)
         reason = 'segment'
@@ -573,7 +595,7 @@ class RecognitionSession:
         if win is None:
             return out
         self.n_windows += 1
-        vec = window_vector(win.raw)
+        vec = self.recognizer.window_vector(win.raw)
         neutral = bool(self.recognizer.neutral_.decision_function(vec[None])[0] > 0)
         run = st.run
         if neutral:

@@ -160,3 +160,15 @@ def test_stream_superposition_with_defaults_is_close():
     ref = raw_mhstp(pos, replace(cfg, segments=1))[0]
     agree = ((sup > 0) == (ref > 0)).mean()
     assert agree > 0.97
+
+
+def test_max_pooled_fine_grid_equals_coarse_grid():
+    # online pool option: stage 1 on a 10^3 grid pooled from the 20^3 grid stage 2 uses
+    from mhstp_ros.online import pool_grid
+    pos = wave(20, seed=3)
+    fine = raw_mhstp(pos[:5], MHSTPConfig(cells=20, segments=1))
+    coarse = raw_mhstp(pos[:5], MHSTPConfig(cells=10, segments=1))
+    assert coarse.max() > 0 and np.array_equal(pool_grid(fine, 2), coarse)
+    assert pool_grid(fine, 1) is fine
+    with pytest.raises(ConfigError):
+        pool_grid(fine, 3)

@@ -52,6 +52,9 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
                         'as unknown')
     p.add_argument('--novelty-quantile', type=float, default=d.novelty_quantile)
     p.add_argument('--cells', type=int, default=10, help='cells per axis of the short MH-STP')
+    p.add_argument('--pool', type=int, default=d.pool,
+                   help='stage 1 (SVM, graph) uses the grid max-pooled by this factor; stage 2 '
+                        'superposes the full --cells grid (e.g. --cells 20 --pool 2)')
     p.add_argument('--seed', type=int, default=0, help='random state (GMM, SVM, splits)')
 
 
@@ -71,7 +74,7 @@ def config_from_args(args: argparse.Namespace):
         em_iter=args.em_iter, window_frames=args.window_frames, window_s=args.window_s,
         confirm_windows=args.confirm_windows, min_run_windows=args.min_run_windows,
         novelty=args.novelty, novelty_quantile=args.novelty_quantile,
-        random_state=args.seed).validate()
+        pool=args.pool, random_state=args.seed).validate()
     mcfg = dataclasses.replace(MHSTPConfig(), cells=args.cells)
     mcfg.validate()
     return cfg, mcfg
