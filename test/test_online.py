@@ -265,3 +265,27 @@ def test_errors(samples):
         OnlineRecognizer(_config(labels='ground-truth')).fit(samples)
     with pytest.raises(ConfigError, match='no training samples'):
         OnlineRecognizer(_config()).fit([])
+
+
+def test_match_decisions_and_stream_building(samples):
+    from mhstp_ros.eval_online import StreamResult, concatenate_samples, match_decisions
+
+    def dec(label, a, b, t):
+        return Decision(0, label, 0.9, 1, a, b, t, 5.0, 4, label, 'neutral')
+
+    truth = [('a', 0.0, 1.0), ('b', 2.0, 3.0), ('a', 4.0, 5.0)]
+    ds = [dec('a', 0.2, 0.9, 1.1), dec('b', 0.5, 0.8, 1.0), dec('b', 2.1, 2.9, 3.2),
+          dec('unknown', 4.1, 4.5, 4.7), dec('a', 0.3, 0.7, 1.0)]
+    matches, fp, missed = match_decisions(ds, truth)
+    assert [(i, j) for i, j, _ in matches] == [(0, 0), (2, 1)]
+    assert matches[0][2] == pytest.approx(0.1) and fp == [1, 3, 4] and missed == [2]
+    r = StreamResult('t', '3b')
+    r.add(ds, truth, np.zeros(10))
+    pc = r.per_class()
+    assert pc['a']['recall'] == 0.5 and pc['a']['precision'] == 0.5
+    assert pc['b']['precision'] == 0.5 and r.n_unknown == 1
+    assert r.per_class(tolerance=0.15)['b']['recall'] == 0.0   # 0.2 s late
+    stream = concatenate_samples(samples[:3], gap_s=1.0, fps=FPS)
+    assert len(stream.truth) == 3 and np.all(np.diff(stream.sequence.times) > 0)
+    for (_, a, b), s in zip(stream.truth, samples[:3], strict=True):
+        assert b - a == pytest.approx(s.skeleton.times[-1] - s.skeleton.times[0])
