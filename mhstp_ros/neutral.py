@@ -60,7 +60,11 @@ def auto_labels(n_windows: Sequence[int], labels: Sequence[str], *, n_edge: int 
 
 def window_speeds(times: np.ndarray, positions: np.ndarray,
                   bounds: np.ndarray) -> np.ndarray:
-    """Median-over-joints mean joint speed (m/s) inside each window.
+    """Mean over a window's frame steps of the 90th-percentile joint speed (m/s).
+
+    The 90th percentile over the joints follows the two fastest joints, so a one-arm
+    gesture counts while a single noisy joint does not (a median would stay at the jitter
+    level of the 16 still joints).
 
     Args:
         times: (F,) seconds.
@@ -78,7 +82,7 @@ def window_speeds(times: np.ndarray, positions: np.ndarray,
     step = np.where(np.isfinite(step), step, np.nan)
     with np.errstate(invalid='ignore'), warnings.catch_warnings():
         warnings.simplefilter('ignore', RuntimeWarning)
-        per_frame = np.nanmedian(step, axis=1)                           # (F-1,)
+        per_frame = np.nanpercentile(step, 90, axis=1)                   # (F-1,)
     per_frame = np.where(np.isfinite(per_frame), per_frame, 0.0)
     csum = np.concatenate([[0.0], np.cumsum(per_frame)])
     start = np.clip(bounds[:, 0], 0, len(per_frame))
@@ -92,7 +96,8 @@ def motion_labels(speeds: Sequence[np.ndarray], labels: Sequence[str], *,
                   neutral_classes: Sequence[str] = ()) -> np.ndarray:
     """Motion-based labels (documented rule, not in the thesis).
 
-    Per sample with window speeds ``v`` (see :func:`window_speeds`): threshold
+    Per sample with window speeds ``v`` (:func:`window_speeds`, 90th percentile over the
+    joints): threshold
     ``tau = max(floor_mps, min(v) + fraction * (p90(v) - min(v)))``. The *leading* and
     *trailing* runs of windows with ``v < tau`` are neutral; everything between the first and
     the last fast window is non-neutral (an action is one contiguous movement, pauses inside

@@ -44,7 +44,12 @@ from mhstp_ros.neutral import (
     window_speeds,
 )
 from mhstp_ros.skeleton import Dataset, Sample
-from mhstp_ros.streaming import ShortWindow, StreamEngine, mhstp_grid_fn, superpose_windows
+from mhstp_ros.streaming import (
+    ShortWindow,
+    StreamEngine,
+    mhstp_builder_factory,
+    superpose_windows,
+)
 
 MODES: tuple[str, ...] = ('1', '2', '3a', '3b')
 MODEL_KIND = 'mhstp-online'
@@ -230,8 +235,11 @@ class OnlineRecognizer:
     def new_engine(self) -> StreamEngine:
         """A stream engine with this model's window settings and MH-STP grid."""
         c = self.config
-        grid = mhstp_grid_fn(self.mhstp_config_, getattr(self, 'bone_lengths_', None))
-        return StreamEngine(grid, window_frames=c.window_frames,
+        c = self.config
+        count = c.window_frames if c.window_s is None else 64
+        make = mhstp_builder_factory(self.mhstp_config_, getattr(self, 'bone_lengths_', None),
+                                     window=count)
+        return StreamEngine(make, factory=True, window_frames=c.window_frames,
                             window_s=c.window_s, max_gap_s=c.max_gap_s)
 
     def sample_windows(self, times: np.ndarray, positions: np.ndarray,

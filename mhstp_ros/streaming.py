@@ -17,12 +17,14 @@ and raised as :class:`~mhstp_ros.errors.DataError`, and never changes the body's
 A gap longer than ``max_gap_s`` between two accepted frames of a body resets that body's
 state first (counted in :attr:`StreamEngine.resets`): a window never spans a tracking loss.
 Bodies appear on their first frame and disappear with :meth:`StreamEngine.forget`.
-Memory per body is bounded: one window of frames (at most ``max_window_frames``).
 
-The short MH-STP itself (:func:`mhstp_grid_fn`) is the one-segment raw MH-STP
-(:func:`mhstp_ros.mhstp.raw_mhstp`) of the window's frames, starting from an empty grid;
-training runs its samples through this same engine, so training and live recognition see
-identical features. :func:`superpose_windows` rebuilds the raw full MH-STP of a run from its
+Each body's windows come from a *builder*: by default (:func:`mhstp_builder_factory`) an
+incremental :class:`mhstp_ros.mhstp.MHSTPStream` (constant memory: one last-touch grid and
+a yaw histogram; causal normalisation; the inter-frame sweep between two windows belongs to
+the later one, so superposing the windows gives the one-segment MH-STP of the frames).
+:class:`BufferedWindows` instead buffers a window's frames for a ``grid_fn``. Training runs
+its samples through this same engine, so training and live recognition see identical
+features. :func:`superpose_windows` rebuilds the raw full MH-STP of a run from its
 windows (thesis 4.4, Figure 33), also for windows of different frame counts (time mode).
 """
 
@@ -44,8 +46,73 @@ REJECT_REASONS: tuple[str, ...] = ('bad_shape', 'bad_time', 'no_joints', 'time_b
 GridFn = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
+class BufferedWindows:
+    """Window builder that buffers a window's frames and maps them with ``grid_fn``.
+
+    Same interface as :class:`mhstp_ros.mhstp.MHSTPStream` (``push``, ``flush``,
+    ``reset``); used with synthetic grid functions in tests and for custom features.
+    Memory: one window of frames (``capacity``).
+    """
+
+    def __init__(self, grid_fn: GridFn, window: int, capacity: int | None = None):
+        self.grid_fn = grid_fn
+        self.window = int(window)
+        cap = int(capacity or window)
+        self._times = np.empty(cap)
+        self._pos = np.empty((cap, N_JOINTS, 3))
+        self._n = 0
+
+    def push(self, t: float, positions: np.ndarray):
+        """Add a frame; returns the window (``raw, t_start, t_end, n_frames``) it completes."""
+        self._times[self._n] = t
+        self._pos[self._n] = positions
+        self._n += 1
+        if self._n >= self.window or self._n >= len(self._times):
+            return self.flush()
+        return None
+
+    def flush(self):
+        """Emit the current partial window, or ``None`` if empty."""
+        if self._n == 0:
+            return None
+        n, self._n = self._n, 0
+        times, pos = self._times[:n].copy(), self._pos[:n].copy()
+        return _Built(self.grid_fn(times, pos), float(times[0]), float(times[-1]), n)
+
+    def reset(self) -> None:
+        """Forget the buffered frames."""
+        self._n = 0
+
+
+@dataclass
+class _Built:
+    raw: np.ndarray
+    t_start: float
+    t_end: float
+    n_frames: int
+
+
+def mhstp_builder_factory(config=None, bone_lengths: np.ndarray | None = None, *,
+                          window: int = 5) -> Callable[[], object]:
+    """Per-body window builders computing short MH-STPs incrementally (the default).
+
+    Each body gets a :class:`mhstp_ros.mhstp.MHSTPStream` (causal normalisation with a
+    running robust yaw, inter-frame sub-steps also across window boundaries, constant
+    memory). ``window`` is its frame count; in time mode the engine passes a large value and
+    closes windows with ``flush()``.
+    """
+    from mhstp_ros.mhstp import MHSTPConfig, MHSTPStream
+
+    cfg = config or MHSTPConfig()
+    cfg.validate()
+
+    def make():
+        return MHSTPStream(cfg, window=window, bone_lengths=bone_lengths)
+    return make
+
+
 def mhstp_grid_fn(config=None, bone_lengths: np.ndarray | None = None) -> GridFn:
-    """Grid function of the stream engine: one-segment raw MH-STP of a window's frames.
+    """Grid function for :class:`BufferedWindows`: batch one-segment raw MH-STP of a window.
 
     Args:
         config: :class:`mhstp_ros.mhstp.MHSTPConfig` (its ``segments`` and ``soft`` are
@@ -114,12 +181,11 @@ class ShortWindow:
 
 @dataclass
 class _BodyState:
-    times: np.ndarray
-    positions: np.ndarray
-    n: int = 0
+    builder: object
+    n: int = 0                 # frames in the current window
+    t_first: float = np.nan    # time of the current window's first frame
     last_t: float = -np.inf
     n_windows: int = 0
-    n_frames_total: int = 0
     extra: dict = field(default_factory=dict)
 
 
@@ -127,19 +193,23 @@ class StreamEngine:
     """Frames of many bodies in, short MH-STP windows out (see the module docstring).
 
     Args:
-        grid_fn: computes the raw short MH-STP of one window's frames.
+        builder: either a ``grid_fn(times, positions) -> raw grid`` (wrapped in
+            :class:`BufferedWindows`) or a zero-argument factory of per-body window builders
+            with ``push(t, positions)``, ``flush()`` and ``reset()`` such as
+            :func:`mhstp_builder_factory` (pass ``factory=True``).
+        factory: ``builder`` is a builder factory, not a grid function.
         window_frames: frames per window (frame-count mode, default 5).
         window_s: if set, close a window once it spans at least this many seconds
             (time mode) instead of counting frames; needs at least ``min_window_frames``.
         max_gap_s: a longer gap between two frames of a body resets that body.
         min_window_frames: time mode: fewest frames a window may have (default 2).
         max_window_frames: time mode: a window is closed at this many frames regardless of
-            its span (bounds memory on a very high rate stream).
+            its span (bounds memory and work on a very high rate stream).
     """
 
-    def __init__(self, grid_fn: GridFn, *, window_frames: int = 5, window_s: float | None = None,
-                 max_gap_s: float = 1.0, min_window_frames: int = 2,
-                 max_window_frames: int = 64):
+    def __init__(self, builder, *, factory: bool = False, window_frames: int = 5,
+                 window_s: float | None = None, max_gap_s: float = 1.0,
+                 min_window_frames: int = 2, max_window_frames: int = 64):
         if window_frames < 1:
             raise ConfigError(f'window_frames must be >= 1, got {window_frames}')
         if window_s is not None and not window_s > 0:
@@ -149,13 +219,17 @@ class StreamEngine:
         if not 1 <= min_window_frames <= max_window_frames:
             raise ConfigError('need 1 <= min_window_frames <= max_window_frames, got '
                               f'{min_window_frames} and {max_window_frames}')
-        self.grid_fn = grid_fn
         self.window_frames = int(window_frames)
         self.window_s = None if window_s is None else float(window_s)
         self.max_gap_s = float(max_gap_s)
         self.min_window_frames = int(min_window_frames)
         self.max_window_frames = int(max_window_frames)
-        self._cap = self.window_frames if self.window_s is None else self.max_window_frames
+        # the builder emits by count only in frame mode; in time mode the engine flushes
+        count = self.window_frames if self.window_s is None else self.max_window_frames
+        if factory:
+            self._make = builder
+        else:
+            self._make = lambda: BufferedWindows(builder, count)
         self._bodies: dict[int, _BodyState] = {}
         self.rejected: Counter[str] = Counter()
         self.resets: Counter[int] = Counter()
@@ -167,7 +241,7 @@ class StreamEngine:
         return list(self._bodies)
 
     def _new_state(self) -> _BodyState:
-        return _BodyState(np.empty(self._cap), np.empty((self._cap, N_JOINTS, 3)))
+        return _BodyState(self._make())
 
     def _reject(self, reason: str, detail: str) -> None:
         self.rejected[reason] += 1
@@ -211,27 +285,20 @@ class StreamEngine:
             self.resets[body] += 1
             st = self._bodies[body] = self._new_state()
         self.accepted += 1
-        st.times[st.n] = t
-        st.positions[st.n] = pos
+        if st.n == 0:
+            st.t_first = t
         st.n += 1
         st.last_t = t
-        st.n_frames_total += 1
-        if self.window_s is None:
-            done = st.n >= self.window_frames
-        else:
-            span = t - st.times[0]
-            done = ((span >= self.window_s - 1e-9 and st.n >= self.min_window_frames)
-                    or st.n >= self.max_window_frames)
-        if not done:
+        built = st.builder.push(t, pos)
+        if built is None and self.window_s is not None and st.n >= self.min_window_frames \
+                and t - st.t_first >= self.window_s - 1e-9:
+            built = st.builder.flush()
+        if built is None:
             return None
-        return self._close(body, st)
-
-    def _close(self, body: int, st: _BodyState) -> ShortWindow:
-        times, positions = st.times[:st.n].copy(), st.positions[:st.n].copy()
-        raw = self.grid_fn(times, positions)
-        win = ShortWindow(body, raw, float(times[0]), float(times[-1]), st.n, st.n_windows)
-        st.n_windows += 1
         st.n = 0
+        win = ShortWindow(body, built.raw, float(built.t_start), float(built.t_end),
+                          int(built.n_frames), st.n_windows)
+        st.n_windows += 1
         return win
 
     def pending_frames(self, body: int) -> int:

@@ -22,7 +22,7 @@ FPS = 30.0
 
 
 def _rest(n, rng):
-    pos = np.repeat(REST[None], n, axis=0) + rng.normal(scale=0.004, size=(n, 20, 3))
+    pos = np.repeat(REST[None], n, axis=0) + rng.normal(scale=0.002, size=(n, 20, 3))
     return pos
 
 
@@ -30,7 +30,7 @@ def _raise(side, n, rng):
     """One arm raised sideways to the horizontal and lowered (body frame)."""
     pos = _rest(n, rng)
     sign = -1.0 if side == 'right' else 1.0
-    ang = (math.pi / 2) * np.sin(np.linspace(0, math.pi, n)) ** 2
+    ang = (math.pi / 2) * np.sin(np.linspace(0, math.pi, n))
     sh = REST[JOINT_INDEX[f'shoulder_{side}']]
     for name, r in (('elbow', 0.27), ('wrist', 0.52), ('hand', 0.6)):
         j = JOINT_INDEX[f'{name}_{side}']

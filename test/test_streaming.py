@@ -2,13 +2,20 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from _mhstp_synth import wave
 
 from mhstp_ros.errors import ConfigError, DataError
 from mhstp_ros.mhstp import MHSTPConfig, Normalization, raw_mhstp
-from mhstp_ros.streaming import StreamEngine, mhstp_grid_fn, superpose_windows
+from mhstp_ros.streaming import (
+    StreamEngine,
+    mhstp_builder_factory,
+    mhstp_grid_fn,
+    superpose_windows,
+)
 
 
 def _count_grid(times, positions):
@@ -97,13 +104,13 @@ def test_time_backwards_and_bad_time():
 def test_constant_memory_on_an_endless_stream():
     eng = StreamEngine(_count_grid, window_s=0.1, max_window_frames=8)
     eng.push(0, 0.0, _frame())
-    st = eng._bodies[0]
-    ids = (id(st.times), id(st.positions), st.times.shape, st.positions.shape)
+    b = eng._bodies[0].builder
+    ids = (id(b._times), id(b._pos), b._times.shape, b._pos.shape)
     n = 0
     for i in range(1, 20000):
         n += eng.push(0, i / 1000.0, _frame()) is not None   # 1 kHz: capped at 8 frames
-    st = eng._bodies[0]
-    assert (id(st.times), id(st.positions), st.times.shape, st.positions.shape) == ids
+    b = eng._bodies[0].builder
+    assert (id(b._times), id(b._pos), b._times.shape, b._pos.shape) == ids
     assert n == 20000 // 8
 
 
@@ -133,33 +140,55 @@ def test_superpose_windows_matches_thesis_figure_33():
 
 
 @pytest.mark.parametrize('window', [5, 7])
-def test_stream_superposition_equals_one_segment_full_mhstp(window):
-    # Exact when the normalisation is per frame and no inter-frame sweep crosses a window
-    # boundary (yaw 'none', interframe off): see docs/online.md.
-    cfg = MHSTPConfig(interframe=False, normalization=Normalization(yaw='none'))
+@pytest.mark.parametrize('yaw', ['none', 'first'])
+def test_stream_superposition_equals_one_segment_full_mhstp(window, yaw):
+    # Through the engine with the default incremental builder: exact whenever the causal
+    # normalisation equals the batch one (per-frame location, yaw none/first), inter-frame
+    # sweeps included (they belong to the later window).
+    cfg = MHSTPConfig(normalization=Normalization(yaw=yaw))
     pos = wave(40, seed=1)
     n = (len(pos) // window) * window
-    eng = StreamEngine(mhstp_grid_fn(cfg), window_frames=window)
+    eng = StreamEngine(mhstp_builder_factory(cfg, window=window), factory=True,
+                       window_frames=window)
     wins = [w for w in (eng.push(0, i / 30.0, pos[i]) for i in range(n)) if w is not None]
     assert len(wins) == n // window
     sup = superpose_windows(np.stack([w.raw for w in wins]), [w.n_frames for w in wins])
-    from dataclasses import replace
     ref = raw_mhstp(pos[:n], replace(cfg, segments=1))[0]
     assert ref.max() > 0 and np.array_equal(sup, ref)
+    # and equals H3's superpose of the batch short MH-STPs
+    from mhstp_ros.mhstp import short_mhstps, superpose
+    assert np.array_equal(superpose(short_mhstps(pos[:n], cfg, window), window), ref)
 
 
-def test_stream_superposition_with_defaults_is_close():
-    # with the default (robust yaw per window, inter-frame sweep) the superposition differs
-    # from the batch MH-STP only in a few cells
-    from dataclasses import replace
+def test_stream_superposition_with_robust_running_yaw_is_close():
+    # default normalisation: the running robust yaw of the stream vs the batch robust yaw
     cfg = MHSTPConfig()
     pos = wave(40, seed=2)
-    eng = StreamEngine(mhstp_grid_fn(cfg), window_frames=5)
+    eng = StreamEngine(mhstp_builder_factory(cfg), factory=True)
     wins = [w for w in (eng.push(0, i / 30.0, pos[i]) for i in range(40)) if w is not None]
     sup = superpose_windows(np.stack([w.raw for w in wins]), [5] * len(wins))
     ref = raw_mhstp(pos, replace(cfg, segments=1))[0]
-    agree = ((sup > 0) == (ref > 0)).mean()
-    assert agree > 0.97
+    assert ((sup > 0) == (ref > 0)).mean() > 0.97
+
+
+def test_buffered_grid_windows_equal_batch_per_window():
+    cfg = MHSTPConfig(normalization=Normalization(yaw='none'), interframe=False)
+    pos = wave(20, seed=4)
+    eng = StreamEngine(mhstp_grid_fn(cfg), window_frames=5)
+    wins = [w for w in (eng.push(0, i / 30.0, pos[i]) for i in range(20)) if w is not None]
+    for k, w in enumerate(wins):
+        ref = raw_mhstp(pos[5 * k:5 * k + 5], replace(cfg, segments=1))[0]
+        assert np.array_equal(w.raw, ref)
+
+
+def test_time_mode_with_the_incremental_builder():
+    # 5 Hz frames, 1/6 s windows: the engine flushes the builder every 2 frames
+    pos = wave(20, seed=5)
+    eng = StreamEngine(mhstp_builder_factory(MHSTPConfig(), window=64), factory=True,
+                       window_s=1 / 6)
+    wins = [w for w in (eng.push(0, 0.2 * i, pos[i]) for i in range(20)) if w is not None]
+    assert len(wins) == 10 and all(w.n_frames == 2 for w in wins)
+    assert all(w.raw.shape == (10, 10, 10) and w.raw.max() == 100 for w in wins)
 
 
 def test_max_pooled_fine_grid_equals_coarse_grid():
@@ -172,3 +201,15 @@ def test_max_pooled_fine_grid_equals_coarse_grid():
     assert pool_grid(fine, 1) is fine
     with pytest.raises(ConfigError):
         pool_grid(fine, 3)
+
+
+def test_incremental_builder_state_is_constant():
+    pos = wave(40, seed=6)
+    eng = StreamEngine(mhstp_builder_factory(MHSTPConfig()), factory=True)
+    for i in range(40):
+        eng.push(0, i / 30.0, pos[i])
+    b = eng._bodies[0].builder
+    sizes = {k: getattr(v, 'nbytes', None) for k, v in vars(b).items()}
+    for i in range(40, 2000):
+        eng.push(0, i / 30.0, pos[i % 40])
+    assert {k: getattr(v, 'nbytes', None) for k, v in vars(b).items()} == sizes
