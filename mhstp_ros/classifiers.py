@@ -6,6 +6,8 @@
   mean_i t_hat_i``, it only has to store one mean unit vector per class (exactly the same
   decision, K dot products per sample instead of n_train).
 * :class:`CosineKNNClassifier`: k nearest training samples by cosine similarity.
+* :class:`LocalMeanCosineClassifier`: the thesis' mean cosine, but over the ``k`` most
+  similar training samples of each class (a local-mean rule between 1-NN and the thesis').
 * :class:`LinearSVMClassifier`: a one-vs-rest linear SVM on L2-normalised features.
 
 All are scikit-learn classifiers (``classes_`` from ``np.unique``, ``decision_function``,
@@ -30,7 +32,8 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from mhstp_ros.errors import ConfigError, ModelError
 
-__all__ = ['MeanCosineClassifier', 'CosineKNNClassifier', 'LinearSVMClassifier',
+__all__ = ['MeanCosineClassifier', 'CosineKNNClassifier', 'LocalMeanCosineClassifier',
+           'LinearSVMClassifier',
            'CLASSIFIERS', 'make_classifier', 'classifier_from_arrays', 'fit_temperature']
 
 
@@ -238,6 +241,63 @@ class CosineKNNClassifier(_ScoreClassifier):
         return obj
 
 
+class LocalMeanCosineClassifier(_ScoreClassifier):
+    """Mean cosine similarity to the ``n_neighbors`` most similar training samples per class.
+
+    Between the thesis' rule (``n_neighbors`` = class size: mean over *all* samples of the
+    class) and 1-NN (``n_neighbors=1``): a class whose samples form several clusters (the
+    same action performed differently by different subjects) is judged by the cluster
+    nearest to the query instead of by its average over clusters.
+    """
+
+    def __init__(self, n_neighbors: int = 3):
+        self.n_neighbors = n_neighbors
+
+    def fit(self, X, y) -> LocalMeanCosineClassifier:
+        """Store the unit-normalised training samples; fit the temperature leave-one-out."""
+        X, yi = self._validate_fit(X, y)
+        if isinstance(self.n_neighbors, bool) or int(self.n_neighbors) < 1:
+            raise ConfigError(f'n_neighbors must be >= 1, got {self.n_neighbors!r}')
+        self.train_unit_ = _unit_rows(X)
+        self.train_index_ = yi.astype(np.int64)
+        sims = self.train_unit_ @ self.train_unit_.T
+        np.fill_diagonal(sims, np.nan)                           # leave-one-out
+        self.temperature_ = fit_temperature(self._local(sims), yi) if len(yi) > 1 else 1.0
+        return self
+
+    def _local(self, sims: np.ndarray) -> np.ndarray:
+        out = np.zeros((sims.shape[0], self.classes_.size))
+        for c in range(self.classes_.size):
+            s = sims[:, self.train_index_ == c]
+            s = np.where(np.isnan(s), -np.inf, s)
+            k = min(int(self.n_neighbors), s.shape[1])
+            top = -np.partition(-s, k - 1, axis=1)[:, :k] if k < s.shape[1] else s
+            top = np.where(np.isfinite(top), top, np.nan)
+            with np.errstate(invalid='ignore'):
+                m = np.nanmean(top, axis=1) if top.shape[1] else np.zeros(len(s))
+            out[:, c] = np.where(np.isfinite(m), m, -1.0)
+        return out
+
+    def _scores(self, X: np.ndarray) -> np.ndarray:
+        return self._local(_unit_rows(X) @ self.train_unit_.T)
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The fitted state as plain arrays."""
+        arrays = self._common_arrays()
+        arrays.update(train=self.train_unit_, train_index=self.train_index_)
+        return arrays
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray],
+                    params: dict | None = None) -> LocalMeanCosineClassifier:
+        """Rebuild from :meth:`to_arrays` output."""
+        obj = cls(**(params or {}))
+        obj.train_unit_ = cls._get(arrays, 'train').astype(np.float64)
+        obj.train_index_ = cls._get(arrays, 'train_index').astype(np.int64)
+        obj._set_common(arrays, obj.train_unit_.shape[1])
+        return obj
+
+
 class LinearSVMClassifier(_ScoreClassifier):
     """One-vs-rest linear SVM (liblinear) on L2-normalised features.
 
@@ -314,12 +374,13 @@ class LinearSVMClassifier(_ScoreClassifier):
 CLASSIFIERS: dict[str, type[_ScoreClassifier]] = {
     'cosine': MeanCosineClassifier,
     'knn': CosineKNNClassifier,
+    'local': LocalMeanCosineClassifier,
     'svm': LinearSVMClassifier,
 }
 
 
 def make_classifier(name: str, **params) -> _ScoreClassifier:
-    """A fresh classifier by name (``'cosine'``, ``'knn'`` or ``'svm'``)."""
+    """A fresh classifier by name (``'cosine'``, ``'knn'``, ``'local'`` or ``'svm'``)."""
     try:
         cls = CLASSIFIERS[name]
     except KeyError:

@@ -33,7 +33,7 @@ from mhstp_ros.skeleton import Dataset, Sample
 
 __all__ = ['PROTOCOLS', 'THESIS_TABLE3', 'LI_ET_AL', 'STOP', 'SKELETON_FFT', 'Variant',
            'CellResult', 'evaluate', 'format_table', 'results_json', 'save_confusion_plots',
-           'sweep_grid', 'format_sweep', 'bench_entries']
+           'sweep_grid', 'format_sweep']
 
 PROTOCOLS = ('thesis', 'cross-subject', 'loso')
 
@@ -475,42 +475,3 @@ def format_sweep(results: dict, configs, variants, cfg_labels) -> str:
                     f'{score[ci, vi]:>{width - 1}.0f}%' for vi in range(len(variants))))
         lines.append('')
     return '\n'.join(lines)
-
-
-# ---------------------------------------------------------------------------- benches
-
-def bench_entries() -> dict[str, Callable[[], Callable[[], object]]]:
-    """Benchmarks for H3's registry: name -> setup returning the timed callable.
-
-    * ``offline.reduction_fit_msr``: fitting OCL (dim 40) on the MH-STPs of all 557 MSR
-      Action3D sequences (10x10x10x3), the largest training set we have.
-    * ``offline.classify_per_sample``: reducing and classifying one MH-STP with the
-      mean-cosine classifier trained on those sequences (features precomputed).
-    """
-    cache: dict[str, object] = {}
-
-    def _data():
-        if 'x' not in cache:
-            from mhstp_ros.datasets import load_dataset
-            from mhstp_ros.features import MHSTPFeaturizer
-            ds = load_dataset('msr3d:')
-            cache['x'] = MHSTPFeaturizer().fit(ds.samples).transform(ds.samples)
-            cache['y'] = np.array([s.label for s in ds.samples])
-        return cache['x'], cache['y']
-
-    def reduction_fit():
-        from mhstp_ros.reduction import OrthogonalClassLearning
-        x, y = _data()
-        return lambda: OrthogonalClassLearning(n_components=40).fit(x, y)
-
-    def classify_one():
-        from mhstp_ros.classifiers import MeanCosineClassifier
-        from mhstp_ros.reduction import OrthogonalClassLearning
-        x, y = _data()
-        red = OrthogonalClassLearning(n_components=40).fit(x, y)
-        clf = MeanCosineClassifier().fit(red.transform(x), y)
-        one = x[:1]
-        return lambda: clf.predict(red.transform(one))
-
-    return {'offline.reduction_fit_msr': reduction_fit,
-            'offline.classify_per_sample': classify_one}

@@ -189,3 +189,61 @@ class OfflineRecognizer:
         if [str(c) for c in obj.classes_] != meta.get('classes'):
             raise ModelError(f'{path}: class list in metadata does not match the arrays')
         return obj
+
+
+# ----------------------------------------------------------------------------- benchmarks
+
+def _bench_features(ctx) -> tuple[np.ndarray, np.ndarray]:
+    """MH-STPs (10x10x10x3) and labels of ALL samples of the bench dataset, cached in ctx."""
+    if 'offline_xy' not in ctx._cache:
+        ds = ctx.dataset()
+        if ds is None:
+            raise ConfigError('offline benchmarks need a real dataset (not synthetic)')
+        feat = MHSTPFeaturizer().fit(ds.samples)
+        ctx._cache['offline_xy'] = (feat.transform(ds.samples),
+                                    np.array([s.label for s in ds.samples]))
+    return ctx._cache['offline_xy']
+
+
+def _bench_fit(ctx) -> list[float]:
+    import time
+
+    from mhstp_ros.reduction import OrthogonalClassLearning
+    x, y = _bench_features(ctx)
+    out = []
+    for _ in range(max(ctx.repeats, 3)):
+        t0 = time.perf_counter()
+        OrthogonalClassLearning(n_components=40).fit(x, y)
+        out.append(time.perf_counter() - t0)
+    return out
+
+
+def _bench_classify(ctx) -> list[float]:
+    import time
+
+    from mhstp_ros.classifiers import MeanCosineClassifier
+    from mhstp_ros.reduction import OrthogonalClassLearning
+    x, y = _bench_features(ctx)
+    red = OrthogonalClassLearning(n_components=40).fit(x, y)
+    clf = MeanCosineClassifier().fit(red.transform(x), y)
+    out = []
+    for i in range(min(len(x), 200)):
+        one = x[i:i + 1]
+        t0 = time.perf_counter()
+        clf.predict(red.transform(one))
+        out.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
+def register_benchmarks(add) -> None:
+    """Offline benchmarks for ``mhstp bench`` (see :mod:`mhstp_ros.commands.bench`)."""
+    from mhstp_ros.commands.bench import Benchmark
+    add(Benchmark(
+        'offline.ocl_fit.full', _bench_fit, 's', 1.0,
+        '~0.5 s (Matlab, 600 samples, 10^3x3; thesis Fig. 42)',
+        'OrthogonalClassLearning(40).fit on the MH-STPs of every sample of the dataset '
+        '(MSR: all 557), 10x10x10x3'))
+    add(Benchmark(
+        'offline.classify.sample', _bench_classify, 'ms/sample', 1.0,
+        'thesis Fig. 43 (Matlab)',
+        'reduce (OCL 40) + mean-cosine classify one precomputed 10x10x10x3 MH-STP'))

@@ -7,6 +7,7 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 from mhstp_ros.classifiers import (
     CosineKNNClassifier,
     LinearSVMClassifier,
+    LocalMeanCosineClassifier,
     MeanCosineClassifier,
     fit_temperature,
     make_classifier,
@@ -23,7 +24,7 @@ def _blobs(n_per=15, k=4, d=20, seed=0, spread=0.4):
 
 
 @parametrize_with_checks([MeanCosineClassifier(), CosineKNNClassifier(n_neighbors=3),
-                          LinearSVMClassifier()])
+                          LocalMeanCosineClassifier(n_neighbors=2), LinearSVMClassifier()])
 def test_sklearn_conventions(estimator, check):
     check(estimator)
 
@@ -43,7 +44,7 @@ def test_mean_cosine_is_mean_distance_to_all_training_samples():
 
 def test_classes_sorted_and_accuracy_on_separable_data():
     x, y = _blobs()
-    for name in ('cosine', 'knn', 'svm'):
+    for name in ('cosine', 'knn', 'local', 'svm'):
         clf = make_classifier(name).fit(x[::-1], y[::-1])
         assert list(clf.classes_) == sorted(set(y))
         assert clf.score(x, y) > 0.95
@@ -51,7 +52,8 @@ def test_classes_sorted_and_accuracy_on_separable_data():
 
 def test_predict_proba_consistent_and_temperature_positive():
     x, y = _blobs(spread=1.5)
-    for clf in (MeanCosineClassifier(), CosineKNNClassifier(3), LinearSVMClassifier()):
+    for clf in (MeanCosineClassifier(), CosineKNNClassifier(3), LocalMeanCosineClassifier(),
+                LinearSVMClassifier()):
         clf.fit(x, y)
         p = clf.predict_proba(x)
         np.testing.assert_allclose(p.sum(axis=1), 1.0)
@@ -85,7 +87,7 @@ def test_zero_vector_gets_zero_similarity():
     np.testing.assert_array_equal(clf.decision_function(np.zeros((1, 20))), 0.0)
 
 
-@pytest.mark.parametrize('name', ['cosine', 'knn', 'svm'])
+@pytest.mark.parametrize('name', ['cosine', 'knn', 'local', 'svm'])
 def test_arrays_round_trip(name):
     x, y = _blobs()
     clf = make_classifier(name).fit(x, y)
@@ -97,3 +99,26 @@ def test_arrays_round_trip(name):
 def test_unknown_classifier():
     with pytest.raises(ConfigError, match='unknown classifier'):
         make_classifier('forest')
+
+
+def test_local_mean_spans_one_nn_and_thesis_rule():
+    x, y = _blobs(spread=1.5, seed=4)
+    q = np.random.default_rng(9).standard_normal((30, 20))
+    big = LocalMeanCosineClassifier(n_neighbors=1000).fit(x, y)
+    np.testing.assert_allclose(big.decision_function(q),
+                               MeanCosineClassifier().fit(x, y).decision_function(q), atol=1e-12)
+    one = LocalMeanCosineClassifier(n_neighbors=1).fit(x, y)
+    np.testing.assert_array_equal(one.predict(q), CosineKNNClassifier(1).fit(x, y).predict(q))
+
+
+def test_local_mean_beats_global_mean_on_multimodal_classes():
+    # SYNTHETIC: each class is two far-apart clusters (two "styles" of one action).
+    rng = np.random.default_rng(0)
+    centres = rng.standard_normal((8, 30)) * 3
+    x = np.vstack([c + 0.5 * rng.standard_normal((20, 30)) for c in centres])
+    y = np.repeat(['a', 'b', 'c', 'd'], 40)          # class k = clusters 2k and 2k+1
+    xt = np.vstack([c + 0.5 * rng.standard_normal((10, 30)) for c in centres])
+    yt = np.repeat(['a', 'b', 'c', 'd'], 20)
+    local = LocalMeanCosineClassifier(3).fit(x, y).score(xt, yt)
+    assert local >= MeanCosineClassifier().fit(x, y).score(xt, yt)
+    assert local > 0.95

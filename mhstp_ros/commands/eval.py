@@ -45,14 +45,20 @@ def _register_offline(sub: argparse._SubParsersAction) -> None:
                    help='only these subsets (MSR: all AS1 AS2 AS3)')
     o.add_argument('--tests', nargs='+', metavar='NAME',
                    help="only these tests, e.g. 'Test 1' 'Test 3'")
+    o.add_argument('--exclude-labels', nargs='+', metavar='LABEL', default=[],
+                   help='drop the samples of these actions before evaluating (e.g. the '
+                        "thesis' MSR set without bend and pick_up_and_throw)")
     o.add_argument('--reducer', choices=('ocl', 'pca'), default='ocl')
     o.add_argument('--dim', type=int, default=40, help='reduced dimension')
     o.add_argument('--shrinkage', type=float, default=None,
                    help='OCL within-class shrinkage in [0, 1] (default: the reducer default)')
-    o.add_argument('--classifier', choices=('cosine', 'knn', 'svm'), default='cosine',
-                   help='cosine = thesis mean cosine distance; knn = nearest neighbours by '
-                        'cosine; svm = linear SVM on normalised features')
-    o.add_argument('--neighbors', type=int, default=1, help='k of --classifier knn')
+    o.add_argument('--classifier', choices=('cosine', 'knn', 'local', 'svm'), default='cosine',
+                   help='cosine = thesis mean cosine distance to all training samples of a '
+                        'class; local = mean cosine to the --neighbors closest of each class; '
+                        'knn = nearest neighbours by cosine; svm = linear SVM on normalised '
+                        'features')
+    o.add_argument('--neighbors', type=int, default=None,
+                   help='k of --classifier knn (default 1) or local (default 3)')
     o.add_argument('--svm-c', type=float, default=1.0, help='C of --classifier svm')
     g = o.add_argument_group('MH-STP grid (defaults: thesis 10x10x10x3, delay 100)')
     g.add_argument('--cells', type=int, nargs='+', metavar='N',
@@ -119,19 +125,26 @@ def run_offline(args: argparse.Namespace) -> int:
     rparams = {} if args.shrinkage is None or args.reducer != 'ocl' else {
         'shrinkage': args.shrinkage}
     cparams = {}
-    if args.classifier == 'knn':
-        cparams['n_neighbors'] = args.neighbors
+    if args.classifier in ('knn', 'local'):
+        cparams['n_neighbors'] = args.neighbors or (1 if args.classifier == 'knn' else 3)
     elif args.classifier == 'svm':
         cparams['C'] = args.svm_c
     variant = ev.Variant(args.reducer, args.dim, args.classifier,
                          tuple(sorted(rparams.items())), tuple(sorted(cparams.items())))
     dataset = load_dataset(args.dataset, progress=not args.quiet)
+    if args.exclude_labels:
+        unknown = sorted(set(args.exclude_labels) - set(dataset.labels))
+        if unknown:
+            raise ConfigError(f'--exclude-labels: {", ".join(unknown)} not in {dataset.name} '
+                              f'(labels: {", ".join(dataset.labels)})')
+        dataset.samples = [s for s in dataset.samples if s.label not in args.exclude_labels]
     params = {
         'dataset': args.dataset, 'protocol': args.protocol, 'repeats': args.repeats,
         'seed': args.seed, 'reducer': args.reducer, 'dim': args.dim,
         'reducer_params': rparams, 'classifier': args.classifier, 'classifier_params': cparams,
         'mhstp_config': cfg.to_dict(), 'learn_sizes': not args.no_learn_sizes,
         'subsets': args.subsets, 'tests': args.tests, 'command': ' '.join(sys.argv),
+        'exclude_labels': args.exclude_labels,
     }
     t0 = time.perf_counter()
     if args.sweep:

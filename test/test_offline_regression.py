@@ -1,0 +1,84 @@
+"""Offline recognition on a REAL slice of MSR Action3D (regression floors, model files).
+
+Slice: subset AS3 (8 actions) of the 557 literature sequences, cross-subject split
+(subjects 1 3 5 7 9 train, 2 4 6 8 10 test). Floors are set below what
+``mhstp eval offline --dataset msr3d: --protocol cross-subject --subsets AS3`` measures
+(see docs/results.md), so a change that loses accuracy fails here.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from mhstp_ros.errors import ModelError
+from mhstp_ros.offline import OfflineRecognizer
+
+pytestmark = pytest.mark.dataset
+
+
+@pytest.fixture(scope='module')
+def as3(datasets):
+    from mhstp_ros.datasets import load_dataset
+    from mhstp_ros.datasets.msr3d import MSR_SUBSETS
+    from mhstp_ros.splits import alternating_subject_split
+    ds = load_dataset(f'msr3d:{datasets / "MSRAction3D"}')
+    keep = set(MSR_SUBSETS['AS3'])
+    samples = [s for s in ds.samples if s.label in keep]
+    (split,) = alternating_subject_split(samples)
+    train = [samples[i] for i in split.train]
+    test = [samples[i] for i in split.test]
+    assert {s.subject for s in train} == {'1', '3', '5', '7', '9'}
+    return train, test
+
+
+@pytest.fixture(scope='module')
+def thesis_model(as3):
+    train, _ = as3
+    return OfflineRecognizer().fit(train)
+
+
+def test_thesis_pipeline_accuracy_floor(as3, thesis_model):
+    _, test = as3
+    # mhstp eval offline --dataset msr3d: --protocol cross-subject --subsets AS3 printed
+    # 87.39 (97 of 111); the floor leaves room for harmless changes only.
+    assert thesis_model.score(test) >= 0.80
+
+
+def test_stronger_classifier_floor(as3):
+    train, test = as3
+    model = OfflineRecognizer(reducer='pca', n_components=70, classifier='svm').fit(train)
+    # ... --subsets AS3 --reducer pca --dim 70 --classifier svm --svm-c 1 printed 88.29.
+    assert model.score(test) >= 0.80
+
+
+def test_bone_lengths_come_from_training_fold_only(as3, thesis_model):
+    from mhstp_ros.normalization import learn_bone_lengths
+    train, test = as3
+    own = learn_bone_lengths([s.segment().positions for s in train])
+    np.testing.assert_array_equal(thesis_model.featurizer_.bone_lengths_, own)
+    both = learn_bone_lengths([s.segment().positions for s in train + test])
+    assert not np.array_equal(both, own)
+
+
+def test_save_load_same_predictions(tmp_path, as3, thesis_model):
+    _, test = as3
+    path = thesis_model.save(tmp_path / 'offline.npz')
+    again = OfflineRecognizer.load(path)
+    np.testing.assert_array_equal(again.predict(test[:20]), thesis_model.predict(test[:20]))
+    np.testing.assert_allclose(again.predict_proba(test[:20]),
+                               thesis_model.predict_proba(test[:20]))
+
+
+def test_load_refuses_other_grid(tmp_path, thesis_model):
+    from mhstp_ros.mhstp import MHSTPConfig
+    path = thesis_model.save(tmp_path / 'offline.npz')
+    with pytest.raises(ModelError, match='built with grid='):
+        OfflineRecognizer.load(path, config=dataclasses.replace(MHSTPConfig(), cells=20))
+
+
+def test_load_refuses_other_kind(tmp_path):
+    from mhstp_ros.model_io import save_model
+    path = save_model(tmp_path / 'x.npz', {'a': np.zeros(2)}, {'kind': 'mhstp-online'})
+    with pytest.raises(ModelError, match="'mhstp-offline' model is needed"):
+        OfflineRecognizer.load(path)
