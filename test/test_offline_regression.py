@@ -82,3 +82,31 @@ def test_load_refuses_other_kind(tmp_path):
     path = save_model(tmp_path / 'x.npz', {'a': np.zeros(2)}, {'kind': 'mhstp-online'})
     with pytest.raises(ModelError, match="'mhstp-offline' model is needed"):
         OfflineRecognizer.load(path)
+
+
+def test_eval_offline_command_json_and_plots(tmp_path, datasets):
+    import json
+
+    from mhstp_ros.cli import main
+    out = tmp_path / 'r.json'
+    code = main(['eval', 'offline', '--dataset', f'msr3d:{datasets / "MSRAction3D"}',
+                 '--protocol', 'cross-subject', '--subsets', 'AS3', '--quiet',
+                 '--json', str(out), '--plots', str(tmp_path / 'plots')])
+    assert code == 0
+    doc = json.loads(out.read_text())
+    assert doc['protocol'] == 'cross-subject'
+    (res,) = doc['results']
+    assert res['subset'] == 'AS3' and res['test'] == 'cross-subject'
+    assert res['n_test'] == 111 and res['accuracy_std'] == 0.0
+    assert res['accuracy_mean'] >= 80.0
+    assert doc['params']['dim'] == 40 and doc['params']['classifier'] == 'cosine'
+    assert (tmp_path / 'plots' / 'as3_cross-subject.png').stat().st_size > 1000
+
+
+def test_eval_offline_too_many_dimensions_is_one_line_error(capsys, datasets):
+    from mhstp_ros.cli import main
+    code = main(['eval', 'offline', '--dataset', f'msr3d:{datasets / "MSRAction3D"}',
+                 '--protocol', 'cross-subject', '--subsets', 'AS3', '--quiet', '--dim', '500'])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert 'asked for 500 dimensions but at most' in err and 'Traceback' not in err
