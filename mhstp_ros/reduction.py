@@ -77,10 +77,21 @@ def _pca_basis(x: np.ndarray, n_components: int) -> tuple[np.ndarray, np.ndarray
     """
     mean = x.mean(axis=0)
     xc = x - mean
-    # Economy SVD of the (n_samples, n_features) matrix; n_samples << n_features here.
-    _, s, vt = np.linalg.svd(xc, full_matrices=False)
-    vt = vt[:n_components].copy()
-    s = s[:n_components].copy()
+    n, d_in = xc.shape
+    if n < d_in:
+        # n_samples << n_features (hundreds of MH-STPs of thousands of cells): the
+        # eigendecomposition of the (n, n) Gram matrix gives the same top directions several
+        # times faster than an SVD of the (n, D) matrix: v_i = xc^T u_i / s_i.
+        evals, u = np.linalg.eigh(xc @ xc.T)
+        order = np.argsort(evals)[::-1][:n_components]
+        s = np.sqrt(np.clip(evals[order], 0.0, None))
+        vt = (xc.T @ u[:, order]).T
+        with np.errstate(invalid='ignore', divide='ignore'):
+            vt = np.where(s[:, None] > 0, vt / np.where(s > 0, s, 1.0)[:, None], 0.0)
+    else:
+        _, s, vt = np.linalg.svd(xc, full_matrices=False)
+        vt = vt[:n_components].copy()
+        s = s[:n_components].copy()
     if s.size and s[0] > 0:
         dead = s < _RANK_TOL * s[0]
     else:
