@@ -22,13 +22,21 @@ classifier. The thesis gives OCL's properties but not its equations:
    keeps the inverse stable when a class has fewer samples than dimensions) and whitened,
    so within-class variation becomes isotropic; this is the LDA step and is what makes
    directions that separate classes dominate the angles the cosine classifier measures.
-3. **Class-mean orthogonalisation**: the class means (taken relative to the average class
-   mean, which becomes the new origin) are mapped onto a *regular simplex* by equalising
-   the singular values of the centred class-mean matrix and leaving its orthogonal
-   complement untouched. ``K`` centred points can not be mutually orthogonal (they sum to
-   zero); a regular simplex is the configuration closest to orthogonal, with pairwise
-   cosine exactly ``-1 / (K - 1)`` (-0.14 for the 8 actions of an MSR subset, -0.05 for 20),
-   and every class mean then has the same length, so no class is favoured by the scale.
+3. **Class-mean orthogonalisation** (optional, ``orthogonalize=True``): the class means
+   (taken relative to the average class mean, which becomes the new origin) are mapped onto
+   a *regular simplex* by equalising the singular values of the centred class-mean matrix
+   and leaving its orthogonal complement untouched. ``K`` centred points can not be
+   mutually orthogonal (they sum to zero); a regular simplex is the configuration closest
+   to orthogonal, with pairwise cosine exactly ``-1 / (K - 1)``.
+
+After steps 1-2 alone, *samples* of different classes are already close to orthogonal
+(on all 557 MSR sequences, 20 actions, OCL 40: mean cross-class sample cosine -0.02, mean
+absolute 0.13, same-class mean 0.38; raw MH-STPs: 0.63 and 0.71). Step 3 makes the class
+*means* exactly simplex-orthogonal but stretches weakly separating directions, which
+amplifies within-class noise: same-class sample cosine drops to 0.17 and the mean cosine
+classifier falls from 68.1 % to 51.3 % (MSR 20 actions, cross-subject) and from 74.2 % to
+44.2 % (UTD-MHAD, 27 actions); on the 8-action subsets it changes accuracy by about one
+point either way. It is therefore off by default (see ``docs/offline.md``).
 
 Steps 2 and 3 are linear, so the whole map is one ``(n_components, n_features)`` matrix: the
 cost per sample is the ``N (2M - 1) + M`` operations of the thesis' section 5.2.4.3.
@@ -138,7 +146,7 @@ class _LinearReducer(TransformerMixin, BaseEstimator):
 
 
 class OrthogonalClassLearning(_LinearReducer):
-    """Orthogonal class learning: PCA span, class whitening, simplex class means.
+    """Orthogonal class learning: PCA span, class whitening (, simplex class means).
 
     See the module docstring for the construction and why.
 
@@ -147,7 +155,8 @@ class OrthogonalClassLearning(_LinearReducer):
             number of features); the thesis uses 40.
         shrinkage: in [0, 1]; weight of the identity in the within-class scatter before
             whitening (0 = plain LDA whitening, 1 = no whitening, only the simplex step).
-        orthogonalize: apply step 3 (map the class means to a regular simplex).
+        orthogonalize: apply step 3 (map the class means to a regular simplex); off by
+            default, see the module docstring.
 
     Attributes:
         mean_: (n_features,) training mean.
@@ -157,7 +166,7 @@ class OrthogonalClassLearning(_LinearReducer):
     """
 
     def __init__(self, n_components: int = 40, *, shrinkage: float = 0.5,
-                 orthogonalize: bool = True):
+                 orthogonalize: bool = False):
         self.n_components = n_components
         self.shrinkage = shrinkage
         self.orthogonalize = orthogonalize

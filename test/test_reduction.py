@@ -16,7 +16,9 @@ def _blobs(n_per=20, k=5, d=300, seed=0, spread=0.3):
     return x, y
 
 
-@parametrize_with_checks([OrthogonalClassLearning(n_components=2), PCAReducer(n_components=2)])
+@parametrize_with_checks([OrthogonalClassLearning(n_components=2),
+                          OrthogonalClassLearning(n_components=2, orthogonalize=True),
+                          PCAReducer(n_components=2)])
 def test_sklearn_conventions(estimator, check):
     check(estimator)
 
@@ -35,7 +37,7 @@ def test_ocl_output_dimension_and_train_only():
 
 def test_ocl_class_means_near_orthogonal():
     x, y = _blobs(k=8)
-    ocl = OrthogonalClassLearning(n_components=40).fit(x, y)
+    ocl = OrthogonalClassLearning(n_components=40, orthogonalize=True).fit(x, y)
     z = ocl.transform(x)
     means = np.vstack([z[y == c].mean(axis=0) for c in np.unique(y)])
     unit = means / np.linalg.norm(means, axis=1, keepdims=True)
@@ -51,9 +53,11 @@ def test_ocl_class_means_near_orthogonal():
     assert (raw @ raw.T)[~np.eye(8, dtype=bool)].min() > 0.5
 
 
-def test_ocl_samples_cosine_near_one_within_class_near_zero_across():
+@pytest.mark.parametrize('orthogonalize', [False, True])
+def test_ocl_samples_cosine_near_one_within_class_near_zero_across(orthogonalize):
     x, y = _blobs(k=6, spread=0.1)
-    z = OrthogonalClassLearning(n_components=30).fit(x, y).transform(x)
+    z = OrthogonalClassLearning(n_components=30, orthogonalize=orthogonalize).fit(x, y)\
+        .transform(x)
     u = z / np.linalg.norm(z, axis=1, keepdims=True)
     cos = u @ u.T
     same = y[:, None] == y[None, :]

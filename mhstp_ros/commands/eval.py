@@ -52,6 +52,9 @@ def _register_offline(sub: argparse._SubParsersAction) -> None:
     o.add_argument('--dim', type=int, default=40, help='reduced dimension')
     o.add_argument('--shrinkage', type=float, default=None,
                    help='OCL within-class shrinkage in [0, 1] (default: the reducer default)')
+    o.add_argument('--orthogonalize', action='store_true',
+                   help='OCL step 3: map the class means onto a regular simplex (off by '
+                        'default: it amplifies noise when there are many classes)')
     o.add_argument('--classifier', choices=('cosine', 'knn', 'local', 'svm'), default='cosine',
                    help='cosine = thesis mean cosine distance to all training samples of a '
                         'class; local = mean cosine to the --neighbors closest of each class; '
@@ -122,8 +125,12 @@ def run_offline(args: argparse.Namespace) -> int:
     if args.repeats < 1:
         raise ConfigError(f'--repeats must be >= 1, got {args.repeats}')
     cfg = _config(args)
-    rparams = {} if args.shrinkage is None or args.reducer != 'ocl' else {
-        'shrinkage': args.shrinkage}
+    rparams = {}
+    if args.reducer == 'ocl':
+        if args.shrinkage is not None:
+            rparams['shrinkage'] = args.shrinkage
+        if args.orthogonalize:
+            rparams['orthogonalize'] = True
     cparams = {}
     if args.classifier in ('knn', 'local'):
         cparams['n_neighbors'] = args.neighbors or (1 if args.classifier == 'knn' else 3)
