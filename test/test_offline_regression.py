@@ -41,7 +41,7 @@ def thesis_model(as3):
 def test_thesis_pipeline_accuracy_floor(as3, thesis_model):
     _, test = as3
     # mhstp eval offline --dataset msr3d: --protocol cross-subject --subsets AS3 printed
-    # 87.39 (97 of 111); the floor leaves room for harmless changes only.
+    # 86.49 (96 of 111); the floor leaves room for harmless changes only.
     assert thesis_model.score(test) >= 0.80
 
 
