@@ -134,9 +134,26 @@ def _plan(dataset: Dataset, protocol: str, repeats: int, seed: int):
     return plan
 
 
+def sample_context(s: Sample, context_s: float = 1.0) -> SkeletonSequence:
+    """The frames of a sample: the whole clip, or its interval plus ``context_s`` each side."""
+    if s.start_s is None and s.end_s is None:
+        return s.skeleton
+    a = -np.inf if s.start_s is None else s.start_s - context_s
+    b = np.inf if s.end_s is None else s.end_s + context_s
+    return s.skeleton.crop(a, b)
+
+
 def segment_decisions(rec: OnlineRecognizer, samples: Sequence[Sample]) -> list[Decision]:
-    """One decision per pre-segmented sample (:meth:`OnlineRecognizer.classify_sequence`)."""
-    return [rec.classify_sequence(s.skeleton.times, s.skeleton.positions) for s in samples]
+    """One decision per sample (:meth:`OnlineRecognizer.classify_sequence`).
+
+    The frames are the clip, or for a stream sample its interval with 1 s of context each
+    side, as in training.
+    """
+    out = []
+    for s in samples:
+        seq = sample_context(s)
+        out.append(rec.classify_sequence(seq.times, seq.positions))
+    return out
 
 
 def evaluate_segmented(dataset: Dataset, protocol: str, config: OnlineConfig, *,
@@ -210,6 +227,30 @@ def concatenate_samples(samples: Sequence[Sample], *, gap_s: float = 1.0,
     if not times:
         raise ConfigError(f'{name}: no sample with a valid frame to build a stream from')
     return Stream(name, SkeletonSequence(np.concatenate(times), np.concatenate(pos)), truth)
+
+
+def concatenated_stream_dataset(dataset: Dataset, *, gap_s: float = 1.5, seed: int = 0,
+                                name: str | None = None) -> Dataset:
+    """One continuous recording per subject from a segmented dataset, with intervals.
+
+    Every subject's clips in a seeded random order are joined by :func:`concatenate_samples`;
+    each clip becomes a sample with ``start_s``/``end_s`` on that recording. Written with
+    :func:`mhstp_ros.datasets.skeleton_csv.write_skeleton_csv` this is a skeleton-csv
+    stream dataset (how ``docs/results_online.md`` tests the interval path on KARD).
+    """
+    rng = np.random.default_rng(seed)
+    samples, recordings = [], {}
+    for subj in sorted({s.subject for s in dataset.samples}):
+        group = [s for s in dataset.samples if s.subject == subj]
+        order = rng.permutation(len(group))
+        st = concatenate_samples([group[i] for i in order], gap_s=gap_s,
+                                 fps=dataset.nominal_fps)
+        sid = f'{dataset.name}_stream_{subj}'
+        recordings[sid] = {0: st.sequence}
+        for lab, a, b in st.truth:
+            samples.append(Sample(sid, lab, st.sequence, subject=subj, start_s=a, end_s=b))
+    return Dataset(name or f'{dataset.name}-streams', samples, recordings,
+                   dataset.nominal_fps)
 
 
 def run_stream(rec: OnlineRecognizer, stream: Stream, body: int = 0
@@ -662,5 +703,6 @@ def bench_push(ctx) -> list[float]:
 
 __all__ = ['PROTOCOLS', 'THESIS_ONLINE', 'SegmentedResult', 'StreamResult', 'Stream',
            'evaluate_segmented', 'evaluate_streams', 'concatenate_samples', 'run_stream',
+           'concatenated_stream_dataset',
            'match_decisions', 'build_test_streams', 'format_segmented', 'format_streams',
            'results_json', 'bench_push', 'window_vector']

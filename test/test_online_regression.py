@@ -87,3 +87,29 @@ def _same(a, b) -> bool:
     from dataclasses import astuple
     return all(x == y or (isinstance(x, float) and np.isnan(x) and np.isnan(y))
                for x, y in zip(astuple(a), astuple(b), strict=True))
+
+
+def test_cli_train_and_eval_online(datasets, tmp_path, capsys):
+    import json
+
+    from mhstp_ros.cli import main
+
+    spec = f'kard:{datasets / "KARD"}'
+    out = tmp_path / 'm.npz'
+    assert main(['train', '--dataset', spec, '--out', str(out), '--subjects', '1', '2', '3',
+                 '--labels-only', 'bend', 'sit_down', '--poses', '8']) == 0
+    rec = OnlineRecognizer.load(out)
+    assert rec.classes_ == ['bend', 'sit_down']
+    js = tmp_path / 'r.json'
+    assert main(['eval', 'online', '--dataset', spec, '--labels-only', 'bend', 'sit_down',
+                 '--poses', '8', '--quiet', '--json', str(js)]) == 0
+    text = capsys.readouterr().out
+    assert 'stage-1 miscls' in text and 'F1 vs latency tolerance' in text
+    doc = json.loads(js.read_text())
+    seg, stream = doc['results']
+    for key in ('accuracy_mean', 'accuracy_std', 'n_test', 'unknown_rate', 'stage2_rate'):
+        assert key in seg
+    assert seg['n_test'] == 30 and 0 <= seg['accuracy_mean'] <= 100
+    for key in ('f1_mean', 'precision_mean', 'recall_mean', 'latency_p50_s', 'latency_p95_s'):
+        assert key in stream
+    assert main(['eval', 'online', '--dataset', spec, '--labels-only', 'nope']) == 2
