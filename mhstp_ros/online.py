@@ -52,6 +52,8 @@ from mhstp_ros.streaming import (
 )
 
 MODES: tuple[str, ...] = ('1', '2', '3a', '3b')
+#: Short MH-STP grid when none is given: 20^3, stage 1 on it max-pooled to 10^3 (``pool=2``).
+DEFAULT_CELLS = 20
 MODEL_KIND = 'mhstp-online'
 UNKNOWN = 'unknown'
 
@@ -94,7 +96,11 @@ class OnlineConfig:
     """Parameters of the online model (saved in the model file).
 
     Defaults are the thesis' (5-frame windows, neutral SVM on 20-D PCA, action graph on 15-D
-    features with 45 salient poses, relative threshold 100, stage 2 on 40-D OCL) except:
+    features with 45 salient poses, relative threshold 100, stage 2 on 40-D OCL) except
+    (measurements in docs/results_online.md): short MH-STPs on a 20^3 grid with stage 1 on
+    it max-pooled to 10^3 (``pool=2``, exactly the thesis' 10^3 features) and stage 2 on the
+    full 20^3 grid (UTD-MHAD cross-subject 38 % -> 67 %); a run ends after
+    ``confirm_windows=2`` neutral windows (fewer split actions in streams); and
     the graph's 15-D reduction is PCA (``graph_reducer='pca'``: OCL fitted on single windows
     overfits, 17% vs 44% per-window nearest-mean accuracy on KARD cross-subject) and stage 2
     superposes into ``stage2_segments=3`` segments (86% vs 73% for one segment, same test).
@@ -119,9 +125,9 @@ class OnlineConfig:
     relative_threshold: float = 100.0
     stage2_dim: int = 40
     stage2_segments: int = 3
-    pool: int = 1
+    pool: int = 2
     min_run_windows: int = 2
-    confirm_windows: int = 1
+    confirm_windows: int = 2
     max_run_windows: int = 200
     novelty: bool = False
     novelty_quantile: float = 0.01
@@ -295,7 +301,10 @@ class OnlineRecognizer:
         t0 = time.perf_counter()
         m = _mhstp()
         self.mhstp_config_ = self.mhstp_config if self.mhstp_config is not None \
-            else m.MHSTPConfig()
+            else m.MHSTPConfig(cells=DEFAULT_CELLS)
+        if any(n % c.pool for n in self.mhstp_config_.shape):
+            raise ConfigError(f'pool {c.pool} does not divide the grid '
+                              f'{self.mhstp_config_.shape}')
         seqs = []
         for s in samples:
             if s.start_s is None and s.end_s is None:

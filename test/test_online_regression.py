@@ -21,7 +21,7 @@ SLICES = {
     'utd-mhad': ('UTD-MHAD', ['wave', 'clap', 'sit_to_stand', 'stand_to_sit', 'squat']),
 }
 #: floors per dataset: segmented mode-3b accuracy, stream recall (measured 2026-12-14:
-#: KARD 0.956 / 0.933, UTD-MHAD 1.000 / 0.983)
+#: KARD 0.956 / 0.889, UTD-MHAD 1.000 / 0.983)
 FLOORS = {'kard': (0.85, 0.8), 'utd-mhad': (0.85, 0.8)}
 
 

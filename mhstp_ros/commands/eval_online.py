@@ -16,7 +16,7 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
     """Online-model options shared by ``mhstp train`` and ``mhstp eval online``."""
     from mhstp_ros.action_graph import DECODERS
     from mhstp_ros.neutral import LABEL_METHODS
-    from mhstp_ros.online import MODES, OnlineConfig
+    from mhstp_ros.online import DEFAULT_CELLS, MODES, OnlineConfig
 
     d = OnlineConfig()
     p.add_argument('--mode', choices=MODES, default=d.mode,
@@ -51,7 +51,8 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
                    help="report runs scoring below the training runs' --novelty-quantile "
                         'as unknown')
     p.add_argument('--novelty-quantile', type=float, default=d.novelty_quantile)
-    p.add_argument('--cells', type=int, default=10, help='cells per axis of the short MH-STP')
+    p.add_argument('--cells', type=int, default=DEFAULT_CELLS,
+                   help='cells per axis of the short MH-STP')
     p.add_argument('--pool', type=int, default=d.pool,
                    help='stage 1 (SVM, graph) uses the grid max-pooled by this factor; stage 2 '
                         'superposes the full --cells grid (e.g. --cells 20 --pool 2)')
