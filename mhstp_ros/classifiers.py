@@ -173,7 +173,29 @@ class MeanCosineClassifier(_ScoreClassifier):
         return obj
 
 
-class CosineKNNClassifier(_ScoreClassifier):
+class _TrainingSetClassifier(_ScoreClassifier):
+    """A classifier whose fitted state is its unit-normalised training set.
+
+    Subclasses set ``train_unit_`` (n, d) and ``train_index_`` (n,) class indices in ``fit``.
+    """
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The fitted state as plain arrays."""
+        arrays = self._common_arrays()
+        arrays.update(train=self.train_unit_, train_index=self.train_index_)
+        return arrays
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray], params: dict | None = None):
+        """Rebuild from :meth:`to_arrays` output."""
+        obj = cls(**(params or {}))
+        obj.train_unit_ = cls._get(arrays, 'train').astype(np.float64)
+        obj.train_index_ = cls._get(arrays, 'train_index').astype(np.int64)
+        obj._set_common(arrays, obj.train_unit_.shape[1])
+        return obj
+
+
+class CosineKNNClassifier(_TrainingSetClassifier):
     """k nearest training samples by cosine similarity (majority, ties to the closest).
 
     The score of class ``k`` is the mean similarity of its members among the ``k`` nearest
@@ -224,24 +246,8 @@ class CosineKNNClassifier(_ScoreClassifier):
     def _scores(self, X: np.ndarray) -> np.ndarray:
         return self._vote(_unit_rows(X) @ self.train_unit_.T)
 
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        """The fitted state as plain arrays."""
-        arrays = self._common_arrays()
-        arrays.update(train=self.train_unit_, train_index=self.train_index_)
-        return arrays
 
-    @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray],
-                    params: dict | None = None) -> CosineKNNClassifier:
-        """Rebuild from :meth:`to_arrays` output."""
-        obj = cls(**(params or {}))
-        obj.train_unit_ = cls._get(arrays, 'train').astype(np.float64)
-        obj.train_index_ = cls._get(arrays, 'train_index').astype(np.int64)
-        obj._set_common(arrays, obj.train_unit_.shape[1])
-        return obj
-
-
-class LocalMeanCosineClassifier(_ScoreClassifier):
+class LocalMeanCosineClassifier(_TrainingSetClassifier):
     """Mean cosine similarity to the ``n_neighbors`` most similar training samples per class.
 
     Between the thesis' rule (``n_neighbors`` = class size: mean over *all* samples of the
@@ -280,22 +286,6 @@ class LocalMeanCosineClassifier(_ScoreClassifier):
 
     def _scores(self, X: np.ndarray) -> np.ndarray:
         return self._local(_unit_rows(X) @ self.train_unit_.T)
-
-    def to_arrays(self) -> dict[str, np.ndarray]:
-        """The fitted state as plain arrays."""
-        arrays = self._common_arrays()
-        arrays.update(train=self.train_unit_, train_index=self.train_index_)
-        return arrays
-
-    @classmethod
-    def from_arrays(cls, arrays: dict[str, np.ndarray],
-                    params: dict | None = None) -> LocalMeanCosineClassifier:
-        """Rebuild from :meth:`to_arrays` output."""
-        obj = cls(**(params or {}))
-        obj.train_unit_ = cls._get(arrays, 'train').astype(np.float64)
-        obj.train_index_ = cls._get(arrays, 'train_index').astype(np.int64)
-        obj._set_common(arrays, obj.train_unit_.shape[1])
-        return obj
 
 
 class LinearSVMClassifier(_ScoreClassifier):
