@@ -610,10 +610,15 @@ def read_ground_truth(path: str | Path,
         raise DataError(f'topic {topic!r} has type {summaries[topic].msgtype}, '
                         f'expected {STRING}', path)
     typestore = _typestore()
+    errors = _reader_errors()
     out = []
     for n, (_, _, raw) in enumerate(iter_raw_messages(path, [topic]), start=1):
         try:
-            out.append(GroundTruth.from_json(typestore.deserialize_cdr(raw, STRING).data))
+            text = typestore.deserialize_cdr(raw, STRING).data
+        except errors as exc:
+            raise DataError(f'{topic} message {n} cannot be decoded: {exc}', path) from None
+        try:
+            out.append(GroundTruth.from_json(text))
         except ValueError as exc:
             raise DataError(f'{topic} message {n}: {exc}', path) from None
     return out

@@ -101,7 +101,11 @@ def load_model(path: str | os.PathLike, kind: str, *,
     if not path.is_file():
         raise ModelError(f'{path}: model file not found')
     try:
-        with np.load(path, allow_pickle=False) as npz:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):  # a plain .npy array
+            raise ModelError(f'{path}: not an mhstp_ros model file (a single .npy array, '
+                             'not an .npz archive)')
+        with loaded as npz:
             names = list(npz.files)
             if _META not in names:
                 raise ModelError(f'{path}: not an mhstp_ros model file (no metadata)')

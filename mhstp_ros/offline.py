@@ -21,7 +21,7 @@ from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.features import MHSTPFeaturizer
 from mhstp_ros.model_io import load_model, save_model
 from mhstp_ros.reduction import make_reducer, reducer_from_arrays
-from mhstp_ros.skeleton import JOINTS, Sample
+from mhstp_ros.skeleton import BONES, JOINTS, Sample
 
 __all__ = ['OfflineRecognizer', 'MODEL_KIND']
 
@@ -174,16 +174,27 @@ class OfflineRecognizer:
         red = {k[len('reducer_'):]: v for k, v in arrays.items() if k.startswith('reducer_')}
         clf = {k[len('classifier_'):]: v for k, v in arrays.items()
                if k.startswith('classifier_')}
-        obj.reducer_ = reducer_from_arrays(
-            obj.reducer, red, {'n_components': obj.n_components, **obj.reducer_params})
-        obj.classifier_ = classifier_from_arrays(obj.classifier, clf, obj.classifier_params)
+        try:
+            obj.reducer_ = reducer_from_arrays(
+                obj.reducer, red, {'n_components': obj.n_components, **obj.reducer_params})
+            obj.classifier_ = classifier_from_arrays(obj.classifier, clf,
+                                                     obj.classifier_params)
+        except ModelError as exc:
+            raise ModelError(f'{path}: {exc}') from None
+        except (TypeError, ValueError, IndexError) as exc:
+            # unknown estimator parameters, arrays of the wrong shape or dtype
+            raise ModelError(f'{path}: malformed offline model ({exc})') from None
         if obj.reducer_.components_.shape[1] != cfg.n_features:
             raise ModelError(f'{path}: reducer expects {obj.reducer_.components_.shape[1]} '
                              f'features but the grid has {cfg.n_features}')
         if obj.classifier_.n_features_in_ != obj.reducer_.components_.shape[0]:
             raise ModelError(f'{path}: classifier and reducer dimensions disagree')
+        bones = arrays.get('bone_lengths')
+        if bones is not None and (bones.shape != (len(BONES),) or bones.dtype.kind != 'f'):
+            raise ModelError(f'{path}: bone_lengths must be {len(BONES)} floats, got shape '
+                             f'{bones.shape} dtype {bones.dtype}')
         obj.featurizer_ = MHSTPFeaturizer(cfg, learn_sizes=obj.learn_sizes)
-        obj.featurizer_.bone_lengths_ = arrays.get('bone_lengths')
+        obj.featurizer_.bone_lengths_ = bones
         obj.featurizer_.fitted_ = True
         obj.classes_ = obj.classifier_.classes_
         if [str(c) for c in obj.classes_] != meta.get('classes'):

@@ -195,6 +195,19 @@ def test_absent_wrong_type_and_empty_topic(small_bag, tmp_path):
     assert str(empty) in str(err.value)
 
 
+def test_undecodable_ground_truth_message_is_one_data_error(tmp_path):
+    # Regression: a ground-truth message whose CDR cannot be decoded (rosbags SerdeError,
+    # not a ValueError) escaped read_ground_truth as a traceback.
+    bag = tmp_path / 'bad_gt'
+    ts = get_typestore(Stores.ROS2_JAZZY)
+    with Writer(bag, version=9) as writer:
+        conn = writer.add_connection(bag_io.GROUND_TRUTH_TOPIC, bag_io.STRING, typestore=ts)
+        writer.write(conn, 1_000_000_000, b'\x00\x01\x00\x00\xff\xff\xff\x7f')
+    with pytest.raises(DataError, match='message 1 cannot be decoded') as err:
+        bag_io.read_ground_truth(bag)
+    assert str(bag) in str(err.value)
+
+
 @pytest.mark.parametrize('storage', ['sqlite3', 'mcap'])
 @pytest.mark.parametrize('fraction', [0.05, 0.6])
 def test_truncated_bag(tmp_path, storage, fraction):

@@ -109,3 +109,46 @@ def test_refuses_missing_file_and_foreign_npz(tmp_path):
     with pytest.raises(ModelError, match='no metadata'):
         model_io.load_model(tmp_path / 'plain.npz', 'k')
     assert zipfile.is_zipfile(tmp_path / 'plain.npz')
+
+
+def test_refuses_plain_npy_file(tmp_path):
+    # Regression: np.load returns an ndarray for a .npy file; that used to escape as a
+    # TypeError traceback ("does not support the context manager protocol").
+    path = tmp_path / 'm.npz'
+    with open(path, 'wb') as fh:
+        np.save(fh, np.zeros(3))
+    with pytest.raises(ModelError, match='single .npy array'):
+        model_io.load_model(path, 'k')
+
+
+def _offline_model(tmp_path):
+    """A tiny fitted OfflineRecognizer on SYNTHETIC features, saved; returns (arrays, meta)."""
+    from mhstp_ros.features import MHSTPFeaturizer
+    from mhstp_ros.offline import MODEL_KIND, OfflineRecognizer
+    rng = np.random.default_rng(0)
+    rec = OfflineRecognizer(n_components=5)
+    rec.featurizer_ = MHSTPFeaturizer().fit([])
+    rec.featurizer_.bone_lengths_ = np.full(19, 0.2)
+    rec.fit_features(rng.random((30, 3000)), np.array(['a', 'b', 'c'] * 10))
+    path = rec.save(tmp_path / 'ok.npz')
+    return model_io.load_model(path, MODEL_KIND)
+
+
+@pytest.mark.parametrize('change', ['params', 'temperature', 'bones'])
+def test_offline_load_malformed_model_is_one_model_error(tmp_path, change):
+    # Regression: unknown estimator parameters or wrongly shaped arrays in a model file
+    # escaped OfflineRecognizer.load as TypeError tracebacks (or, for bone_lengths, were
+    # accepted and failed only later without naming the file).
+    from mhstp_ros.offline import OfflineRecognizer
+    arrays, meta = _offline_model(tmp_path)
+    if change == 'params':
+        meta['reducer_params'] = {'bogus': 1}
+    elif change == 'temperature':
+        arrays['classifier_temperature'] = np.zeros(3)
+    else:
+        arrays['bone_lengths'] = np.zeros(3)
+    bad = model_io.save_model(tmp_path / 'bad.npz', arrays, meta)
+    with pytest.raises(ModelError, match='bad.npz'):
+        OfflineRecognizer.load(bad)
+    # the unmodified model still loads
+    assert OfflineRecognizer.load(tmp_path / 'ok.npz').classes_.tolist() == ['a', 'b', 'c']
