@@ -160,6 +160,18 @@ def test_synthetic_quoted_extension_cells(tmp_path):
     assert np.allclose(ds.recordings['s'][0].positions[:, J['head'], 2], [1.7, 1.8])
 
 
+
+def test_synthetic_blanks_around_cells_only(tmp_path):
+    # Regression: every blank used to be deleted before parsing, so a malformed cell
+    # '1 5' was silently read as 15 m. Blanks around cells are still allowed.
+    seq = 'time_s, head.x ,head.y,head.z\n 0 , 2 ,\t0,1.7 \n0.1,2,0,1.8\n'
+    ds = load_dataset(str(_make(tmp_path / 'ok', {'s': seq}, 's,wave,1,1,,,\n')))
+    assert np.allclose(ds.recordings['s'][0].positions[:, J['head'], 2], [1.7, 1.8])
+    bad = 'time_s,head.x,head.y,head.z\n0,1 5,0,1.7\n'
+    with pytest.raises(DataError, match=r"s\.csv:2: not a number: '1 5'"):
+        load_dataset(str(_make(tmp_path / 'bad', {'s': bad}, 's,wave,1,1,,,\n')))
+
+
 def test_synthetic_backwards_time_is_per_body(tmp_path):
     seq = 'time_s,body,head.x,head.y,head.z\n0.5,0,2,0,1.7\n0.1,1,2,0,1.7\n0.6,0,2,0,1.7\n'
     ds = load_dataset(str(_make(tmp_path, {'s': seq}, 's,wave,1,1,,,\n')))

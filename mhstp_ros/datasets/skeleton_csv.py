@@ -51,6 +51,8 @@ VERSION = 1
 LABEL_COLUMNS = ('sequence', 'label', 'subject', 'instance', 'view', 'start_s', 'end_s')
 _AXES = ('x', 'y', 'z')
 _EMPTY_FIELD = re.compile(r'(^|,)(?=,|$)', re.MULTILINE)
+_SEP_BLANKS = re.compile(r'[ \t]*,[ \t]*')
+_CELL_BLANKS = re.compile(r'^[ \t]+|[ \t]+$', re.MULTILINE)
 
 
 # ---- dataset.json ---------------------------------------------------------------------------
@@ -191,8 +193,10 @@ def read_sequence_csv(path: str | Path, *, rotation: np.ndarray | None = None,
         time_col, body_col = col[time_col], None if body_col is None else col[body_col]
         xyz = {j: tuple(col[i] for i in t) for j, t in xyz.items()}
         conf = {j: col[i] for j, i in conf.items()}
-    lines = [ln.replace(' ', '').replace('\t', '') for ln in lines]
-    filled = _EMPTY_FIELD.sub(r'\1nan', '\n'.join(lines)).split('\n')
+    joined = '\n'.join(lines)
+    if ' ' in joined or '\t' in joined:  # blanks around cells only: '1 5' stays an error
+        joined = _CELL_BLANKS.sub('', _SEP_BLANKS.sub(',', joined))
+    filled = _EMPTY_FIELD.sub(r'\1nan', joined).split('\n')
     n_fields = np.char.count(np.array(filled), ',') + 1
     wrong = np.flatnonzero(n_fields != n_cols)
     if wrong.size:
