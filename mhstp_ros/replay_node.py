@@ -212,7 +212,11 @@ class ReplayNode(Node):
             remaining = wall_deadline - time.monotonic()
             if remaining <= 0:
                 return
-            executor.spin_once(timeout_sec=min(remaining, 0.05))
+            try:
+                executor.spin_once(timeout_sec=min(remaining, 0.05))
+            except Exception:
+                self._check_ok()  # the /clock timer raced a shutdown (see _play_once)
+                raise
 
     def _wait_for_subscribers(self, executor: SingleThreadedExecutor) -> bool:
         n = self.wait_for_subscribers
@@ -255,15 +259,26 @@ class ReplayNode(Node):
                 self.bag_path, [t.name for t in self.topics], start_ns=start_ns):
             due = self._wall0 + (t_ns - start_ns) / 1e9 / self.rate
             self._spin_until(executor, due)
-            if self.clock_pub is not None:
-                self._publish_clock(t_ns)
-            self.publishers_by_topic[topic].publish(raw)
+            try:
+                if self.clock_pub is not None:
+                    self._publish_clock(t_ns)
+                self.publishers_by_topic[topic].publish(raw)
+            except Exception:
+                # Ctrl-C/SIGTERM may shut the context down between the check in
+                # _spin_until and the publish: that is an interruption, not an error.
+                self._check_ok()
+                raise
             self.n_published += 1
 
     def _wait_acked(self) -> None:
         for topic, pub in self.publishers_by_topic.items():
-            if pub.get_subscription_count() and not pub.wait_for_all_acked(
-                    Duration(seconds=ACK_TIMEOUT_S)):
+            try:
+                acked = not pub.get_subscription_count() or pub.wait_for_all_acked(
+                    Duration(seconds=ACK_TIMEOUT_S))
+            except Exception:
+                self._check_ok()  # interrupted while waiting (see _play_once)
+                raise
+            if not acked:
                 self.get_logger().warn(f'{topic}: not every subscriber acknowledged the '
                                        f'last messages within {ACK_TIMEOUT_S} s')
 

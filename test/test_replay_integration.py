@@ -353,3 +353,32 @@ def test_replay_node_with_params_file(tmp_path):
     assert code == 0, log
     n = sum(t.count for t in bag_io.bag_topics(bag))
     assert f'end of bag: {n} messages published' in log
+
+
+def test_shutdown_racing_a_publish_is_an_interruption(context, tmp_path, monkeypatch):
+    """Regression: SIGINT landing between the context check and ``publish`` (the signal
+    handler shuts the context down) escaped as ``RCLError: publisher's context is invalid``
+    with a traceback and exit 1. Reproduced deterministically: the first publish shuts the
+    context down first, then publishes for real."""
+    import rclpy
+    from rclpy.publisher import Publisher
+    from test_bag_io import synthetic_dataset  # synthetic: control flow only
+
+    from mhstp_ros.replay_node import ReplayNode
+
+    bag = tmp_path / 'b'
+    bag_io.write_skeleton_bag(synthetic_dataset(), bag)
+    node = _node(context, bag_path=str(bag), rate=100.0)
+    real_publish = Publisher.publish
+
+    def publish_after_shutdown(self, msg):
+        rclpy.try_shutdown(context=context)
+        return real_publish(self, msg)
+
+    monkeypatch.setattr(Publisher, 'publish', publish_after_shutdown)
+    try:
+        with pytest.raises(rclpy.executors.ExternalShutdownException):
+            ReplayNode.run(node)
+        assert node.n_published == 0
+    finally:
+        node.destroy_node()
