@@ -37,10 +37,11 @@ import numpy as np
 from mhstp_ros.errors import ConfigError, DataError
 from mhstp_ros.msg_adapters.body_markers import (
     FILL_NS,
+    ID_STRIDE,
     MarkerArrayBuilder,
     markers_to_frame,
 )
-from mhstp_ros.skeleton import Dataset, SkeletonSequence
+from mhstp_ros.skeleton import N_JOINTS, Dataset, SkeletonSequence
 
 #: Default skeleton topic (Azure Kinect ROS driver name).
 SKELETON_TOPIC = '/body_tracking_data'
@@ -56,6 +57,8 @@ STORAGES = ('sqlite3', 'mcap')
 GAP_FILLS = ('hold', 'none')
 #: Skeleton stream QoS depth (reliable, volatile, keep last).
 SKELETON_DEPTH = 50
+#: Largest body id whose marker ids (``body * 100 + joint``) fit the int32 ``Marker.id``.
+MAX_BODY_ID = (2**31 - 1 - (N_JOINTS - 1)) // ID_STRIDE
 
 
 @dataclass(frozen=True)
@@ -354,6 +357,10 @@ def write_skeleton_bag(dataset: Dataset, out: str | Path, *, storage: str = 'sql
 
     merged = {}
     for seq_id, bodies in recs.items():
+        bad = [int(b) for b in bodies if not 0 <= int(b) <= MAX_BODY_ID]
+        if bad:
+            raise DataError(f'sequence {seq_id!r} of dataset {dataset.name!r}: body id {bad[0]} '
+                            f'cannot be a marker id (body ids must be 0..{MAX_BODY_ID})')
         stamps, frames = _recording_frames(bodies)
         if stamps.size == 0:
             summary.skipped.append(seq_id)

@@ -148,6 +148,23 @@ def test_selection_empty_sequences_and_bad_options(tmp_path):
     assert not (tmp_path / 'b3').exists() and not (tmp_path / 'b4').exists()
 
 
+@pytest.mark.parametrize('body', [-1, bag_io.MAX_BODY_ID + 1])
+def test_body_id_outside_marker_range_is_one_data_error(tmp_path, body):
+    # Regression: a skeleton-csv body id < 0 or too large for the int32 marker id escaped
+    # write_skeleton_bag as a ValueError / struct.error traceback.
+    seq = synthetic_sequence(3, body=body)
+    ds = Dataset('synthetic', [Sample('s', 'wave', seq, '1', '1')], {'s': {body: seq}})
+    out = tmp_path / 'bag'
+    with pytest.raises(DataError, match=f"sequence 's'.*body id {body}"):
+        bag_io.write_skeleton_bag(ds, out)
+    assert not out.exists()
+    ok = synthetic_sequence(3, body=bag_io.MAX_BODY_ID)
+    bag_io.write_skeleton_bag(Dataset('synthetic', [Sample('s', 'wave', ok, '1', '1')]),
+                              tmp_path / 'ok')
+    got = bag_io.read_skeleton_bag(tmp_path / 'ok').sequences()['s']
+    assert list(got) == [bag_io.MAX_BODY_ID]
+
+
 def test_ground_truth_json_roundtrip_and_errors():
     gt = bag_io.GroundTruth('s', 'bend', '1', '2', '', 0, 2.0, 3.0, 1.5, 3.5, 1.0,
                             1_000_000_000, 'kard')
