@@ -169,7 +169,7 @@ class OfflineRecognizer:
                       classifier=meta['classifier'], reducer_params=meta['reducer_params'],
                       classifier_params=meta['classifier_params'],
                       learn_sizes=meta['learn_sizes'])
-        except (KeyError, TypeError, ConfigError) as exc:
+        except (KeyError, TypeError, ValueError) as exc:  # ValueError includes ConfigError
             raise ModelError(f'{path}: incomplete offline model metadata ({exc})') from None
         red = {k[len('reducer_'):]: v for k, v in arrays.items() if k.startswith('reducer_')}
         clf = {k[len('classifier_'):]: v for k, v in arrays.items()

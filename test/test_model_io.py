@@ -134,7 +134,7 @@ def _offline_model(tmp_path):
     return model_io.load_model(path, MODEL_KIND)
 
 
-@pytest.mark.parametrize('change', ['params', 'temperature', 'bones'])
+@pytest.mark.parametrize('change', ['params', 'temperature', 'bones', 'cells'])
 def test_offline_load_malformed_model_is_one_model_error(tmp_path, change):
     # Regression: unknown estimator parameters or wrongly shaped arrays in a model file
     # escaped OfflineRecognizer.load as TypeError tracebacks (or, for bone_lengths, were
@@ -145,6 +145,8 @@ def test_offline_load_malformed_model_is_one_model_error(tmp_path, change):
         meta['reducer_params'] = {'bogus': 1}
     elif change == 'temperature':
         arrays['classifier_temperature'] = np.zeros(3)
+    elif change == 'cells':
+        meta['mhstp_config']['cells'] = 'ten'
     else:
         arrays['bone_lengths'] = np.zeros(3)
     bad = model_io.save_model(tmp_path / 'bad.npz', arrays, meta)
