@@ -296,11 +296,11 @@ def run_replay(args: Sequence[str] | None = None, *,
         return node.run()
     except (KeyboardInterrupt, ExternalShutdownException):
         if node is not None:
-            text = f'interrupted after {node.n_published} messages'
-            if node.context.ok():
-                node.get_logger().info(text)
-            else:  # the context is already shut down: /rosout is gone, log to stderr
-                print(f'[mhstp_replay] {text}', file=sys.stderr)
+            # Always stderr: the signal handler shuts the context down concurrently, so
+            # /rosout may vanish between a context.ok() check and the log call
+            # ("Failed to publish log message to rosout").
+            print(f'[mhstp_replay] interrupted after {node.n_published} messages',
+                  file=sys.stderr)
         return 0
     finally:
         if node is not None:

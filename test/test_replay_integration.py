@@ -382,3 +382,25 @@ def test_shutdown_racing_a_publish_is_an_interruption(context, tmp_path, monkeyp
         assert node.n_published == 0
     finally:
         node.destroy_node()
+
+
+def test_interruption_is_reported_on_stderr_not_rosout(tmp_path, monkeypatch, capsys):
+    """Regression: the "interrupted" line went through the node logger when the context
+    still looked ok, racing the signal handler's shutdown ("Failed to publish log message
+    to rosout" after Ctrl-C, seen in test_replay_node_ctrl_c_is_clean)."""
+    from test_bag_io import synthetic_dataset  # synthetic: control flow only
+
+    from mhstp_ros.replay_node import ReplayNode, run_replay
+
+    bag = tmp_path / 'b'
+    bag_io.write_skeleton_bag(synthetic_dataset(), bag)
+
+    def interrupted_run(self):
+        def no_logger():
+            raise AssertionError('node logger (/rosout) used after an interruption')
+        monkeypatch.setattr(self, 'get_logger', no_logger)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(ReplayNode, 'run', interrupted_run)
+    assert run_replay(['mhstp-replay', '--ros-args', '-p', f'bag_path:={bag}']) == 0
+    assert '[mhstp_replay] interrupted after 0 messages' in capsys.readouterr().err
