@@ -8,6 +8,7 @@ malformed message is rejected with a counted, named reason and the node keeps se
 
 from __future__ import annotations
 
+import signal
 import time
 from collections import Counter
 from typing import Any
@@ -19,6 +20,7 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, Paramete
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
@@ -110,7 +112,8 @@ class RecognizerNode(Node):
             try:
                 decisions.extend(self.session.push(body, stamp, positions))
             except (MhstpError, ValueError) as exc:
-                self._reject(f'body {body} frame rejected: {exc}')
+                # counted by the core's reason (e.g. time_backwards), not per body id
+                self._reject(f'frame rejected ({str(exc).split(":")[0]}): body {body}: {exc}')
                 continue
             self.last_seen[body] = (stamp, time.monotonic())
         for body, (seen, _) in list(self.last_seen.items()):
@@ -179,13 +182,25 @@ class RecognizerNode(Node):
             self._publish(decision)
 
 
+def _raise_interrupt(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
 def main(args: list[str] | None = None) -> None:
-    """Entry point of the ``recognizer_node`` executable."""
-    rclpy.init(args=args)
+    """Entry point of the ``recognizer_node`` executable.
+
+    Ctrl-C / SIGTERM end the spin with the ROS context still valid, so the pending action
+    of every body is decided and published (:meth:`RecognizerNode.flush`) before shutdown;
+    rclpy's own signal handlers would shut the context down first and lose them.
+    """
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGINT, _raise_interrupt)
+    signal.signal(signal.SIGTERM, _raise_interrupt)
     node = None
     try:
         node = RecognizerNode()
-        rclpy.spin(node)
+        while rclpy.ok():
+            rclpy.spin_once(node, timeout_sec=0.25)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except MhstpError as exc:

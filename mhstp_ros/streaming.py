@@ -312,8 +312,9 @@ class StreamEngine:
         return None if st is None else float(st.last_t)
 
     def forget(self, body: int) -> None:
-        """Drop a body's state (it left the scene); unknown ids are ignored."""
+        """Drop a body's state and its reset count (it left the scene); unknown ids are ignored."""
         self._bodies.pop(body, None)
+        self.resets.pop(body, None)   # body ids keep growing on a live stream
 
     def reset(self) -> None:
         """Drop every body's state (rejection counters are kept)."""

@@ -143,3 +143,52 @@ def _truth_of(action: dict, test: list) -> str:
             return sample.label
         t_offset += sample.skeleton.times[-1] + 2.0
     return ''
+
+
+def test_pending_action_is_decided_and_published_at_shutdown(kard, model_path, ros_node):
+    """Regression: with rclpy's signal handlers the context was shut down before
+    ``node.flush()``, so a run still pending at Ctrl-C / SIGTERM was never decided."""
+    import signal
+
+    from diagnostic_msgs.msg import DiagnosticArray
+    from visualization_msgs.msg import MarkerArray
+
+    from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
+    from mhstp_ros.recognizer_node import SKELETON_QOS
+
+    node, executor = ros_node
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'mhstp_ros.recognizer_node', '--ros-args',
+         '-p', f'model_path:={model_path}', '-p', 'danger_labels:=[bend]',
+         '-p', 'diagnostics_period_s:=0.2', '-p', 'body_timeout_s:=60.0'],
+        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    diags = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    pub = node.create_publisher(MarkerArray, 'body_tracking_data', SKELETON_QOS)
+    try:
+        assert _spin_until(executor, lambda: pub.get_subscription_count() > 0, 60), \
+            'recognizer did not subscribe'
+        builder = MarkerArrayBuilder.for_rclpy()
+        sample = next(s for s in kard.samples if s.label == 'bend' and s.subject == '2')
+        seq = sample.skeleton
+        cut = int(0.6 * len(seq.times))      # stop in the middle of the action
+        for t, pos in zip(seq.times[:cut], seq.positions[:cut], strict=True):
+            pub.publish(builder.build(int(t * 1e9), {0: pos}))
+            executor.spin_once(timeout_sec=0.0)
+            time.sleep(0.002)
+        # a frame going back in time: counted on /diagnostics under the core's reason
+        pub.publish(builder.build(int(seq.times[0] * 1e9), {0: seq.positions[0]}))
+        key = 'rejected: frame rejected (time_backwards)'
+        assert _spin_until(executor, lambda: any(
+            int(_kv(d, 'messages')) >= cut + 1 and _kv(d, key) == '1' for d in diags), 30), \
+            [kv.key for d in diags[-1:] for st in d.status for kv in st.values]
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate(timeout=20)
+    assert proc.returncode == 0, out
+    decided = [json.loads(line[line.index('{'):]) for line in out.splitlines()
+               if ('ALERT {' in line or 'action {' in line)]
+    assert [d['reason'].split('+')[0] for d in decided] == ['flush'], out

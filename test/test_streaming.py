@@ -72,6 +72,17 @@ def test_long_gap_resets_the_body():
     assert wins[-1] is not None and wins[-1].t_start == 5.0 and wins[-1].index == 0
 
 
+
+def test_forget_drops_the_reset_count_of_the_body():
+    # regression: resets kept one entry per body id ever reset (endless-stream growth)
+    eng = StreamEngine(_count_grid, window_frames=5, max_gap_s=0.5)
+    for body in range(50):
+        eng.push(body, 0.0, _frame())
+        eng.push(body, 5.0, _frame())   # gap: reset
+        assert eng.resets[body] == 1
+        eng.forget(body)
+    assert len(eng.resets) == 0 and eng.bodies == []
+
 @pytest.mark.parametrize('bad,reason', [
     (np.zeros((15, 3)), 'bad_shape'),
     (np.full((20, 3), np.nan), 'no_joints'),
