@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import importlib
 import os
+import signal
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -29,6 +31,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 
 from mhstp_ros import bag_io
 from mhstp_ros.errors import ConfigError, DataError, MhstpError
@@ -289,7 +292,16 @@ def run_replay(args: Sequence[str] | None = None, *,
 
     ``MhstpError`` (bad bag, bad parameter) propagates after clean-up.
     """
-    rclpy.init(args=None if args is None else list(args))
+    # rclpy's own signal handler shuts the context down from inside the signal, while the
+    # main thread may be in the middle of a publish or of destroying entities (seen as a
+    # rare segfault at Ctrl-C). Instead SIGINT/SIGTERM raise KeyboardInterrupt in the main
+    # thread between two Python statements, and the shutdown below runs there, in order.
+    rclpy.init(args=None if args is None else list(args),
+               signal_handler_options=SignalHandlerOptions.NO)
+    previous = {}
+    if threading.current_thread() is threading.main_thread():  # signal.signal's condition
+        previous = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT,
+                                                                     signal.SIGTERM)}
     node = None
     try:
         node = ReplayNode(parameter_overrides=list(parameter_overrides))
@@ -306,6 +318,12 @@ def run_replay(args: Sequence[str] | None = None, *,
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
 def main(args: list[str] | None = None) -> int:
