@@ -115,11 +115,13 @@ class RecognizerNode(Node):
                 # counted by the core's reason (e.g. time_backwards), not per body id
                 self._reject(f'frame rejected ({str(exc).split(":")[0]}): body {body}: {exc}')
                 continue
+            except Exception as exc:  # noqa: BLE001 - a core bug must not stop the node
+                self._reject(f'internal error: body {body}: {type(exc).__name__}: {exc}')
+                continue
             self.last_seen[body] = (stamp, time.monotonic())
         for body, (seen, _) in list(self.last_seen.items()):
             if stamp - seen > self.body_timeout_s:
-                decisions.extend(self.session.forget(body))
-                del self.last_seen[body]
+                decisions.extend(self._forget(body))
         for decision in decisions:
             self._publish(decision)
         self.proc_times.append(time.perf_counter() - started)
@@ -131,9 +133,8 @@ class RecognizerNode(Node):
         now = time.monotonic()
         for body, (_, received) in list(self.last_seen.items()):
             if now - received > self.body_timeout_s:
-                for decision in self.session.forget(body):
+                for decision in self._forget(body):
                     self._publish(decision)
-                del self.last_seen[body]
 
     def on_diagnostics_timer(self) -> None:
         """Publish counts and processing time on /diagnostics."""
@@ -159,6 +160,15 @@ class RecognizerNode(Node):
         self.diag_pub.publish(diag)
 
     # -- helpers -----------------------------------------------------------------------
+    def _forget(self, body: int) -> list:
+        """Decide a body's pending action and drop it; a core error is counted, not fatal."""
+        self.last_seen.pop(body, None)
+        try:
+            return self.session.forget(body)
+        except Exception as exc:  # noqa: BLE001 - a core bug must not stop the node
+            self._reject(f'internal error: deciding body {body}: {type(exc).__name__}: {exc}')
+            return []
+
     def _reject(self, reason: str) -> None:
         self.rejected[reason.split(':')[0]] += 1
         self.get_logger().warn(reason, throttle_duration_sec=5.0)

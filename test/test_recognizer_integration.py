@@ -192,3 +192,40 @@ def test_pending_action_is_decided_and_published_at_shutdown(kard, model_path, r
     decided = [json.loads(line[line.index('{'):]) for line in out.splitlines()
                if ('ALERT {' in line or 'action {' in line)]
     assert [d['reason'].split('+')[0] for d in decided] == ['flush'], out
+
+
+def test_core_error_is_counted_and_the_node_keeps_serving(kard, model_path):
+    """An unexpected exception inside the core (simulated) is counted, never fatal."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
+    from mhstp_ros.recognizer_node import RecognizerNode
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    node = RecognizerNode(context=ctx, parameter_overrides=[
+        Parameter('model_path', Parameter.Type.STRING, str(model_path)),
+        Parameter('danger_labels', Parameter.Type.STRING_ARRAY, ['bend'])])
+    try:
+        real_push, real_forget = node.session.push, node.session.forget
+
+        def broken(*args, **kwargs):
+            raise RuntimeError('simulated core bug')
+
+        node.session.push = node.session.forget = broken
+        builder = MarkerArrayBuilder.for_rclpy()
+        sample = next(s for s in kard.samples if s.subject == '2' and s.label == 'bend')
+        pos = sample.skeleton.positions
+        node.on_body_tracking(builder.build(1_000_000_000, {0: pos[0]}))
+        node.last_seen[0] = (1.0, 0.0)  # stale since long ago: the timer must decide it
+        node.on_stale_timer()
+        assert node.rejected['internal error'] == 2
+        node.session.push, node.session.forget = real_push, real_forget
+        for i, p in enumerate(pos):  # still serving: frames are accepted again
+            node.on_body_tracking(builder.build(2_000_000_000 + i * 33_333_333, {0: p}))
+        assert node.rejected['internal error'] == 2 and 0 in node.last_seen
+    finally:
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
