@@ -198,7 +198,7 @@ class ReplayNode(Node):
                 if not self.loop:
                     break
                 self.get_logger().info('end of bag: starting again (loop)')
-            self._wait_acked()
+            self._wait_acked(executor)
             self.get_logger().info(f'end of bag: {self.n_published} messages published')
             return 0
         finally:
@@ -273,7 +273,17 @@ class ReplayNode(Node):
                 raise
             self.n_published += 1
 
-    def _wait_acked(self) -> None:
+    def _wait_acked(self, executor: SingleThreadedExecutor) -> None:
+        # Transient-local topics (the ground truth) were not waited for at the start: a
+        # subscriber still in discovery gets their history only while this node lives, so
+        # with wait_for_subscribers > 0 linger (at most ACK_TIMEOUT_S) until they match.
+        n = self.wait_for_subscribers
+        lingering = [p for t, p in self.publishers_by_topic.items()
+                     if next(s for s in self.topics if s.name == t).qos.transient_local]
+        deadline = time.monotonic() + ACK_TIMEOUT_S
+        while n and any(p.get_subscription_count() < n for p in lingering) \
+                and time.monotonic() < deadline:
+            self._spin_until(executor, time.monotonic() + 0.02)
         for topic, pub in self.publishers_by_topic.items():
             try:
                 acked = not pub.get_subscription_count() or pub.wait_for_all_acked(
