@@ -119,6 +119,7 @@ def _samples_note(dataset) -> dict:
 def run_offline(args: argparse.Namespace) -> int:
     """Run an offline protocol (or a sweep) and print the table."""
     from mhstp_ros import eval_offline as ev
+    from mhstp_ros.commands import select_samples
     from mhstp_ros.datasets import load_dataset
     from mhstp_ros.errors import ConfigError
 
@@ -139,12 +140,8 @@ def run_offline(args: argparse.Namespace) -> int:
     variant = ev.Variant(args.reducer, args.dim, args.classifier,
                          tuple(sorted(rparams.items())), tuple(sorted(cparams.items())))
     dataset = load_dataset(args.dataset, progress=not args.quiet)
-    if args.exclude_labels:
-        unknown = sorted(set(args.exclude_labels) - set(dataset.labels))
-        if unknown:
-            raise ConfigError(f'--exclude-labels: {", ".join(unknown)} not in {dataset.name} '
-                              f'(labels: {", ".join(dataset.labels)})')
-        dataset.samples = [s for s in dataset.samples if s.label not in args.exclude_labels]
+    dataset.samples = select_samples(dataset.samples, 'label', args.exclude_labels,
+                                     option='--exclude-labels', exclude=True)
     params = {
         'dataset': args.dataset, 'protocol': args.protocol, 'repeats': args.repeats,
         'seed': args.seed, 'reducer': args.reducer, 'dim': args.dim,

@@ -116,6 +116,7 @@ def register(eval_subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run the online evaluation and print the tables."""
     from mhstp_ros import eval_online as ev
+    from mhstp_ros.commands import select_samples
     from mhstp_ros.datasets import load_dataset
     from mhstp_ros.errors import ConfigError
     from mhstp_ros.skeleton import Dataset
@@ -125,12 +126,8 @@ def run(args: argparse.Namespace) -> int:
     cfg, mcfg = config_from_args(args)
     dataset = load_dataset(args.dataset)
     if args.labels_only:
-        keep = set(args.labels_only)
-        missing = keep - set(dataset.labels)
-        if missing:
-            raise ConfigError(f'--labels-only: {sorted(missing)} not in the dataset '
-                              f'(labels: {", ".join(dataset.labels)})')
-        dataset = Dataset(dataset.name, [s for s in dataset.samples if s.label in keep],
+        dataset = Dataset(dataset.name, select_samples(dataset.samples, 'label', args.labels_only,
+                                                       option='--labels-only'),
                           dataset.recordings, dataset.nominal_fps)
     progress = None if args.quiet else (lambda msg: print('  ' + msg, flush=True))
     print(f'{dataset.name}: {len(dataset.samples)} samples, {len(dataset.labels)} actions, '

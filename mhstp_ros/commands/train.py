@@ -30,28 +30,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Train and save; prints what was trained."""
+    from mhstp_ros.commands import select_samples
     from mhstp_ros.commands.eval_online import config_from_args
     from mhstp_ros.datasets import load_dataset
-    from mhstp_ros.errors import ConfigError
     from mhstp_ros.online import OnlineRecognizer
 
     cfg, mcfg = config_from_args(args)
     dataset = load_dataset(args.dataset)
-    samples = dataset.samples
-    if args.subjects:
-        keep = set(args.subjects)
-        unknown = keep - set(dataset.subjects)
-        if unknown:
-            raise ConfigError(f'--subjects: {sorted(unknown)} not in the dataset '
-                              f'(subjects: {", ".join(dataset.subjects)})')
-        samples = [s for s in samples if s.subject in keep]
-    if args.labels_only:
-        keep = set(args.labels_only)
-        unknown = keep - set(dataset.labels)
-        if unknown:
-            raise ConfigError(f'--labels-only: {sorted(unknown)} not in the dataset '
-                              f'(labels: {", ".join(dataset.labels)})')
-        samples = [s for s in samples if s.label in keep]
+    samples = select_samples(dataset.samples, 'subject', args.subjects, option='--subjects')
+    samples = select_samples(samples, 'label', args.labels_only, option='--labels-only')
     print(f'{dataset.name}: training on {len(samples)} samples, '
           f'{len({s.label for s in samples})} actions, '
           f'{len({s.subject for s in samples})} subjects; mode {cfg.mode}', flush=True)
