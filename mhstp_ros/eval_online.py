@@ -70,6 +70,7 @@ class SegmentedResult:
     n_total: int = 0
     train_seconds: list[float] = field(default_factory=list)
     decide_seconds: list[float] = field(default_factory=list)
+    thresholds: list[float] = field(default_factory=list)   # fitted 3b relative thresholds
 
     def add(self, decisions: Sequence[Decision], truth: Sequence[str]) -> None:
         """Count one split's decisions against its true labels."""
@@ -168,6 +169,7 @@ def evaluate_segmented(dataset: Dataset, protocol: str, config: OnlineConfig, *,
             t0 = time.perf_counter()
             rec = OnlineRecognizer(cfg, mhstp_config).fit([samples[i] for i in sp.train])
             res.train_seconds.append(time.perf_counter() - t0)
+            res.thresholds.append(rec.relative_threshold_)
             test_samples = [samples[i] for i in sp.test]
             t1 = time.perf_counter()
             decisions = segment_decisions(rec, test_samples)
@@ -621,6 +623,7 @@ def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult]
                                          else round(x['stage2_misclassified'], 4)),
                 'total_error': round(x['total_error'], 4),
                 'train_seconds_median': float(np.median(r.train_seconds)),
+                'relative_thresholds': [None if math.isinf(t) else t for t in r.thresholds],
                 'seconds_per_test_sample': float(np.median(r.decide_seconds))}
         key = r.test if protocol == 'thesis' else 'Test 3'
         ref = THESIS_ONLINE.get(r.mode, {}).get(key)

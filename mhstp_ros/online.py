@@ -43,7 +43,7 @@ from mhstp_ros.neutral import (
     motion_labels,
     window_speeds,
 )
-from mhstp_ros.skeleton import Dataset, Sample
+from mhstp_ros.skeleton import Dataset, Sample, natural_key
 from mhstp_ros.streaming import (
     ShortWindow,
     StreamEngine,
@@ -55,6 +55,10 @@ MODES: tuple[str, ...] = ('1', '2', '3a', '3b')
 #: Short MH-STP grid when none is given: 20^3, stage 1 on it max-pooled to 10^3 (``pool=2``).
 DEFAULT_CELLS = 20
 MODEL_KIND = 'mhstp-online'
+STAGE2_CLASSIFIERS: tuple[str, ...] = ('cosine', 'svm')
+ROUTINGS: tuple[str, ...] = ('calibrated', 'threshold')
+#: Relative thresholds ``routing='calibrated'`` chooses from; ``inf`` sends every run to stage 2.
+ROUTING_CANDIDATES: tuple[float, ...] = (1.0, 10.0, 100.0, 1e3, 1e4, 1e6, math.inf)
 UNKNOWN = 'unknown'
 
 
@@ -123,8 +127,14 @@ class OnlineConfig:
     smoothing: float = 1e-3
     em_iter: int = 10
     relative_threshold: float = 100.0
-    stage2_dim: int = 40
+    routing: str = 'calibrated'
+    routing_folds: int = 3
+    stage2_dim: int = 70
     stage2_segments: int = 3
+    stage2_reducer: str = 'pca'
+    stage2_classifier: str = 'svm'
+    stage2_svm_c: float = 3.0
+    stage2_soft: float = 0.0
     pool: int = 2
     min_run_windows: int = 2
     confirm_windows: int = 2
@@ -139,8 +149,20 @@ class OnlineConfig:
             raise ConfigError(f'mode must be one of {MODES}, got {self.mode!r}')
         if self.labels not in LABEL_METHODS:
             raise ConfigError(f'labels must be one of {LABEL_METHODS}, got {self.labels!r}')
-        if self.graph_reducer not in ('ocl', 'pca'):
-            raise ConfigError(f"graph_reducer must be 'ocl' or 'pca', got {self.graph_reducer!r}")
+        for name in ('graph_reducer', 'stage2_reducer'):
+            if getattr(self, name) not in ('ocl', 'pca'):
+                raise ConfigError(f"{name} must be 'ocl' or 'pca', got {getattr(self, name)!r}")
+        if self.routing not in ROUTINGS:
+            raise ConfigError(f'routing must be one of {ROUTINGS}, got {self.routing!r}')
+        if int(self.routing_folds) < 2:
+            raise ConfigError(f'routing_folds must be >= 2, got {self.routing_folds}')
+        if self.stage2_classifier not in STAGE2_CLASSIFIERS:
+            raise ConfigError(f'stage2_classifier must be one of {STAGE2_CLASSIFIERS}, '
+                              f'got {self.stage2_classifier!r}')
+        if not self.stage2_svm_c > 0:
+            raise ConfigError(f'stage2_svm_c must be > 0, got {self.stage2_svm_c}')
+        if not 0.0 <= self.stage2_soft < 1.0:
+            raise ConfigError(f'stage2_soft must be in [0, 1), got {self.stage2_soft}')
         for name in ('window_frames', 'neutral_dim', 'graph_dim', 'n_poses', 'stage2_dim',
                      'stage2_segments', 'pool',
                      'min_run_windows', 'confirm_windows', 'max_run_windows'):
@@ -192,12 +214,13 @@ def window_vector(raw: np.ndarray, pool: int = 1) -> np.ndarray:
 
 
 def superposed_vector(raws: Sequence[np.ndarray], n_frames: Sequence[int],
-                      segments: int = 3) -> np.ndarray:
+                      segments: int = 3, soft: float = 0.0) -> np.ndarray:
     """Stage-2 feature of a run: its windows superposed into a ``segments``-segment MH-STP.
 
     Segment ``s`` is the superposition (thesis Figure 33) of the windows up to the end of
     the ``s``-th of ``segments`` equal parts of the run, i.e. the continuous-history MH-STP
-    state at that time, as :func:`mhstp_ros.mhstp.full_mhstp` computes it in batch; values
+    state at that time, as :func:`mhstp_ros.mhstp.full_mhstp` computes it in batch; ``soft``
+    > 0 applies the offline vicinity update (:func:`mhstp_ros.mhstp.vicinity`) to it; values
     are scaled over all segments together. One segment is the thesis' 10x10x10x1 stage 2.
     """
     raws = np.stack(raws)
@@ -205,7 +228,7 @@ def superposed_vector(raws: Sequence[np.ndarray], n_frames: Sequence[int],
     w = len(raws)
     ends = np.maximum((np.arange(1, segments + 1) * w) // segments, 1)
     grid = np.stack([superpose_windows(raws[:e], n_frames[:e]) for e in ends])
-    return window_vector(grid)
+    return window_vector(_mhstp().vicinity(grid, soft))
 
 
 @dataclass
@@ -291,7 +314,7 @@ class OnlineRecognizer:
             return self._fit(data, verbose=verbose)
 
     def _fit(self, data, *, verbose: bool) -> OnlineRecognizer:
-        from mhstp_ros.classifiers import MeanCosineClassifier, fit_temperature
+        from mhstp_ros.classifiers import fit_temperature
         from mhstp_ros.normalization import learn_bone_lengths
 
         c = self.config.validate()
@@ -346,7 +369,7 @@ class OnlineRecognizer:
             c.neutral_dim, max_samples=c.neutral_max_samples,
             random_state=c.random_state).fit(vecs, neutral)
         # non-neutral runs of the action classes
-        run_idx, run_lab, offset = [], [], 0
+        run_idx, run_lab, run_subjects, offset = [], [], [], 0
         for (s, *_), n in zip(per_sample, counts, strict=True):
             mask = ~neutral[offset:offset + n]
             idx = offset + np.flatnonzero(mask)
@@ -355,6 +378,7 @@ class OnlineRecognizer:
                 continue
             run_idx.append(idx)
             run_lab.append(s.label)
+            run_subjects.append(str(s.subject))
         if len({*run_lab}) < 1 or not run_idx:
             raise ConfigError('no non-neutral windows to train the action graph on')
         wins_all = [w for _, _, ws, _, _ in per_sample for w in ws]
@@ -391,11 +415,13 @@ class OnlineRecognizer:
         # stage 2: the offline classifier on superposed training runs
         spans = [wins_all[ix[0]:ix[-1] + 1] for ix in run_idx]
         full = np.stack([superposed_vector([w.raw for w in ws], [w.n_frames for w in ws],
-                                           c.stage2_segments) for ws in spans])
-        self.stage2_reducer_ = _make_reducer('ocl', c.stage2_dim, len(run_idx),
-                                             len(set(run_lab))).fit(full, run_lab)
-        self.stage2_ = MeanCosineClassifier().fit(self.stage2_reducer_.transform(full),
-                                                  np.asarray(run_lab))
+                                           c.stage2_segments, c.stage2_soft) for ws in spans])
+        self.stage2_reducer_, self.stage2_ = self._fit_stage2(full, np.asarray(run_lab))
+        self.relative_threshold_ = float(c.relative_threshold)
+        self.routing_cv_: dict | None = None
+        if c.mode == '3b' and c.routing == 'calibrated':
+            self.relative_threshold_, self.routing_cv_ = self._calibrate_routing(
+                z, lengths, np.asarray(run_lab), full, np.asarray(run_subjects))
         self.train_info_ = {
             'n_samples': len(samples), 'n_used': len(per_sample), 'n_windows': int(len(vecs)),
             'n_neutral_windows': int(neutral.sum()), 'n_runs': len(run_idx),
@@ -406,6 +432,87 @@ class OnlineRecognizer:
         if verbose:
             print(f'trained online model: {self.train_info_}')
         return self
+
+    def _fit_stage2(self, full: np.ndarray, labels: np.ndarray):
+        """Fit the stage-2 reducer and classifier on superposed runs ``full`` (n, D)."""
+        from mhstp_ros.classifiers import make_classifier
+
+        c = self.config
+        reducer = _make_reducer(c.stage2_reducer, c.stage2_dim, len(labels),
+                                len(set(labels))).fit(full, labels)
+        params = {'C': c.stage2_svm_c} if c.stage2_classifier == 'svm' else {}
+        clf = make_classifier(c.stage2_classifier, **params).fit(
+            _linear(reducer, full), labels)
+        return reducer, clf
+
+    def _calibrate_routing(self, z: np.ndarray, lengths: np.ndarray, labels: np.ndarray,
+                           full: np.ndarray, groups: np.ndarray) -> tuple[float, dict]:
+        """Choose the 3b relative threshold on inner folds of the training runs.
+
+        The thesis fixed the threshold at 100 on its own data; how far stage 1 (the action
+        graph) can be trusted depends on how many training runs per action there are, so
+        the threshold is a fitted parameter here. The training runs are split into
+        ``routing_folds`` folds by subject (by run order when there are too few subjects);
+        for each fold the graph and the stage-2 classifier are refitted on the other folds
+        (salient-pose reduction and neutral segmentation are kept), the held-out runs are
+        decided by both stages, and the candidate of :data:`ROUTING_CANDIDATES` with the
+        highest held-out accuracy wins (ties: the smallest, i.e. the most stage-1 decisions).
+
+        Returns:
+            ``(threshold, report)``; ``threshold = inf`` sends every run to stage 2.
+        """
+        c = self.config
+        n_runs = len(labels)
+        subjects = sorted(set(groups), key=natural_key)
+        k = int(c.routing_folds)
+        if len(subjects) >= k:
+            fold_of = {g: i % k for i, g in enumerate(subjects)}
+            folds = np.array([fold_of[g] for g in groups])
+            by = 'subject'
+        else:
+            folds = np.arange(n_runs) % k
+            by = 'run'
+        starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        s1_label = np.full(n_runs, UNKNOWN, dtype=object)
+        margin = np.full(n_runs, np.nan)
+        s2_label = np.full(n_runs, UNKNOWN, dtype=object)
+        used = np.zeros(n_runs, dtype=bool)
+        for f in range(k):
+            test = np.flatnonzero(folds == f)
+            train = np.flatnonzero(folds != f)
+            if test.size == 0 or len(set(labels[train])) < 2:
+                continue
+            win = np.concatenate([np.arange(starts[i], starts[i] + lengths[i]) for i in train])
+            n_poses = min(c.n_poses, len(win))
+            graph = ActionGraph(n_poses, covariance_type=c.covariance_type,
+                                transitions='counts', decoder=c.decoder,
+                                smoothing=c.smoothing, random_state=c.random_state
+                                ).fit(z[win], lengths[train], labels[train])
+            reducer, clf = self._fit_stage2(full[train], labels[train])
+            pred2 = clf.predict(_linear(reducer, full[test]))
+            for i, p2 in zip(test, pred2, strict=True):
+                res = graph.classify_run(z[starts[i]:starts[i] + lengths[i]])
+                s1_label[i] = UNKNOWN if res.label is None else res.label
+                margin[i] = res.margin
+                s2_label[i] = p2
+                used[i] = True
+        if not used.any():
+            return float(c.relative_threshold), {'by': by, 'runs': 0,
+                                                 'chosen': c.relative_threshold}
+        y = labels[used]
+        s1, m, s2 = s1_label[used], margin[used], s2_label[used]
+        accuracy = {}
+        for thr in ROUTING_CANDIDATES:
+            to2 = (s1 == UNKNOWN) | ~(m >= math.log(thr)) if math.isfinite(thr) \
+                else np.ones(len(y), dtype=bool)
+            accuracy[thr] = float(np.mean(np.where(to2, s2 == y, s1 == y)))
+        best = max(accuracy.values())
+        chosen = min(t for t, a in accuracy.items() if a >= best - 1e-12)
+        report = {'by': by, 'folds': k, 'runs': int(used.sum()),
+                  'accuracy': {('inf' if math.isinf(t) else f'{t:g}'): round(a, 4)
+                               for t, a in accuracy.items()},
+                  'chosen': 'inf' if math.isinf(chosen) else chosen}
+        return float(chosen), report
 
     # ---------------------------------------------------------------------- decide
     def _check_fitted(self) -> None:
@@ -457,10 +564,15 @@ class OnlineRecognizer:
         why = ''
         if c.mode in ('3a', '3b') and res.label is None:
             why = 'unknown'
-        elif c.mode == '3b' and res.margin < math.log(c.relative_threshold):
-            why = 'low_confidence'
+        elif c.mode == '3b':
+            thr = self.relative_threshold_
+            if math.isinf(thr):
+                why = 'routed'           # calibration found stage 2 better for every run
+            elif not res.margin >= math.log(thr):
+                why = 'low_confidence'
         if why:
-            full = superposed_vector(list(raws), list(n_frames), c.stage2_segments)
+            full = superposed_vector(list(raws), list(n_frames), c.stage2_segments,
+                                     c.stage2_soft)
             f = _linear(self.stage2_reducer_, full[None])
             proba = self.stage2_.predict_proba(f)[0]
             k = int(np.argmax(proba))
@@ -518,9 +630,15 @@ class OnlineRecognizer:
             'classes': self.classes_, 'neutral': n_meta, 'graph_params': g_params,
             'graph_reducer': type(self.graph_reducer_).__name__,
             'graph_reducer_params': self.graph_reducer_.get_params(),
+            'stage2_reducer': c_red_name(self.stage2_reducer_),
             'stage2_reducer_params': self.stage2_reducer_.get_params(),
+            'stage2_classifier': self.config.stage2_classifier,
             'stage2_params': self.stage2_.get_params(),
             'temperature': self.temperature_,
+            # null = every run to stage 2 (JSON has no infinity)
+            'relative_threshold': (self.relative_threshold_
+                                   if math.isfinite(self.relative_threshold_) else None),
+            'routing_cv': self.routing_cv_,
             'novelty_threshold': self.novelty_threshold_ if np.isfinite(
                 self.novelty_threshold_) else None,
             'train_info': self.train_info_,
@@ -531,8 +649,8 @@ class OnlineRecognizer:
     def load(cls, path: str | Path) -> OnlineRecognizer:
         """Read a model written by :meth:`save` (refuses pickle, other kinds, bad schema)."""
         from mhstp_ros import model_io
-        from mhstp_ros.classifiers import MeanCosineClassifier
-        from mhstp_ros.reduction import OrthogonalClassLearning, PCAReducer
+        from mhstp_ros.classifiers import classifier_from_arrays
+        from mhstp_ros.reduction import OrthogonalClassLearning, PCAReducer, reducer_from_arrays
 
         arrays, meta = model_io.load_model(path, MODEL_KIND)
         try:
@@ -551,12 +669,22 @@ class OnlineRecognizer:
                        'PCAReducer': PCAReducer}[meta['graph_reducer']]
             self.graph_reducer_ = red_cls.from_arrays(part('greduce'),
                                                       meta['graph_reducer_params'])
-            self.stage2_reducer_ = OrthogonalClassLearning.from_arrays(
-                part('s2reduce'), meta['stage2_reducer_params'])
-            self.stage2_ = MeanCosineClassifier.from_arrays(part('stage2'),
-                                                            meta['stage2_params'])
+            # models written before stage 2 was configurable: OCL + mean cosine
+            self.stage2_reducer_ = reducer_from_arrays(
+                meta.get('stage2_reducer', 'ocl'), part('s2reduce'),
+                meta['stage2_reducer_params'])
+            self.stage2_ = classifier_from_arrays(
+                meta.get('stage2_classifier', 'cosine'), part('stage2'), meta['stage2_params'])
             self.classes_ = list(meta['classes'])
             self.temperature_ = float(meta['temperature'])
+            if 'relative_threshold' in meta:
+                thr = meta['relative_threshold']
+                self.relative_threshold_ = math.inf if thr is None else float(thr)
+            else:                        # models written before routing was calibrated
+                self.relative_threshold_ = float(self.config.relative_threshold)
+            if not self.relative_threshold_ >= 1.0:
+                raise ModelError(f'{path}: relative_threshold {self.relative_threshold_} < 1')
+            self.routing_cv_ = meta.get('routing_cv')
             nt = meta.get('novelty_threshold')
             self.novelty_threshold_ = -np.inf if nt is None else float(nt)
             self.train_info_ = meta.get('train_info', {})
@@ -676,6 +804,12 @@ def _make_reducer(name: str, dim: int, n_samples: int, n_classes: int):
     if name == 'pca':
         return PCAReducer(d)
     return OrthogonalClassLearning(d)
+
+
+def c_red_name(reducer) -> str:
+    """Registry name (``'ocl'`` / ``'pca'``) of a fitted reducer, for the model file."""
+    from mhstp_ros.reduction import PCAReducer
+    return 'pca' if isinstance(reducer, PCAReducer) else 'ocl'
 
 
 def _linear(reducer, x: np.ndarray) -> np.ndarray:

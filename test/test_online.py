@@ -196,6 +196,7 @@ def test_modes_route_to_stage_two(recognizer, samples, monkeypatch, mode, stage1
                                   expect_stage, expect_reason):
     s = samples[0]
     monkeypatch.setattr(recognizer.config, 'mode', mode)
+    monkeypatch.setattr(recognizer, 'relative_threshold_', 100.0)   # thesis value, log = 4.6
     scores = (-np.inf, -np.inf) if stage1 is None else (0.0, -margin)
     monkeypatch.setattr(recognizer.graph_, 'classify_run', _fake_stage1(stage1, margin, scores))
     d = recognizer.classify_sequence(s.skeleton.times, s.skeleton.positions)
@@ -206,6 +207,45 @@ def test_modes_route_to_stage_two(recognizer, samples, monkeypatch, mode, stage1
         assert d.label == 'unknown' and d.confidence == 0.0   # never mapped to a class
     else:
         assert d.label == stage1
+
+
+def test_infinite_threshold_routes_every_run_to_stage_two(recognizer, samples, monkeypatch):
+    s = samples[0]
+    monkeypatch.setattr(recognizer, 'relative_threshold_', math.inf)
+    monkeypatch.setattr(recognizer.graph_, 'classify_run',
+                        _fake_stage1('raise_left', math.inf, (0.0, -np.inf)))
+    d = recognizer.classify_sequence(s.skeleton.times, s.skeleton.positions)
+    assert d.stage == 2 and d.reason.endswith('+routed') and d.stage1_label == 'raise_left'
+    assert d.label == s.label
+
+
+def test_routing_is_calibrated_on_inner_folds(recognizer, samples):
+    cv = recognizer.routing_cv_
+    # 4 subjects -> 3 folds by subject; every training run decided once, held out
+    assert cv['by'] == 'subject' and cv['folds'] == 3 and cv['runs'] == len(samples)
+    assert set(cv['accuracy']) == {'1', '10', '100', '1000', '10000', '1e+06', 'inf'}
+    best = max(cv['accuracy'].values())
+    chosen = 'inf' if math.isinf(recognizer.relative_threshold_) \
+        else f'{recognizer.relative_threshold_:g}'
+    assert cv['accuracy'][chosen] == best
+    # ties go to the smallest threshold, i.e. the most stage-1 decisions
+    assert all(cv['accuracy'][k] < best for k in list(cv['accuracy'])[:list(cv['accuracy'])
+                                                                     .index(chosen)])
+    fixed = OnlineRecognizer(_config(routing='threshold', relative_threshold=30.0)).fit(samples)
+    assert fixed.relative_threshold_ == 30.0 and fixed.routing_cv_ is None
+
+
+def test_fitted_threshold_survives_save_load(recognizer, tmp_path, monkeypatch):
+    from mhstp_ros import model_io
+    for thr in (math.inf, 1e4):
+        monkeypatch.setattr(recognizer, 'relative_threshold_', thr)
+        rec2 = OnlineRecognizer.load(recognizer.save(tmp_path / f'm{thr}.npz'))
+        assert rec2.relative_threshold_ == thr
+    # a model file written before routing was calibrated falls back to its config value
+    arrays, meta = model_io.load_model(tmp_path / f'm{1e4}.npz', 'mhstp-online')
+    del meta['relative_threshold'], meta['routing_cv']
+    old = model_io.save_model(tmp_path / 'old.npz', arrays, meta)
+    assert OnlineRecognizer.load(old).relative_threshold_ == recognizer.config.relative_threshold
 
 
 def test_novelty_rejection_is_off_by_default_and_works(recognizer, samples, monkeypatch):

@@ -16,7 +16,7 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
     """Online-model options shared by ``mhstp train`` and ``mhstp eval online``."""
     from mhstp_ros.action_graph import DECODERS
     from mhstp_ros.neutral import LABEL_METHODS
-    from mhstp_ros.online import DEFAULT_CELLS, MODES, OnlineConfig
+    from mhstp_ros.online import DEFAULT_CELLS, MODES, ROUTINGS, STAGE2_CLASSIFIERS, OnlineConfig
 
     d = OnlineConfig()
     p.add_argument('--mode', choices=MODES, default=d.mode,
@@ -37,9 +37,22 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--neutral-dim', type=int, default=d.neutral_dim)
     p.add_argument('--stage2-dim', type=int, default=d.stage2_dim)
     p.add_argument('--stage2-segments', type=int, default=d.stage2_segments)
+    p.add_argument('--stage2-reducer', choices=('ocl', 'pca'), default=d.stage2_reducer)
+    p.add_argument('--stage2-classifier', choices=STAGE2_CLASSIFIERS,
+                   default=d.stage2_classifier,
+                   help="stage 2 on superposed runs: 'cosine' (thesis mean cosine) or 'svm' "
+                        '(linear SVM on normalised reduced features)')
+    p.add_argument('--stage2-svm-c', type=float, default=d.stage2_svm_c,
+                   help='C of --stage2-classifier svm')
+    p.add_argument('--stage2-soft', type=float, default=d.stage2_soft,
+                   help='vicinity update weight of the superposed stage-2 MH-STP (0 = off)')
     p.add_argument('--relative-threshold', type=float, default=d.relative_threshold,
                    help='3b: a best action less than this many times as likely as the second '
-                        'goes to stage 2')
+                        'goes to stage 2 (used as given with --routing threshold)')
+    p.add_argument('--routing', choices=ROUTINGS, default=d.routing,
+                   help='3b: calibrated = choose the relative threshold (incl. inf: every run '
+                        'to stage 2) by held-out accuracy on inner folds of the training '
+                        'subjects; threshold = use --relative-threshold (thesis: 100)')
     p.add_argument('--em-iter', type=int, default=d.em_iter, help='mode 2 EM iterations')
     p.add_argument('--window-frames', type=int, default=d.window_frames)
     p.add_argument('--window-s', type=float, default=None,
@@ -71,7 +84,10 @@ def config_from_args(args: argparse.Namespace):
         neutral_classes=tuple(args.neutral_classes), n_poses=args.poses,
         graph_dim=args.graph_dim, graph_reducer=args.graph_reducer,
         neutral_dim=args.neutral_dim, stage2_dim=args.stage2_dim,
-        stage2_segments=args.stage2_segments, relative_threshold=args.relative_threshold,
+        stage2_segments=args.stage2_segments, stage2_reducer=args.stage2_reducer,
+        stage2_classifier=args.stage2_classifier, stage2_svm_c=args.stage2_svm_c,
+        stage2_soft=args.stage2_soft, relative_threshold=args.relative_threshold,
+        routing=args.routing,
         em_iter=args.em_iter, window_frames=args.window_frames, window_s=args.window_s,
         confirm_windows=args.confirm_windows, min_run_windows=args.min_run_windows,
         novelty=args.novelty, novelty_quantile=args.novelty_quantile,
@@ -156,6 +172,14 @@ def run(args: argparse.Namespace) -> int:
             dec_ms = 1e3 * sum(r.decide_seconds) / len(r.decide_seconds)
             print(f'  {r.subset} {r.test}: training {fit_s:.1f} s per split, {dec_ms:.1f} ms '
                   'per test sample (windows + decision)')
+            if cfg.mode == '3b':
+                from collections import Counter
+                how = 'chosen on inner training folds' if cfg.routing == 'calibrated' \
+                    else 'fixed'
+                got = Counter('inf (every run to stage 2)' if t == float('inf') else f'{t:g}'
+                              for t in r.thresholds)
+                print(f'  3b relative threshold ({how}): '
+                      + ', '.join(f'{k} in {n} split(s)' for k, n in got.items()))
     if not args.no_stream:
         streams = ev.evaluate_streams(dataset, args.protocol, cfg, repeats=args.repeats,
                                       seed=args.seed, gap_s=args.gap_s, mhstp_config=mcfg,
