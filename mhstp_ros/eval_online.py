@@ -493,7 +493,7 @@ def neutral_report(dataset: Dataset, protocol: str, config: OnlineConfig, *,
     sp = jobs[0][0]
     train = [samples[i] for i in sp.train]
     test = [samples[i] for i in sp.test]
-    has_gt = all(s.start_s is not None for s in samples)
+    has_gt = all(s.start_s is not None or s.end_s is not None for s in samples)
     out = []
     for method in methods:
         cfg = dataclasses.replace(config, labels=method, random_state=seed)
@@ -502,8 +502,7 @@ def neutral_report(dataset: Dataset, protocol: str, config: OnlineConfig, *,
                                                                   if has_gt else ())}
         per_label: dict[str, list[np.ndarray]] = {}
         for s in test:
-            seq = s.skeleton if s.start_s is None else s.skeleton.crop(s.start_s - 1.0,
-                                                                      s.end_s + 1.0)
+            seq = sample_context(s)      # handles an interval open on one side
             wins, bounds, _ = rec.sample_windows(seq.times, seq.positions)
             if not wins:
                 continue
@@ -516,7 +515,9 @@ def neutral_report(dataset: Dataset, protocol: str, config: OnlineConfig, *,
                 [window_speeds(seq.times, seq.positions, bounds)], [s.label]))
             if has_gt:
                 refs['ground-truth'].append(ground_truth_labels(
-                    [w.t_start for w in wins], [w.t_end for w in wins], [(s.start_s, s.end_s)]))
+                    [w.t_start for w in wins], [w.t_end for w in wins],
+                    [(-np.inf if s.start_s is None else s.start_s,
+                      np.inf if s.end_s is None else s.end_s)]))
         allp = np.concatenate(preds)
         agreement = {m: 100.0 * float(np.mean(allp == np.concatenate(r)))
                      for m, r in refs.items()}

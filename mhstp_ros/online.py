@@ -283,21 +283,24 @@ class OnlineRecognizer:
         """
         engine = engine or self.new_engine()
         engine.reset()
-        wins, bounds, rejected, first = [], [], 0, None
-        for i, (t, p) in enumerate(zip(times, positions, strict=True)):
+        times = np.asarray(times, dtype=np.float64)
+        wins, rejected = [], 0
+        for t, p in zip(times, positions, strict=True):
             try:
                 w = engine.push(0, t, p)
             except DataError:
                 rejected += 1
                 continue
-            if first is None:
-                first = i
             if w is not None:
                 wins.append(w)
-                bounds.append((first, i + 1))
-                first = None
         engine.reset()
-        return wins, np.asarray(bounds, dtype=np.int64).reshape(-1, 2), rejected
+        # Frame bounds from each window's own time span: a gap inside the recording resets
+        # the engine and drops its partial window, so counting frames since the last
+        # emitted window would give the next window frames it never saw.
+        starts = np.searchsorted(times, [w.t_start for w in wins], side='left')
+        stops = np.searchsorted(times, [w.t_end for w in wins], side='right')
+        bounds = np.stack([starts, stops], axis=1) if wins else np.zeros((0, 2))
+        return wins, bounds.astype(np.int64).reshape(-1, 2), rejected
 
     # ------------------------------------------------------------------------- fit
     def fit(self, data: Dataset | Iterable[Sample], *, verbose: bool = False) -> OnlineRecognizer:

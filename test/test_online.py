@@ -7,6 +7,7 @@ rest-to-rest clips of KARD and UTD-MHAD.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -329,3 +330,37 @@ def test_match_decisions_and_stream_building(samples):
     assert len(stream.truth) == 3 and np.all(np.diff(stream.sequence.times) > 0)
     for (_, a, b), s in zip(stream.truth, samples[:3], strict=True):
         assert b - a == pytest.approx(s.skeleton.times[-1] - s.skeleton.times[0])
+
+
+def test_sample_windows_bounds_after_a_gap_reset(recognizer, samples):
+    # A 5 s gap after frame 37 resets the engine: frames 35-36 form a partial window that is
+    # dropped, so the next window must start at frame 37, not at 35.
+    s = samples[0]
+    times = s.skeleton.times.copy()
+    times[37:] += 5.0
+    wins, bounds, rejected = recognizer.sample_windows(times, s.skeleton.positions)
+    assert rejected == 0 and len(wins) == len(bounds) > 8
+    for w, (a, b) in zip(wins, bounds, strict=True):
+        assert b - a == w.n_frames
+        assert times[a] == w.t_start and times[b - 1] == w.t_end
+    assert 37 in bounds[:, 0] and 35 not in bounds[:, 0]
+
+
+def test_neutral_report_accepts_intervals_open_on_one_side():
+    """skeleton-csv allows start_s without end_s (and vice versa); the report must not crash."""
+    from mhstp_ros.eval_online import neutral_report
+    from mhstp_ros.skeleton import Dataset
+
+    rng = np.random.default_rng(3)
+    samples = []
+    for side in ('right', 'left'):
+        for i in range(8):
+            s = _sample(side, i, rng)
+            t = s.skeleton.times
+            one_side = {'start_s': float(t[15])} if i % 2 else {'end_s': float(t[-15])}
+            samples.append(dataclasses.replace(s, **one_side))
+    reports = neutral_report(Dataset('synthetic', samples), 'cross-subject', _config(),
+                             methods=('auto',))
+    (rep,) = reports
+    assert set(rep.agreement) == {'auto', 'motion', 'ground-truth'}
+    assert rep.n_windows > 0 and all(0.0 <= v <= 100.0 for v in rep.agreement.values())
