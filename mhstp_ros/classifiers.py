@@ -215,13 +215,16 @@ class CosineKNNClassifier(_TrainingSetClassifier):
         self.train_index_ = yi.astype(np.int64)
         sims = self.train_unit_ @ self.train_unit_.T
         np.fill_diagonal(sims, -np.inf)                          # leave-one-out
-        self.temperature_ = (fit_temperature(self._vote(sims), yi) if len(yi) > 1 else 1.0)
+        self.temperature_ = (fit_temperature(self._vote(sims, leave_one_out=True), yi)
+                             if len(yi) > 1 else 1.0)
         return self
 
-    def _vote(self, sims: np.ndarray) -> np.ndarray:
+    def _vote(self, sims: np.ndarray, *, leave_one_out: bool = False) -> np.ndarray:
         k_cls = self.classes_.size
         n, n_train = sims.shape
-        k = min(int(self.n_neighbors), max(n_train - 1, 1), n_train)
+        # leave-one-out (temperature fit) has one candidate fewer than a real query
+        available = max(n_train - 1, 1) if leave_one_out else n_train
+        k = min(int(self.n_neighbors), available)
         idx = np.argpartition(-sims, k - 1, axis=1)[:, :k] if k < n_train else \
             np.tile(np.arange(n_train), (n, 1))
         near = np.take_along_axis(sims, idx, axis=1)

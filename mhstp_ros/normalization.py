@@ -336,8 +336,14 @@ def learn_bone_lengths(list_of_positions: Sequence[np.ndarray]) -> np.ndarray:
     direct distance to the nearest present ancestor is stored at the child's bone and the
     intermediate bones stay ``NaN`` (see :func:`effective_length`). ``NaN`` for bones never
     observed. Zero-length measurements (frozen/duplicated joints) are ignored.
+
+    When the training set mixes layouts (e.g. 20- and 15-joint sequences), a bone measured
+    to its real parent somewhere uses only those measurements: the 15-joint elbow-hand
+    distance is stored at the hand's bone only when no sequence has wrists, instead of being
+    averaged with the wrist-hand lengths it does not measure.
     """
-    samples: list[list[np.ndarray]] = [[] for _ in BONES]
+    direct: list[list[np.ndarray]] = [[] for _ in BONES]
+    skipping: list[list[np.ndarray]] = [[] for _ in BONES]
     for positions in list_of_positions:
         pos = _check_positions(positions)
         present = np.isfinite(pos).all(axis=2).any(axis=0)
@@ -345,13 +351,14 @@ def learn_bone_lengths(list_of_positions: Sequence[np.ndarray]) -> np.ndarray:
             start = 0.5 * (pos[:, _HL] + pos[:, _HR]) if a == -2 else pos[:, a]
             d = np.linalg.norm(pos[:, j] - start, axis=1)
             d = d[np.isfinite(d) & (d > 1e-6)]
-            samples[BONE_OF_CHILD[j]].append(d)
+            (direct if a == PARENT[j] else skipping)[BONE_OF_CHILD[j]].append(d)
     out = np.full(len(BONES), np.nan)
-    for i, parts in enumerate(samples):
-        if parts:
-            values = np.concatenate(parts)
+    for i in range(len(BONES)):
+        for parts in (direct[i], skipping[i]):
+            values = np.concatenate(parts) if parts else np.zeros(0)
             if values.size:
                 out[i] = float(np.median(values))
+                break
     return out
 
 

@@ -122,3 +122,13 @@ def test_local_mean_beats_global_mean_on_multimodal_classes():
     local = LocalMeanCosineClassifier(3).fit(x, y).score(xt, yt)
     assert local >= MeanCosineClassifier().fit(x, y).score(xt, yt)
     assert local > 0.95
+
+
+def test_knn_with_as_many_neighbours_as_training_samples_is_a_majority_vote():
+    # 3 samples of 'a', 2 of 'b'; a query next to 'b' with k = n_train: every training
+    # sample votes, so 'a' wins (a cap at n_train - 1 would make it a 2-2 tie won by 'b').
+    x = np.array([[1.0, 0.0], [0.9, 0.1], [0.8, 0.2], [0.0, 1.0], [0.1, 0.9]])
+    y = np.array(['a', 'a', 'a', 'b', 'b'])
+    q = np.array([[0.05, 1.0]])
+    assert CosineKNNClassifier(n_neighbors=5).fit(x, y).predict(q)[0] == 'a'
+    assert CosineKNNClassifier(n_neighbors=1).fit(x, y).predict(q)[0] == 'b'

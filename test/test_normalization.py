@@ -186,3 +186,15 @@ def test_invalid_modes_raise_config_error():
         normalize(wave(3), Normalization(size='big'))
     with pytest.raises(ConfigError, match='bone_lengths'):
         normalize(wave(3), Normalization(), bone_lengths=np.ones(3))
+
+
+def test_learned_lengths_on_mixed_layouts_keep_real_parent_measurements():
+    # 20-joint and 15-joint (NiTE, no wrists) sequences in one training set: the hand bone
+    # (wrist -> hand) must come from the sequences that have wrists only, not be averaged
+    # with the 15-joint elbow -> hand distance stored at the same bone.
+    full = [wave(20, seed=s) for s in range(2)]
+    learned_full = learn_bone_lengths(full)
+    mixed = learn_bone_lengths(full + [nite(wave(20, seed=5)) for _ in range(3)])
+    hl = JOINT_INDEX['hand_left']
+    hand_bone = [i for i, (a, b) in enumerate(BONE_INDEX) if b == hl][0]
+    assert mixed[hand_bone] == pytest.approx(learned_full[hand_bone], abs=1e-9)
