@@ -22,6 +22,8 @@ confidence for thresholds (e.g. "unknown"), not as an exact probability.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.special import log_softmax, softmax
@@ -312,7 +314,12 @@ class LinearSVMClassifier(_ScoreClassifier):
             self.n_iter_ = 1
             return np.zeros((1, X.shape[1])), np.zeros(1)
         svm = LinearSVC(C=float(self.C), max_iter=int(self.max_iter), dual='auto')
-        svm.fit(X, yi)
+        with warnings.catch_warnings():
+            # few samples per class (small folds) trip sklearn's "looks like regression"
+            # heuristic on the integer class codes; they are class codes by construction
+            warnings.filterwarnings('ignore', message='The number of unique classes',
+                                    category=UserWarning)
+            svm.fit(X, yi)
         self.n_iter_ = int(svm.n_iter_)
         coef, icpt = svm.coef_, svm.intercept_
         if k == 2:                           # liblinear returns one row for binary problems

@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:  # noqa: C901 - a linear script, kept 
     else:
         model_path = out / 'model.npz'
         print(f'[demo] training the online model on {len(split.train)} samples '
-              '(neutral SVM, action graph, stage-2 cosine) ...', flush=True)
+              '(neutral SVM, action graph, stage-2 classifier) ...', flush=True)
         started = time.perf_counter()
         recognizer = OnlineRecognizer().fit([dataset.samples[i] for i in split.train])
         recognizer.save(model_path)
