@@ -172,10 +172,16 @@ def test_pending_action_is_decided_and_published_at_shutdown(kard, model_path, r
         sample = next(s for s in kard.samples if s.label == 'bend' and s.subject == '2')
         seq = sample.skeleton
         cut = int(0.6 * len(seq.times))      # stop in the middle of the action
-        for t, pos in zip(seq.times[:cut], seq.positions[:cut], strict=True):
+        for i, (t, pos) in enumerate(zip(seq.times[:cut], seq.positions[:cut], strict=True)):
             pub.publish(builder.build(int(t * 1e9), {0: pos}))
             executor.spin_once(timeout_sec=0.0)
             time.sleep(0.002)
+            if i % 20 == 19:
+                # pace by the node's own count: a reliable KEEP_LAST(50) writer overwrites
+                # samples a reader still starting up (or starved on a loaded CI core) has
+                # not acknowledged, which made this test flaky
+                assert _spin_until(executor, lambda n=i + 1: any(
+                    int(_kv(d, 'messages')) >= n for d in diags), 30), f'node stalled at {i}'
         # a frame going back in time: counted on /diagnostics under the core's reason
         pub.publish(builder.build(int(seq.times[0] * 1e9), {0: seq.positions[0]}))
         key = 'rejected: frame rejected (time_backwards)'
