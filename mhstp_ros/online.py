@@ -10,9 +10,11 @@ windows between neutral poses is one action: when the body is back in a neutral 
 * **stage 1**: the reduced windows are decoded by the
   :class:`~mhstp_ros.action_graph.ActionGraph` (global Viterbi by default);
 * **stage 2** (modes ``3a``/``3b``): when stage 1 is *unknown* (every action ``-inf`` or a
-  tie), and in ``3b`` also when the best action is less than ``relative_threshold`` (100)
-  times as likely as the second best, the run's raw short MH-STPs are superposed into one
-  full MH-STP (thesis Figure 33) and classified by the offline mean-cosine classifier.
+  tie), and in ``3b`` also when the best action is less than the relative threshold times
+  as likely as the second best (thesis: 100; by default the threshold, possibly infinite,
+  is chosen on inner folds of the training subjects, see ``routing``), the run's raw short
+  MH-STPs are superposed into one full MH-STP (thesis Figure 33) and classified by the
+  stage-2 classifier (PCA + linear SVM by default; the thesis' OCL + mean cosine selectable).
 
 Modes: ``1`` global matrices as counted; ``2`` zeros smoothed + per-action EM; ``3a``/``3b``
 as ``1`` plus stage 2. Unknown is reported as the label ``'unknown'``, never mapped to a
@@ -78,8 +80,9 @@ class Decision:
         n_windows: short MH-STP windows in the run.
         stage1_label: stage-1 outcome (``'unknown'`` if it could not decide).
         reason: why the run ended (``'neutral'``, ``'max_run'``, ``'flush'``, ``'forget'``,
-            ``'gap'``) and, after a ``+``, why stage 2 ran (``'unknown'``/``'low_confidence'``)
-            or why the label is unknown (``'novelty'``).
+            ``'gap'``) and, after a ``+``, why stage 2 ran (``'unknown'``, ``'low_confidence'``,
+            or ``'routed'`` when the fitted relative threshold is infinite) or why the label
+            is unknown (``'novelty'``).
     """
 
     body: int
@@ -100,14 +103,19 @@ class OnlineConfig:
     """Parameters of the online model (saved in the model file).
 
     Defaults are the thesis' (5-frame windows, neutral SVM on 20-D PCA, action graph on 15-D
-    features with 45 salient poses, relative threshold 100, stage 2 on 40-D OCL) except
-    (measurements in docs/results_online.md): short MH-STPs on a 20^3 grid with stage 1 on
-    it max-pooled to 10^3 (``pool=2``, exactly the thesis' 10^3 features) and stage 2 on the
-    full 20^3 grid (UTD-MHAD cross-subject 38 % -> 67 %); a run ends after
-    ``confirm_windows=2`` neutral windows (fewer split actions in streams); and
-    the graph's 15-D reduction is PCA (``graph_reducer='pca'``: OCL fitted on single windows
-    overfits, 17% vs 44% per-window nearest-mean accuracy on KARD cross-subject) and stage 2
-    superposes into ``stage2_segments=3`` segments (86% vs 73% for one segment, same test).
+    features with 45 salient poses) except (measurements in docs/results_online.md):
+
+    * the 3b relative threshold is chosen on inner training folds (``routing='calibrated'``;
+      the thesis' fixed 100 is ``routing='threshold'``);
+    * stage 2 is PCA 70-D + linear SVM (thesis: OCL 40-D + mean cosine; KARD cross-subject
+      90.6 % -> 93.3 % with calibrated routing);
+    * short MH-STPs on a 20^3 grid, stage 1 on it max-pooled to 10^3 (``pool=2``, exactly the
+      thesis' 10^3 features), stage 2 on the full 20^3 grid (UTD-MHAD cross-subject
+      38 % -> 67 %);
+    * a run ends after ``confirm_windows=2`` neutral windows (fewer split actions in streams);
+    * the graph's 15-D reduction is PCA (``graph_reducer='pca'``: OCL fitted on single
+      windows overfits, 17 % vs 44 % per-window nearest-mean accuracy on KARD cross-subject);
+    * stage 2 superposes into ``stage2_segments=3`` segments (86 % vs 73 % for one segment).
     """
 
     mode: str = '3b'
