@@ -641,7 +641,7 @@ class OnlineRecognizer:
             'classes': self.classes_, 'neutral': n_meta, 'graph_params': g_params,
             'graph_reducer': type(self.graph_reducer_).__name__,
             'graph_reducer_params': self.graph_reducer_.get_params(),
-            'stage2_reducer': c_red_name(self.stage2_reducer_),
+            'stage2_reducer': self.config.stage2_reducer,
             'stage2_reducer_params': self.stage2_reducer_.get_params(),
             'stage2_classifier': self.config.stage2_classifier,
             'stage2_params': self.stage2_.get_params(),
@@ -815,12 +815,6 @@ def _make_reducer(name: str, dim: int, n_samples: int, n_classes: int):
     if name == 'pca':
         return PCAReducer(d)
     return OrthogonalClassLearning(d)
-
-
-def c_red_name(reducer) -> str:
-    """Registry name (``'ocl'`` / ``'pca'``) of a fitted reducer, for the model file."""
-    from mhstp_ros.reduction import PCAReducer
-    return 'pca' if isinstance(reducer, PCAReducer) else 'ocl'
 
 
 def _linear(reducer, x: np.ndarray) -> np.ndarray:
