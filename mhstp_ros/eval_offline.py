@@ -163,12 +163,16 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
              variants: Sequence[Variant] = (Variant(),), repeats: int = 10, seed: int = 0,
              subsets: Sequence[str] | None = None, tests: Sequence[str] | None = None,
              progress: bool = False, learn_sizes: bool = True,
+             extra_grids: Sequence = (), augment: bool = False,
              on_split: Callable[[str], None] | None = None
              ) -> dict[tuple[int, int], list[CellResult]]:
     """Run ``protocol`` for every MH-STP config x variant on shared splits.
 
     Features are computed once per (config, split) (bone lengths learned on that split's
     training samples) and reused by every variant, which is what makes sweeps affordable.
+    ``extra_grids`` are stacked beside every config's MH-STP and ``augment`` adds augmented
+    training copies (see :class:`~mhstp_ros.offline.OfflineRecognizer`); test samples are
+    never augmented.
 
     Returns:
         ``{(config index, variant index): [CellResult per (subset, test)]}``; MSR thesis /
@@ -212,20 +216,22 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
             for ci, cfg in enumerate(configs):
                 for split in split_list:
                     train = [samples[i] for i in split.train]
-                    feat = MHSTPFeaturizer(cfg, learn_sizes=learn_sizes).fit(train)
+                    feat = MHSTPFeaturizer(cfg, learn_sizes=learn_sizes,
+                                           extra_grids=tuple(extra_grids),
+                                           augment=augment).fit(train)
                     t0 = time.perf_counter()
-                    used = np.concatenate([split.train, split.test])
-                    x_used = feat.transform([samples[i] for i in used])
-                    feat_s = (time.perf_counter() - t0) / max(len(used), 1)
-                    x_tr, x_te = x_used[:len(split.train)], x_used[len(split.train):]
-                    y_tr, y_te = y_all[split.train], y_all[split.test]
+                    x_te = feat.transform([samples[i] for i in split.test])
+                    feat_s = (time.perf_counter() - t0) / max(len(split.test), 1)
+                    x_tr, source = feat.transform_train(train)
+                    y_tr, y_te = y_all[split.train][source], y_all[split.test]
                     for vi, var in enumerate(variants):
                         rec = var
                         model = OfflineRecognizer(
                             cfg, reducer=rec.reducer, n_components=rec.n_components,
                             classifier=rec.classifier, reducer_params=dict(rec.reducer_params),
                             classifier_params=dict(rec.classifier_params),
-                            learn_sizes=learn_sizes)
+                            learn_sizes=learn_sizes, extra_grids=tuple(extra_grids),
+                            augment=augment)
                         model.featurizer_ = feat
                         model.fit_features(x_tr, y_tr)
                         t1 = time.perf_counter()
@@ -234,7 +240,7 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
                         cell = cells[(ci, vi)]
                         cell.accuracies.append(float(np.mean(pred == y_te)))
                         cell.n_test.append(int(len(y_te)))
-                        cell.n_train.append(int(len(y_tr)))
+                        cell.n_train.append(int(len(split.train)))
                         cell.split_names.append(split.name)
                         cell.seconds_per_sample.append(feat_s + cls_s)
                         np.add.at(cell.confusion,

@@ -33,36 +33,90 @@ class MHSTPFeaturizer:
             delay 100).
         learn_sizes: learn bone lengths in :meth:`fit` (else the config's own size mode,
             e.g. the thesis' Table 7 lengths, is used unchanged).
+        extra_grids: further MH-STP configs (e.g. :func:`mhstp_ros.mhstp.arm_grid`) whose
+            flattened MH-STPs are appended. With any extra grid every block is scaled to
+            unit L2 norm per sample, so each grid weighs the same whatever its cell count
+            (without one, the single block keeps its [0, 1] values, as in the thesis).
+        augment: :meth:`fit_transform_train` adds the variants of
+            :func:`mhstp_ros.augmentation.augment_sequence` of every training sample.
 
     Attributes:
         bone_lengths_: (n_bones,) reference lengths learned from the training samples, or
             ``None`` when ``learn_sizes`` is off.
     """
 
-    def __init__(self, config=None, *, learn_sizes: bool = True):
+    def __init__(self, config=None, *, learn_sizes: bool = True, extra_grids: tuple = (),
+                 augment: bool = False):
         self.config = config
         self.learn_sizes = learn_sizes
+        self.extra_grids = extra_grids
+        self.augment = augment
 
     def _config(self):
         from mhstp_ros.mhstp import MHSTPConfig
         return self.config if self.config is not None else MHSTPConfig()
 
+    @property
+    def grids(self) -> list:
+        """Every MH-STP config, the main one first."""
+        return [self._config(), *self.extra_grids]
+
+    @property
+    def n_features(self) -> int:
+        """Length of one feature vector."""
+        return int(sum(g.n_features for g in self.grids))
+
     def fit(self, samples: Sequence[Sample]) -> MHSTPFeaturizer:
         """Learn the reference bone lengths from the training ``samples``."""
         from mhstp_ros.normalization import learn_bone_lengths
+        for g in self.grids:
+            g.validate()
         self.bone_lengths_ = (learn_bone_lengths(sample_positions(samples))
                               if self.learn_sizes else None)
         self.fitted_ = True
         return self
 
     def transform(self, samples: Sequence[Sample]) -> np.ndarray:
-        """(n_samples, n_cells) float32 features in [0, 1]."""
-        from mhstp_ros.mhstp import mhstp_features
+        """(n_samples, n_features) float32 features."""
         if not getattr(self, 'fitted_', False):
             raise RuntimeError('MHSTPFeaturizer.transform called before fit')
-        return np.asarray(mhstp_features(sample_positions(samples), self._config(),
-                                         bone_lengths=self.bone_lengths_), dtype=np.float32)
+        return self.transform_positions(sample_positions(samples))
+
+    def transform_positions(self, positions: Sequence[np.ndarray]) -> np.ndarray:
+        """Features of (F, 20, 3) position arrays (see :meth:`transform`)."""
+        from mhstp_ros.mhstp import mhstp_features
+        blocks = [np.asarray(mhstp_features(positions, g, bone_lengths=self.bone_lengths_),
+                             dtype=np.float32) for g in self.grids]
+        if len(blocks) == 1:
+            return blocks[0]
+        for b in blocks:
+            b /= np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
+        return np.hstack(blocks)
 
     def fit_transform(self, samples: Sequence[Sample]) -> np.ndarray:
         """:meth:`fit` then :meth:`transform` on the same samples."""
         return self.fit(samples).transform(samples)
+
+    def transform_train(self, samples: Sequence[Sample]) -> tuple[np.ndarray, np.ndarray]:
+        """Training features, with augmented copies when ``augment`` is on.
+
+        Returns:
+            ``(x, source)``: features (n_out, n_features) and, for each row, the index of
+            the sample it comes from (``arange(n)`` without augmentation; the originals
+            come first, in order).
+        """
+        from mhstp_ros.augmentation import augment_sequence
+        positions = sample_positions(samples)
+        x = self.transform_positions(positions)
+        source = np.arange(len(positions))
+        if not self.augment:
+            return x, source
+        extra, extra_src = [], []
+        for i, p in enumerate(positions):
+            variants = augment_sequence(p)
+            extra += variants
+            extra_src += [i] * len(variants)
+        if not extra:
+            return x, source
+        return (np.vstack([x, self.transform_positions(extra)]),
+                np.concatenate([source, np.asarray(extra_src, dtype=np.intp)]))

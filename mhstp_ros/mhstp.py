@@ -28,7 +28,7 @@ frame per cell with a few vectorised numpy operations instead of updating the gr
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -60,11 +60,17 @@ from mhstp_ros.skeleton import JOINT_INDEX, N_JOINTS, NITE_TO_CANONICAL, PARENT
 
 __all__ = [
     'THESIS_BONE_LENGTHS', 'MHSTPConfig', 'Normalization', 'full_mhstp', 'learn_bone_lengths',
-    'mhstp_features', 'raw_mhstp', 'scale_values', 'short_mhstps', 'superpose', 'MHSTPStream',
-    'ShortMHSTP',
+    'mhstp_features', 'raw_mhstp', 'ARM_JOINTS', 'arm_grid', 'scale_values', 'short_mhstps',
+    'superpose', 'MHSTPStream', 'ShortMHSTP',
 ]
 
 HISTORY_MODES = ('continuous', 'per_segment')
+
+#: The joints of both arms (shoulders to hands) in :data:`~mhstp_ros.skeleton.JOINTS` order.
+ARM_JOINTS: tuple[str, ...] = (
+    'shoulder_left', 'elbow_left', 'wrist_left', 'hand_left',
+    'shoulder_right', 'elbow_right', 'wrist_right', 'hand_right',
+)
 
 
 @dataclass(frozen=True)
@@ -88,6 +94,11 @@ class MHSTPConfig:
         soft: vicinity update weight in [0, 1): after building, every untouched-or-lower cell
             next to a touched one gets ``soft`` times its face-neighbours' maximum (thesis
             ch. 8 idea; 0 = off). Not applied to short MH-STPs.
+        joints: names of the joints (:data:`mhstp_ros.skeleton.JOINTS`) whose points enter
+            the grid, or ``None`` for all. The whole skeleton is still normalised (location
+            and facing need the hips and neck); the other joints and every bone reaching
+            them are then left out, so e.g. :data:`ARM_JOINTS` gives a grid of the arms
+            alone (see :func:`arm_grid`).
         normalization: the :class:`~mhstp_ros.normalization.Normalization` to apply.
     """
 
@@ -104,6 +115,7 @@ class MHSTPConfig:
     history: str = 'continuous'
     clip_outside: bool = False
     soft: float = 0.0
+    joints: tuple[str, ...] | None = None
     normalization: Normalization = field(default_factory=Normalization)
 
     @property
@@ -117,6 +129,15 @@ class MHSTPConfig:
         """Cells of one time segment."""
         nx, ny, nz = self.shape
         return nx * ny * nz
+
+    @property
+    def joint_mask(self) -> np.ndarray:
+        """(20,) bool: the joints whose points enter the grid (see ``joints``)."""
+        if self.joints is None:
+            return np.ones(N_JOINTS, dtype=bool)
+        mask = np.zeros(N_JOINTS, dtype=bool)
+        mask[[JOINT_INDEX[j] for j in self.joints]] = True
+        return mask
 
     @property
     def n_features(self) -> int:
@@ -143,12 +164,21 @@ class MHSTPConfig:
         for name, ok in checks:
             if not ok:
                 raise ConfigError(f'invalid MH-STP parameter {name}={getattr(self, name)!r}')
+        if self.joints is not None:
+            if isinstance(self.joints, str) or not self.joints:
+                raise ConfigError(f'joints must be a non-empty list of joint names or None, '
+                                  f'got {self.joints!r}')
+            unknown = [j for j in self.joints if j not in JOINT_INDEX]
+            if unknown:
+                raise ConfigError(f'unknown joint name(s) {unknown} in MH-STP joints; '
+                                  f'known: {", ".join(JOINT_INDEX)}')
         self.normalization.validate()
 
     def to_dict(self) -> dict:
         """JSON-able dict (for model metadata); inverse of :meth:`from_dict`."""
         d = asdict(self)
         d['cells'] = list(self.shape) if not np.isscalar(self.cells) else int(self.cells)
+        d['joints'] = None if self.joints is None else list(self.joints)
         return d
 
     @classmethod
@@ -158,12 +188,30 @@ class MHSTPConfig:
         norm = Normalization(**d.pop('normalization', {}))
         if isinstance(d.get('cells'), list):
             d['cells'] = tuple(d['cells'])
+        if isinstance(d.get('joints'), list):
+            d['joints'] = tuple(d['joints'])
         try:
             cfg = cls(normalization=norm, **d)
         except TypeError as exc:
             raise ConfigError(f'bad MH-STP config: {exc}') from None
         cfg.validate()
         return cfg
+
+
+def arm_grid(base: MHSTPConfig | None = None, *, cells: int = 20, segments: int = 5,
+             extent: float = 1.4, z_offset: float = 0.35) -> MHSTPConfig:
+    """A finer MH-STP of the arms only, to stack beside the whole-body one.
+
+    The weakest classes of the whole-body grid are fine arm motions (draw x / tick / circle,
+    hammer, hand catch) that its 13-20 cm cells blur. This grid follows only
+    :data:`ARM_JOINTS` in a cube ``extent`` wide centred ``z_offset`` above the hip centre
+    (chest height; arms of an average adult reach about 0.7 m from the shoulders), with
+    ``extent / cells`` = 7 cm cells and more time segments. Everything else (normalisation,
+    delay, soft update, spacing) is copied from ``base``. Measured in docs/results.md.
+    """
+    base = base or MHSTPConfig()
+    return replace(base, cells=int(cells), segments=int(segments), extent=float(extent),
+                   z_offset=float(z_offset), joints=ARM_JOINTS)
 
 
 # ----------------------------------------------------------------------------- low level
@@ -339,6 +387,8 @@ def sequence_touches(positions: np.ndarray, config: MHSTPConfig,
     config.validate()
     pos = _check_sequence(positions)
     norm = normalize(pos, config.normalization, bone_lengths)
+    if config.joints is not None:
+        norm[:, ~config.joint_mask] = np.nan
     ref = reference_lengths(config.normalization, bone_lengths)
     layout = sequence_layout(norm, config, ref)
     pts = skeleton_points(norm, layout)
@@ -527,9 +577,11 @@ class MHSTPStream:
 
     def _init_layout(self, pos: np.ndarray) -> None:
         finite = np.isfinite(pos).all(axis=1)
-        present = np.ones(N_JOINTS, dtype=bool) if (finite & ~_NITE_MASK).any() else _NITE_MASK
+        full = np.ones(N_JOINTS, dtype=bool) if (finite & ~_NITE_MASK).any() else _NITE_MASK
+        # size normalisation walks the whole skeleton; only the drawn layout is a subset
+        present = full & self.config.joint_mask
         if self._ref is not None:
-            self._size = SizeNormalizer(present, self._ref)
+            self._size = SizeNormalizer(full, self._ref)
             lengths = reference_layout_lengths(present, self._ref)
         else:
             lengths = np.full(N_JOINTS, np.nan)

@@ -41,6 +41,10 @@ class OfflineRecognizer:
         reducer_params / classifier_params: extra keyword arguments for them.
         learn_sizes: learn bone lengths from the training samples (see
             :mod:`mhstp_ros.features`).
+        extra_grids: further MH-STP configs stacked beside ``config`` (e.g.
+            :func:`mhstp_ros.mhstp.arm_grid`; see :class:`~mhstp_ros.features.MHSTPFeaturizer`).
+        augment: train on augmented copies of the training samples too
+            (:mod:`mhstp_ros.augmentation`).
 
     Attributes (after :meth:`fit`):
         featurizer_, reducer_, classifier_, classes_.
@@ -48,7 +52,8 @@ class OfflineRecognizer:
 
     def __init__(self, config=None, *, reducer: str = 'ocl', n_components: int = 40,
                  classifier: str = 'cosine', reducer_params: dict | None = None,
-                 classifier_params: dict | None = None, learn_sizes: bool = True):
+                 classifier_params: dict | None = None, learn_sizes: bool = True,
+                 extra_grids: tuple = (), augment: bool = False):
         self.config = config
         self.reducer = reducer
         self.n_components = n_components
@@ -56,6 +61,15 @@ class OfflineRecognizer:
         self.reducer_params = dict(reducer_params or {})
         self.classifier_params = dict(classifier_params or {})
         self.learn_sizes = learn_sizes
+        self.extra_grids = tuple(extra_grids)
+        self.augment = augment
+
+    def make_featurizer(self) -> MHSTPFeaturizer:
+        """An unfitted featurizer with this recognizer's grids and augmentation."""
+        for g in self.extra_grids:
+            g.validate()
+        return MHSTPFeaturizer(self._config(), learn_sizes=self.learn_sizes,
+                               extra_grids=self.extra_grids, augment=self.augment)
 
     def _config(self):
         from mhstp_ros.mhstp import MHSTPConfig
@@ -68,9 +82,9 @@ class OfflineRecognizer:
         samples = list(samples)
         if not samples:
             raise ConfigError('no training samples')
-        self.featurizer_ = MHSTPFeaturizer(self._config(), learn_sizes=self.learn_sizes)
-        x = self.featurizer_.fit_transform(samples)
-        y = np.array([s.label for s in samples])
+        self.featurizer_ = self.make_featurizer().fit(samples)
+        x, source = self.featurizer_.transform_train(samples)
+        y = np.array([s.label for s in samples])[source]
         return self.fit_features(x, y)
 
     def fit_features(self, x: np.ndarray, y: np.ndarray) -> OfflineRecognizer:
@@ -133,6 +147,8 @@ class OfflineRecognizer:
             'classifier': self.classifier,
             'classifier_params': self.classifier_params,
             'learn_sizes': bool(self.learn_sizes),
+            'extra_grids': [g.to_dict() for g in self.extra_grids],
+            'augment': bool(self.augment),
             'classes': [str(c) for c in self.classes_],
         }
 
@@ -165,10 +181,12 @@ class OfflineRecognizer:
         arrays, meta = load_model(path, MODEL_KIND, expect=expect)
         try:
             cfg = MHSTPConfig.from_dict(meta['mhstp_config'])
+            extra = tuple(MHSTPConfig.from_dict(d) for d in meta.get('extra_grids', []))
             obj = cls(cfg, reducer=meta['reducer'], n_components=meta['n_components'],
                       classifier=meta['classifier'], reducer_params=meta['reducer_params'],
                       classifier_params=meta['classifier_params'],
-                      learn_sizes=meta['learn_sizes'])
+                      learn_sizes=meta['learn_sizes'], extra_grids=extra,
+                      augment=bool(meta.get('augment', False)))
         except (KeyError, TypeError, ValueError) as exc:  # ValueError includes ConfigError
             raise ModelError(f'{path}: incomplete offline model metadata ({exc})') from None
         red = {k[len('reducer_'):]: v for k, v in arrays.items() if k.startswith('reducer_')}
@@ -184,16 +202,16 @@ class OfflineRecognizer:
         except (TypeError, ValueError, IndexError) as exc:
             # unknown estimator parameters, arrays of the wrong shape or dtype
             raise ModelError(f'{path}: malformed offline model ({exc})') from None
-        if obj.reducer_.components_.shape[1] != cfg.n_features:
+        obj.featurizer_ = obj.make_featurizer()
+        if obj.reducer_.components_.shape[1] != obj.featurizer_.n_features:
             raise ModelError(f'{path}: reducer expects {obj.reducer_.components_.shape[1]} '
-                             f'features but the grid has {cfg.n_features}')
+                             f'features but the grids have {obj.featurizer_.n_features}')
         if obj.classifier_.n_features_in_ != obj.reducer_.components_.shape[0]:
             raise ModelError(f'{path}: classifier and reducer dimensions disagree')
         bones = arrays.get('bone_lengths')
         if bones is not None and (bones.shape != (len(BONES),) or bones.dtype.kind != 'f'):
             raise ModelError(f'{path}: bone_lengths must be {len(BONES)} floats, got shape '
                              f'{bones.shape} dtype {bones.dtype}')
-        obj.featurizer_ = MHSTPFeaturizer(cfg, learn_sizes=obj.learn_sizes)
         obj.featurizer_.bone_lengths_ = bones
         obj.featurizer_.fitted_ = True
         obj.classes_ = obj.classifier_.classes_

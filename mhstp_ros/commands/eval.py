@@ -73,6 +73,18 @@ def _register_offline(sub: argparse._SubParsersAction) -> None:
     g.add_argument('--spacing', type=float, help='point spacing along bones, metres')
     g.add_argument('--history', choices=('continuous', 'per_segment'))
     g.add_argument('--no-interframe', action='store_true', help='no inter-frame interpolation')
+    g.add_argument('--arm-grid', action='store_true',
+                   help='stack a finer MH-STP of the arms only beside the body grid '
+                        '(mhstp_ros.mhstp.arm_grid: 20^3 cells in a 1.4 m cube at chest '
+                        'height, 5 segments; each block L2-normalised)')
+    g.add_argument('--arm-cells', type=int, default=20, metavar='N',
+                   help='cells per axis of --arm-grid (default 20)')
+    g.add_argument('--arm-segments', type=int, default=5, metavar='N',
+                   help='time segments of --arm-grid (default 5)')
+    g.add_argument('--augment', action='store_true',
+                   help='add augmented copies of the training samples (time warp, crops, '
+                        'small yaw turns; mhstp_ros.augmentation); test samples are never '
+                        'augmented')
     g.add_argument('--no-learn-sizes', action='store_true',
                    help='do not learn bone lengths from the training fold (use the config '
                         'size mode as it is)')
@@ -107,6 +119,20 @@ def _config(args: argparse.Namespace):
     return cfg
 
 
+def _extra_grids(args: argparse.Namespace, cfg) -> tuple:
+    from mhstp_ros.mhstp import arm_grid
+    if not args.arm_grid:
+        return ()
+    extra = arm_grid(cfg, cells=args.arm_cells, segments=args.arm_segments)
+    extra.validate()
+    return (extra,)
+
+
+def _extras_note(extra: tuple, augment: bool) -> str:
+    parts = [f' + arm grid {"x".join(map(str, g.shape))}x{g.segments}' for g in extra]
+    return ''.join(parts) + (' + augmented training' if augment else '')
+
+
 def _samples_note(dataset) -> dict:
     excluded = getattr(dataset, 'excluded', None)
     note = {'dataset': dataset.name, 'n_samples': len(dataset.samples),
@@ -126,6 +152,7 @@ def run_offline(args: argparse.Namespace) -> int:
     if args.repeats < 1:
         raise ConfigError(f'--repeats must be >= 1, got {args.repeats}')
     cfg = _config(args)
+    extra = _extra_grids(args, cfg)
     rparams = {}
     if args.reducer == 'ocl':
         if args.shrinkage is not None:
@@ -147,6 +174,7 @@ def run_offline(args: argparse.Namespace) -> int:
         'seed': args.seed, 'reducer': args.reducer, 'dim': args.dim,
         'reducer_params': rparams, 'classifier': args.classifier, 'classifier_params': cparams,
         'mhstp_config': cfg.to_dict(), 'learn_sizes': not args.no_learn_sizes,
+        'extra_grids': [g.to_dict() for g in extra], 'augment': args.augment,
         'subsets': args.subsets, 'tests': args.tests, 'command': ' '.join(sys.argv),
         'exclude_labels': args.exclude_labels,
     }
@@ -157,7 +185,8 @@ def run_offline(args: argparse.Namespace) -> int:
         results = ev.evaluate(dataset, args.protocol, configs=configs, variants=variants,
                               repeats=args.repeats, seed=args.seed, subsets=args.subsets,
                               tests=args.tests, progress=not args.quiet,
-                              learn_sizes=not args.no_learn_sizes)
+                              learn_sizes=not args.no_learn_sizes, extra_grids=extra,
+                          augment=args.augment)
         print(f'{dataset.name}: {len(dataset.samples)} samples, protocol {args.protocol}, '
               f'{args.repeats} repeat(s), seed {args.seed}, sweep {args.sweep}')
         print(ev.format_sweep(results, configs, variants, labels))
@@ -173,12 +202,14 @@ def run_offline(args: argparse.Namespace) -> int:
     results = ev.evaluate(dataset, args.protocol, configs=[cfg], variants=[variant],
                           repeats=args.repeats, seed=args.seed, subsets=args.subsets,
                           tests=args.tests, progress=not args.quiet,
-                          learn_sizes=not args.no_learn_sizes)
+                          learn_sizes=not args.no_learn_sizes, extra_grids=extra,
+                          augment=args.augment)
     cells = results[(0, 0)]
     print(f'{dataset.name}: {len(dataset.samples)} samples, {len(dataset.labels)} actions, '
           f'{len(dataset.subjects)} subjects; protocol {args.protocol}; '
           f'{variant.label()}; grid {"x".join(map(str, cfg.shape))}x{cfg.segments} '
-          f'delay {cfg.delay}; repeats {args.repeats}, seed {args.seed}')
+          f'delay {cfg.delay}{_extras_note(extra, args.augment)}; repeats {args.repeats}, '
+          f'seed {args.seed}')
     print(ev.format_table(cells, args.protocol))
     print(f'took {time.perf_counter() - t0:.0f} s')
     if args.plots:

@@ -1,0 +1,183 @@
+"""Joint-subset MH-STPs (the arm grid), stacked feature blocks and training augmentation."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from _mhstp_synth import wave
+
+from mhstp_ros.augmentation import augment_sequence, time_warp
+from mhstp_ros.errors import ConfigError, ModelError
+from mhstp_ros.features import MHSTPFeaturizer
+from mhstp_ros.mhstp import (
+    ARM_JOINTS,
+    MHSTPConfig,
+    MHSTPStream,
+    arm_grid,
+    cell_indices,
+    raw_mhstp,
+    short_mhstps,
+)
+from mhstp_ros.normalization import Normalization, normalize
+from mhstp_ros.skeleton import JOINT_INDEX, Dataset, Sample, SkeletonSequence
+
+NO_NORM = Normalization(location='none', yaw='none', size='none')
+
+
+def test_joint_subset_equals_masking_after_normalisation():
+    # The subset grid must be the MH-STP of the normalised skeleton with the other joints
+    # removed (normalising the arms alone would lose the hip centre and the facing).
+    pos = wave(40)
+    cfg = arm_grid(MHSTPConfig(cells=10))
+    norm = normalize(pos, cfg.normalization)
+    masked = np.full_like(norm, np.nan)
+    keep = [JOINT_INDEX[j] for j in ARM_JOINTS]
+    masked[:, keep] = norm[:, keep]
+    expect = raw_mhstp(masked, dataclasses.replace(cfg, joints=None, normalization=NO_NORM))
+    np.testing.assert_array_equal(raw_mhstp(pos, cfg), expect)
+
+
+def test_single_joint_grid_touches_only_that_joints_cells():
+    pos = wave(30)
+    pos = pos - pos[:, [JOINT_INDEX['hip_center']]]   # into the cube, no normalisation
+    cfg = MHSTPConfig(cells=10, segments=1, joints=('hand_right',), interframe=False,
+                      normalization=NO_NORM)
+    raw = raw_mhstp(pos, cfg)[0]
+    cells, _ = cell_indices(pos[:, JOINT_INDEX['hand_right']], cfg)
+    touched = np.flatnonzero(raw.ravel() > 0)
+    np.testing.assert_array_equal(touched, np.unique(cells))
+    # the whole body touches strictly more
+    body = raw_mhstp(pos, dataclasses.replace(cfg, joints=None))[0]
+    assert (body > 0).sum() > touched.size
+
+
+def test_stream_with_joint_subset_equals_batch_short_mhstps():
+    pos = wave(42, speed=1.5)
+    cfg = dataclasses.replace(arm_grid(MHSTPConfig(cells=10)), segments=1,
+                              normalization=Normalization(yaw='first'))
+    st = MHSTPStream(cfg, 5)
+    outs = [o for o in (st.push(i / 15.0, p) for i, p in enumerate(pos)) if o is not None]
+    np.testing.assert_array_equal(np.stack([o.raw for o in outs]), short_mhstps(pos, cfg, 5))
+
+
+def test_joint_subset_validation_and_roundtrip():
+    cfg = arm_grid(MHSTPConfig(soft=0.6))
+    assert cfg.shape == (20, 20, 20) and cfg.segments == 5 and cfg.soft == 0.6
+    assert MHSTPConfig.from_dict(cfg.to_dict()) == cfg
+    with pytest.raises(ConfigError, match=r"unknown joint name\(s\) \['hand_middle'\]"):
+        MHSTPConfig(joints=('hand_left', 'hand_middle')).validate()
+    with pytest.raises(ConfigError, match='non-empty list'):
+        MHSTPConfig(joints='hand_left').validate()
+    with pytest.raises(ConfigError, match='non-empty list'):
+        MHSTPConfig(joints=()).validate()
+
+
+def _samples(n: int = 6) -> list[Sample]:
+    # SYNTHETIC waves at two speeds, labelled by speed (edge-case data, not an accuracy claim)
+    out = []
+    for i in range(n):
+        speed = 1.0 if i % 2 else 2.0
+        pos = wave(36 + i, seed=i, speed=speed)
+        seq = SkeletonSequence(np.arange(len(pos)) / 15.0, pos)
+        out.append(Sample(f's{i}', f'speed{speed:g}', seq, subject=str(i % 3)))
+    return out
+
+
+def test_stacked_blocks_are_each_unit_norm():
+    feat = MHSTPFeaturizer(MHSTPConfig(), extra_grids=(arm_grid(MHSTPConfig()),)).fit(
+        _samples())
+    x = feat.transform(_samples())
+    n_body = MHSTPConfig().n_features
+    assert x.shape == (6, n_body + arm_grid(MHSTPConfig()).n_features) == (6, feat.n_features)
+    np.testing.assert_allclose(np.linalg.norm(x[:, :n_body], axis=1), 1.0, rtol=1e-5)
+    np.testing.assert_allclose(np.linalg.norm(x[:, n_body:], axis=1), 1.0, rtol=1e-5)
+    # a single grid keeps the thesis' [0, 1] values
+    single = MHSTPFeaturizer(MHSTPConfig()).fit(_samples()).transform(_samples())
+    assert single.max() == pytest.approx(1.0)
+
+
+def test_augmentation_variants():
+    pos = wave(40)
+    pos[3, JOINT_INDEX['head']] = np.nan
+    out = augment_sequence(pos)
+    assert [len(v) for v in out] == [40, 40, 32, 50, 32]
+    # turns keep the height and the distances from the vertical axis
+    np.testing.assert_allclose(out[0][..., 2], pos[..., 2])
+    np.testing.assert_allclose(np.hypot(out[1][..., 0], out[1][..., 1]),
+                               np.hypot(pos[..., 0], pos[..., 1]))
+    # a warp keeps both end frames exactly, and a missing joint stays missing, not zero
+    for v in out[2:4]:
+        np.testing.assert_array_equal(v[[0, -1]], pos[[0, -1]])
+        assert not np.any(v == 0.0) or not np.any(pos == 0.0)
+    assert np.isnan(time_warp(pos, 1.0)[3, JOINT_INDEX['head']]).all()
+    np.testing.assert_array_equal(out[4], pos[4:36])
+    assert augment_sequence(pos[:5]) == []
+    with pytest.raises(ConfigError, match='crop'):
+        augment_sequence(pos, crop=0.3)
+    with pytest.raises(ConfigError, match='factor'):
+        time_warp(pos, 0.0)
+
+
+def test_augmented_training_rows_point_at_their_source():
+    samples = _samples()
+    feat = MHSTPFeaturizer(MHSTPConfig(), augment=True).fit(samples)
+    x, source = feat.transform_train(samples)
+    assert x.shape == (6 * 6, feat.n_features)
+    np.testing.assert_array_equal(source[:6], np.arange(6))
+    np.testing.assert_array_equal(np.bincount(source), np.full(6, 6))
+    np.testing.assert_array_equal(x[:6], feat.transform(samples))
+    # without augmentation transform_train is transform
+    plain = MHSTPFeaturizer(MHSTPConfig()).fit(samples)
+    x2, src2 = plain.transform_train(samples)
+    np.testing.assert_array_equal(x2, plain.transform(samples))
+    np.testing.assert_array_equal(src2, np.arange(6))
+
+
+def test_offline_model_with_arm_grid_and_augmentation_roundtrip(tmp_path):
+    from mhstp_ros.offline import OfflineRecognizer
+    samples = _samples()
+    model = OfflineRecognizer(MHSTPConfig(), reducer='pca', n_components=5, classifier='svm',
+                              extra_grids=(arm_grid(MHSTPConfig()),), augment=True).fit(samples)
+    assert model.reducer_.components_.shape[1] == model.featurizer_.n_features
+    path = model.save(tmp_path / 'm.npz')
+    again = OfflineRecognizer.load(path)
+    assert again.extra_grids == model.extra_grids and again.augment
+    np.testing.assert_array_equal(again.predict(samples), model.predict(samples))
+    np.testing.assert_allclose(again.predict_proba(samples), model.predict_proba(samples))
+
+
+def test_offline_model_refuses_arrays_that_do_not_fit_its_grids(tmp_path):
+    from mhstp_ros.model_io import load_model, save_model
+    from mhstp_ros.offline import MODEL_KIND, OfflineRecognizer
+    model = OfflineRecognizer(MHSTPConfig(), reducer='pca', n_components=3,
+                              extra_grids=(arm_grid(MHSTPConfig()),)).fit(_samples())
+    arrays, meta = load_model(model.save(tmp_path / 'm.npz'), MODEL_KIND)
+    meta['extra_grids'] = []          # metadata says one grid, arrays were fitted on two
+    path = save_model(tmp_path / 'bad.npz', arrays, meta)
+    with pytest.raises(ModelError, match='features but the grids have 3000'):
+        OfflineRecognizer.load(path)
+
+
+def test_eval_offline_cli_with_arm_grid(tmp_path, capsys):
+    # SYNTHETIC skeleton-csv dataset (3 subjects, 2 speeds): the options are wired through
+    import json
+
+    from mhstp_ros.cli import main
+    from mhstp_ros.datasets import write_skeleton_csv
+    samples = _samples(12)
+    for i, s in enumerate(samples):
+        s.subject = str(i % 4 + 1)
+    root = tmp_path / 'ds'
+    write_skeleton_csv(Dataset('synthetic', samples), root)
+    out = tmp_path / 'r.json'
+    rc = main(['eval', 'offline', '--dataset', str(root), '--protocol', 'cross-subject',
+               '--arm-grid', '--arm-cells', '10', '--augment', '--dim', '4', '--quiet',
+               '--json', str(out)])
+    assert rc == 0
+    assert '+ arm grid 10x10x10x5 + augmented training' in capsys.readouterr().out
+    doc = json.loads(out.read_text())
+    assert doc['params']['augment'] is True
+    assert doc['params']['extra_grids'][0]['joints'] == list(ARM_JOINTS)
+    assert doc['results'][0]['n_test'] == 6
