@@ -28,7 +28,7 @@ import math
 import time
 from collections import Counter
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -124,6 +124,7 @@ class OnlineConfig:
     max_gap_s: float = 1.0
     labels: str = 'auto'
     n_edge: int = 3
+    n_edge_candidates: tuple[int, ...] = (3, 2, 1)
     neutral_classes: tuple[str, ...] = ()
     neutral_dim: int = 20
     neutral_max_samples: int = 3000
@@ -143,6 +144,8 @@ class OnlineConfig:
     stage2_classifier: str = 'svm'
     stage2_svm_c: float = 3.0
     stage2_soft: float = 0.0
+    stage2_arm_grid: bool = False
+    stage2_arm_segments: int = 5
     pool: int = 2
     min_run_windows: int = 2
     confirm_windows: int = 2
@@ -172,7 +175,7 @@ class OnlineConfig:
         if not 0.0 <= self.stage2_soft < 1.0:
             raise ConfigError(f'stage2_soft must be in [0, 1), got {self.stage2_soft}')
         for name in ('window_frames', 'neutral_dim', 'graph_dim', 'n_poses', 'stage2_dim',
-                     'stage2_segments', 'pool',
+                     'stage2_segments', 'stage2_arm_segments', 'pool',
                      'min_run_windows', 'confirm_windows', 'max_run_windows'):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f'{name} must be >= 1, got {getattr(self, name)}')
@@ -181,6 +184,10 @@ class OnlineConfig:
         if not 0.0 <= self.novelty_quantile < 1.0:
             raise ConfigError(f'novelty_quantile must be in [0, 1), got {self.novelty_quantile}')
         self.neutral_classes = tuple(self.neutral_classes)
+        self.n_edge_candidates = tuple(int(v) for v in self.n_edge_candidates)
+        if int(self.n_edge) < 0 or any(v < 0 for v in self.n_edge_candidates):
+            raise ConfigError(f'n_edge and n_edge_candidates must be >= 0, got '
+                              f'{self.n_edge} and {self.n_edge_candidates}')
         return self
 
     @classmethod
@@ -243,6 +250,7 @@ def superposed_vector(raws: Sequence[np.ndarray], n_frames: Sequence[int],
 class _Run:
     raws: list = field(default_factory=list)      # every window from the run's start
     n_frames: list = field(default_factory=list)
+    extras: list = field(default_factory=list)    # their extra-grid windows (arm grid)
     vecs: list = field(default_factory=list)      # non-neutral windows only
     pending: list = field(default_factory=list)   # neutral windows not yet confirmed
     t_start: float = math.nan
@@ -275,9 +283,34 @@ class OnlineRecognizer:
         c = self.config
         count = c.window_frames if c.window_s is None else 64
         make = mhstp_builder_factory(self.mhstp_config_, getattr(self, 'bone_lengths_', None),
-                                     window=count)
+                                     window=count, extra_configs=self.extra_grids())
         return StreamEngine(make, factory=True, window_frames=c.window_frames,
                             window_s=c.window_s, max_gap_s=c.max_gap_s)
+
+    def extra_grids(self) -> tuple:
+        """Short-window configs of the extra stage-2 grids (the arm grid when enabled)."""
+        if not self.config.stage2_arm_grid:
+            return ()
+        return (_mhstp().arm_grid(self.mhstp_config_, segments=1),)
+
+    def stage2_vector(self, raws: Sequence[np.ndarray], n_frames: Sequence[int],
+                      extras: Sequence[tuple] = ()) -> np.ndarray:
+        """Stage-2 feature of a run from its windows (see :func:`superposed_vector`).
+
+        With ``stage2_arm_grid`` the arm grid's windows (``extras``, one tuple per window)
+        are superposed into ``stage2_arm_segments`` segments and appended; each block is
+        scaled to unit L2 norm, as the offline stacked features are.
+        """
+        c = self.config
+        main = superposed_vector(list(raws), list(n_frames), c.stage2_segments, c.stage2_soft)
+        if not c.stage2_arm_grid:
+            return main
+        if len(extras) != len(raws) or any(len(e) != 1 for e in extras):
+            raise ConfigError('stage2_arm_grid needs the arm-grid window of every run window')
+        arm = superposed_vector([e[0] for e in extras], list(n_frames),
+                                c.stage2_arm_segments, c.stage2_soft)
+        return np.concatenate([main / max(np.linalg.norm(main), 1e-12),
+                               arm / max(np.linalg.norm(arm), 1e-12)])
 
     def sample_windows(self, times: np.ndarray, positions: np.ndarray,
                        engine: StreamEngine | None = None) -> tuple[list[ShortWindow],
@@ -325,7 +358,6 @@ class OnlineRecognizer:
             return self._fit(data, verbose=verbose)
 
     def _fit(self, data, *, verbose: bool) -> OnlineRecognizer:
-        from mhstp_ros.classifiers import fit_temperature
         from mhstp_ros.normalization import learn_bone_lengths
 
         c = self.config.validate()
@@ -348,6 +380,28 @@ class OnlineRecognizer:
                 b = np.inf if s.end_s is None else s.end_s
                 seqs.append((s.skeleton.crop(a - 1.0, b + 1.0), (a, b)))
         self.bone_lengths_ = learn_bone_lengths([q.positions for q, _ in seqs])
+        per_sample, n_rejected = self._training_windows(seqs, samples)
+        self.n_edge_, self.segmentation_cv_ = int(c.n_edge), None
+        if c.labels == 'auto' and c.n_edge_candidates:
+            self.n_edge_, self.segmentation_cv_ = self._calibrate_n_edge(per_sample)
+        info = self._fit_windows(per_sample, self.n_edge_)
+        self.train_info_ = {
+            'n_samples': len(samples), 'n_used': len(per_sample), **info,
+            'rejected_frames': int(n_rejected), 'neutral_cv_accuracy': self.neutral_.cv_accuracy_,
+            'neutral_params': self.neutral_.best_params_, 'n_edge': self.n_edge_,
+            'train_seconds': round(time.perf_counter() - t0, 3),
+        }
+        if verbose:
+            print(f'trained online model: {self.train_info_}')
+        return self
+
+    def _training_windows(self, seqs: list, samples: list[Sample]) -> tuple[list, int]:
+        """Short windows of every training sequence (samples without a window left out).
+
+        Returns:
+            ``([(sample, seq, windows, bounds, interval)], n_rejected_frames)``.
+        """
+        c = self.config
         engine = self.new_engine()
         per_sample, n_rejected = [], 0
         for (seq, interval), s in zip(seqs, samples, strict=True):
@@ -361,10 +415,17 @@ class OnlineRecognizer:
             per_sample.append((s, seq, wins, bounds, interval))
         if not per_sample:
             raise ConfigError('no training sample produced a short MH-STP window')
+        return per_sample, n_rejected
+
+    def _fit_windows(self, per_sample: list, n_edge: int) -> dict:
+        """Fit neutral SVM, action graph, stage 2 and routing on precomputed windows."""
+        from mhstp_ros.classifiers import fit_temperature
+
+        c = self.config
         labels = [s.label for s, *_ in per_sample]
         counts = [len(w) for _, _, w, _, _ in per_sample]
         if c.labels == 'auto':
-            neutral = auto_labels(counts, labels, n_edge=c.n_edge,
+            neutral = auto_labels(counts, labels, n_edge=n_edge,
                                   neutral_classes=c.neutral_classes)
         elif c.labels == 'motion':
             speeds = [window_speeds(q.times, q.positions, b) for _, q, _, b, _ in per_sample]
@@ -425,24 +486,71 @@ class OnlineRecognizer:
             if best.size else -np.inf
         # stage 2: the offline classifier on superposed training runs
         spans = [wins_all[ix[0]:ix[-1] + 1] for ix in run_idx]
-        full = np.stack([superposed_vector([w.raw for w in ws], [w.n_frames for w in ws],
-                                           c.stage2_segments, c.stage2_soft) for ws in spans])
+        full = np.stack([self.stage2_vector([w.raw for w in ws], [w.n_frames for w in ws],
+                                            [w.extra for w in ws]) for ws in spans])
         self.stage2_reducer_, self.stage2_ = self._fit_stage2(full, np.asarray(run_lab))
         self.relative_threshold_ = float(c.relative_threshold)
         self.routing_cv_: dict | None = None
         if c.mode == '3b' and c.routing == 'calibrated':
             self.relative_threshold_, self.routing_cv_ = self._calibrate_routing(
                 z, lengths, np.asarray(run_lab), full, np.asarray(run_subjects))
-        self.train_info_ = {
-            'n_samples': len(samples), 'n_used': len(per_sample), 'n_windows': int(len(vecs)),
-            'n_neutral_windows': int(neutral.sum()), 'n_runs': len(run_idx),
-            'rejected_frames': int(n_rejected), 'neutral_cv_accuracy': self.neutral_.cv_accuracy_,
-            'neutral_params': self.neutral_.best_params_,
-            'train_seconds': round(time.perf_counter() - t0, 3),
-        }
-        if verbose:
-            print(f'trained online model: {self.train_info_}')
-        return self
+        return {'n_windows': int(len(vecs)), 'n_neutral_windows': int(neutral.sum()),
+                'n_runs': len(run_idx)}
+
+    def _calibrate_n_edge(self, per_sample: list) -> tuple[int, dict]:
+        """Choose the automatic-label edge width ``n_edge`` on inner folds by subject.
+
+        How many windows at each end of a training clip are rest pose depends on how the
+        dataset was cut (KARD clips start and end with a long rest, UTD-MHAD's are trimmed
+        close to the motion), so the thesis' fixed 3 is a fitted parameter here: for each
+        of ``n_edge_candidates`` the whole model (neutral SVM, graph, stage 2, routing) is
+        refitted on ``routing_folds - 1`` folds of the training subjects and the held-out
+        samples are classified as in the segmented evaluation; the highest accuracy wins,
+        ties going to the earlier candidate. The windows and bone lengths are computed once
+        on the whole training set (the lengths are a mild shared statistic, not labels).
+
+        Returns:
+            ``(n_edge, report)``.
+        """
+        c = self.config
+        subjects = sorted({str(s.subject) for s, *_ in per_sample}, key=natural_key)
+        k = int(c.routing_folds)
+        cands = [int(v) for v in c.n_edge_candidates]
+        if len(subjects) < k:
+            return int(c.n_edge), {'by': 'none', 'chosen': int(c.n_edge),
+                                   'note': f'{len(subjects)} subject(s) < {k} folds'}
+        fold_of = {g: i % k for i, g in enumerate(subjects)}
+        folds = np.array([fold_of[str(s.subject)] for s, *_ in per_sample])
+        inner_cfg = {'n_edge_candidates': ()}
+        accuracy: dict[int, float] = {}
+        for cand in cands:
+            correct = total = 0
+            for f in range(k):
+                train = [p for p, fo in zip(per_sample, folds, strict=True) if fo != f]
+                test = [p for p, fo in zip(per_sample, folds, strict=True) if fo == f]
+                inner = OnlineRecognizer(replace(c, n_edge=cand, **inner_cfg),
+                                         self.mhstp_config_)
+                inner.mhstp_config_ = self.mhstp_config_
+                inner.bone_lengths_ = self.bone_lengths_
+                try:
+                    inner._fit_windows(train, cand)
+                except ConfigError:          # e.g. every window of a fold labelled neutral
+                    continue
+                for s, _, wins, _, _ in test:
+                    if s.label in c.neutral_classes:
+                        continue
+                    correct += inner.classify_windows(wins).label == s.label
+                    total += 1
+            if total:
+                accuracy[cand] = correct / total
+        if not accuracy:
+            return int(c.n_edge), {'by': 'subject', 'chosen': int(c.n_edge),
+                                   'note': 'no candidate could be evaluated'}
+        best = max(accuracy.values())
+        chosen = next(v for v in cands if v in accuracy and accuracy[v] >= best - 1e-12)
+        return chosen, {'by': 'subject', 'folds': k,
+                        'accuracy': {str(v): round(a, 4) for v, a in accuracy.items()},
+                        'chosen': chosen}
 
     def _fit_stage2(self, full: np.ndarray, labels: np.ndarray):
         """Fit the stage-2 reducer and classifier on superposed runs ``full`` (n, D)."""
@@ -540,7 +648,8 @@ class OnlineRecognizer:
 
     def decide(self, vecs: np.ndarray, raws: Sequence[np.ndarray], n_frames: Sequence[int], *,
                body: int = 0, t_start: float = math.nan, t_end: float = math.nan,
-               t_decided: float = math.nan, reason: str = '') -> Decision:
+               t_decided: float = math.nan, reason: str = '',
+               extras: Sequence[tuple] = ()) -> Decision:
         """Classify one run (stage 1, then stage 2 if the mode says so).
 
         Args:
@@ -553,6 +662,8 @@ class OnlineRecognizer:
             t_end: end of the run (s).
             t_decided: stream time of the decision (s).
             reason: why the run ended (copied into the decision).
+            extras: the extra-grid windows of ``raws`` (``ShortWindow.extra``), needed with
+                ``stage2_arm_grid``.
         """
         self._check_fitted()
         c = self.config
@@ -582,8 +693,7 @@ class OnlineRecognizer:
             elif not res.margin >= math.log(thr):
                 why = 'low_confidence'
         if why:
-            full = superposed_vector(list(raws), list(n_frames), c.stage2_segments,
-                                     c.stage2_soft)
+            full = self.stage2_vector(raws, n_frames, extras)
             f = _linear(self.stage2_reducer_, full[None])
             proba = self.stage2_.predict_proba(f)[0]
             k = int(np.argmax(proba))
@@ -600,6 +710,10 @@ class OnlineRecognizer:
         """
         self._check_fitted()
         wins, _, _ = self.sample_windows(times, positions)
+        return self.classify_windows(wins)
+
+    def classify_windows(self, wins: Sequence[ShortWindow]) -> Decision:
+        """:meth:`classify_sequence` on the short windows of a sequence."""
         if not wins:
             return Decision(0, UNKNOWN, 0.0, 1, math.nan, math.nan, math.nan, math.nan, 0,
                             reason='no_window')
@@ -611,6 +725,7 @@ class OnlineRecognizer:
             keep, reason = np.arange(len(wins)), 'no_motion'
         span = wins[keep[0]:keep[-1] + 1]
         return self.decide(vecs[keep], [w.raw for w in span], [w.n_frames for w in span],
+                           extras=[w.extra for w in span],
                            t_start=wins[keep[0]].t_start, t_end=wins[keep[-1]].t_end,
                            t_decided=wins[-1].t_end, reason=reason)
 
@@ -650,6 +765,7 @@ class OnlineRecognizer:
             'relative_threshold': (self.relative_threshold_
                                    if math.isfinite(self.relative_threshold_) else None),
             'routing_cv': self.routing_cv_,
+            'n_edge': self.n_edge_, 'segmentation_cv': self.segmentation_cv_,
             'novelty_threshold': self.novelty_threshold_ if np.isfinite(
                 self.novelty_threshold_) else None,
             'train_info': self.train_info_,
@@ -696,6 +812,9 @@ class OnlineRecognizer:
             if not self.relative_threshold_ >= 1.0:
                 raise ModelError(f'{path}: relative_threshold {self.relative_threshold_} < 1')
             self.routing_cv_ = meta.get('routing_cv')
+            # models written before n_edge was calibrated: the configured one
+            self.n_edge_ = int(meta.get('n_edge', self.config.n_edge))
+            self.segmentation_cv_ = meta.get('segmentation_cv')
             nt = meta.get('novelty_threshold')
             self.novelty_threshold_ = -np.inf if nt is None else float(nt)
             self.train_info_ = meta.get('train_info', {})
@@ -762,12 +881,11 @@ class RecognitionSession:
             return out
         if run is None:
             run = st.run = _Run(t_start=win.t_start)
-        for w in run.pending:   # a neutral blip inside the action: history only
+        for w in (*run.pending, win):   # a neutral blip inside the action: history only
             run.raws.append(w.raw)
             run.n_frames.append(w.n_frames)
+            run.extras.append(w.extra)
         run.pending.clear()
-        run.raws.append(win.raw)
-        run.n_frames.append(win.n_frames)
         run.vecs.append(vec)
         run.t_end = win.t_end
         if len(run.vecs) >= self.max_run_windows:
@@ -783,7 +901,7 @@ class RecognitionSession:
             return []
         return [self.recognizer.decide(np.stack(run.vecs), run.raws, run.n_frames, body=body,
                                        t_start=run.t_start, t_end=run.t_end, t_decided=t,
-                                       reason=reason)]
+                                       reason=reason, extras=run.extras)]
 
     def flush(self, t: float) -> list[Decision]:
         """End of stream: decide every body's pending run (decided at time ``t``)."""
@@ -825,6 +943,7 @@ def _linear(reducer, x: np.ndarray) -> np.ndarray:
 def _jsonable_config(c: OnlineConfig) -> dict:
     d = asdict(c)
     d['neutral_classes'] = list(c.neutral_classes)
+    d['n_edge_candidates'] = list(c.n_edge_candidates)
     return d
 
 

@@ -90,25 +90,62 @@ class _Built:
     t_start: float
     t_end: float
     n_frames: int
+    extra: tuple = ()
 
 
 def mhstp_builder_factory(config=None, bone_lengths: np.ndarray | None = None, *,
-                          window: int = 5) -> Callable[[], object]:
+                          window: int = 5, extra_configs: Sequence = ()) -> Callable[[], object]:
     """Per-body window builders computing short MH-STPs incrementally (the default).
 
     Each body gets a :class:`mhstp_ros.mhstp.MHSTPStream` (causal normalisation with a
     running robust yaw, inter-frame sub-steps also across window boundaries, constant
     memory). ``window`` is its frame count; in time mode the engine passes a large value and
-    closes windows with ``flush()``.
+    closes windows with ``flush()``. With ``extra_configs`` (e.g. an arm grid) each body
+    also runs one stream per extra config on the same frames; their windows come out in
+    :attr:`ShortWindow.extra`.
     """
     from mhstp_ros.mhstp import MHSTPConfig, MHSTPStream
 
     cfg = config or MHSTPConfig()
     cfg.validate()
+    extra = tuple(extra_configs)
+    for e in extra:
+        e.validate()
 
     def make():
-        return MHSTPStream(cfg, window=window, bone_lengths=bone_lengths)
+        main = MHSTPStream(cfg, window=window, bone_lengths=bone_lengths)
+        if not extra:
+            return main
+        return _GridSet(main, [MHSTPStream(e, window=window, bone_lengths=bone_lengths)
+                               for e in extra])
     return make
+
+
+class _GridSet:
+    """Several :class:`~mhstp_ros.mhstp.MHSTPStream` fed the same frames, emitting together."""
+
+    def __init__(self, main, others: list):
+        self.main = main
+        self.others = others
+
+    def _join(self, built, others):
+        if built is None:
+            return None
+        return _Built(built.raw, built.t_start, built.t_end, built.n_frames,
+                      tuple(o.raw for o in others))
+
+    def push(self, t: float, positions: np.ndarray):
+        others = [o.push(t, positions) for o in self.others]
+        return self._join(self.main.push(t, positions), others)
+
+    def flush(self):
+        others = [o.flush() for o in self.others]
+        return self._join(self.main.flush(), others)
+
+    def reset(self) -> None:
+        self.main.reset()
+        for o in self.others:
+            o.reset()
 
 
 def mhstp_grid_fn(config=None, bone_lengths: np.ndarray | None = None) -> GridFn:
@@ -169,6 +206,8 @@ class ShortWindow:
         t_start: time of the window's first frame (s); t_end: time of its last frame (s).
         n_frames: frames in the window.
         index: running window number of the body since its last reset.
+        extra: raw short MH-STPs of the same frames on further grids (e.g. the arm grid of
+            the online stage 2; see :func:`mhstp_builder_factory`), else empty.
     """
 
     body: int
@@ -177,6 +216,7 @@ class ShortWindow:
     t_end: float
     n_frames: int
     index: int
+    extra: tuple = ()
 
 
 @dataclass
@@ -297,7 +337,7 @@ class StreamEngine:
             return None
         st.n = 0
         win = ShortWindow(body, built.raw, float(built.t_start), float(built.t_end),
-                          int(built.n_frames), st.n_windows)
+                          int(built.n_frames), st.n_windows, tuple(getattr(built, 'extra', ())))
         st.n_windows += 1
         return win
 

@@ -236,6 +236,66 @@ def test_routing_is_calibrated_on_inner_folds(recognizer, samples):
     assert fixed.relative_threshold_ == 30.0 and fixed.routing_cv_ is None
 
 
+def test_n_edge_is_calibrated_on_inner_folds(recognizer, samples, tmp_path):
+    cv = recognizer.segmentation_cv_
+    assert cv['by'] == 'subject' and cv['folds'] == 3
+    assert set(cv['accuracy']) == {'3', '2', '1'}
+    best = max(cv['accuracy'].values())
+    assert cv['chosen'] == recognizer.n_edge_ and cv['accuracy'][str(cv['chosen'])] == best
+    # ties go to the earlier candidate (the thesis' 3 comes first)
+    order = list(cv['accuracy'])
+    assert all(cv['accuracy'][k] < best for k in order[:order.index(str(cv['chosen']))])
+    assert recognizer.train_info_['n_edge'] == recognizer.n_edge_
+    rec2 = OnlineRecognizer.load(recognizer.save(tmp_path / 'm.npz'))
+    assert rec2.n_edge_ == recognizer.n_edge_ and rec2.segmentation_cv_ == cv
+    fixed = OnlineRecognizer(_config(n_edge=2, n_edge_candidates=())).fit(samples)
+    assert fixed.n_edge_ == 2 and fixed.segmentation_cv_ is None
+    with pytest.raises(ConfigError, match='n_edge'):
+        _config(n_edge_candidates=(2, -1)).validate()
+
+
+def test_stage2_arm_grid_streams_and_round_trips(samples, tmp_path):
+    from mhstp_ros.mhstp import arm_grid, short_mhstps
+    rec = OnlineRecognizer(_config(stage2_arm_grid=True, n_edge_candidates=())).fit(samples)
+    s = samples[0]
+    wins, _, _ = rec.sample_windows(s.skeleton.times, s.skeleton.positions)
+    assert all(len(w.extra) == 1 and w.extra[0].shape == (20, 20, 20) for w in wins)
+    # the arm windows are the arm grid's short MH-STPs of the same frames (causal
+    # normalisation differs from batch only in the yaw estimate: compare with yaw off)
+    plain = OnlineRecognizer(dataclasses.replace(rec.config), rec.mhstp_config_)
+    plain.mhstp_config_ = dataclasses.replace(
+        rec.mhstp_config_, normalization=dataclasses.replace(
+            rec.mhstp_config_.normalization, yaw='none'))
+    plain.bone_lengths_ = rec.bone_lengths_
+    wins2, _, _ = plain.sample_windows(s.skeleton.times, s.skeleton.positions)
+    batch = short_mhstps(s.skeleton.positions, arm_grid(plain.mhstp_config_, segments=1), 5,
+                         bone_lengths=rec.bone_lengths_)
+    np.testing.assert_array_equal(np.stack([w.extra[0] for w in wins2]), batch)
+    # stage 2 sees both blocks, each unit norm
+    v = rec.stage2_vector([w.raw for w in wins], [w.n_frames for w in wins],
+                          [w.extra for w in wins])
+    n_body = 3 * 20 ** 3
+    assert v.shape == (n_body + 5 * 20 ** 3,)
+    assert np.linalg.norm(v[:n_body]) == pytest.approx(1.0)
+    assert np.linalg.norm(v[n_body:]) == pytest.approx(1.0)
+    with pytest.raises(ConfigError, match='arm-grid window'):
+        rec.stage2_vector([w.raw for w in wins], [w.n_frames for w in wins], [])
+    pos, times, truth = _stream(np.random.default_rng(12))
+    rec.relative_threshold_ = math.inf          # every live run through stage 2
+    out = _run(rec.new_session(), pos, times)
+    assert [d.label for d in out] == [lab for lab, _, _ in truth]
+    assert all(d.stage == 2 for d in out)
+    rec2 = OnlineRecognizer.load(rec.save(tmp_path / 'arm.npz'))
+    assert rec2.config.stage2_arm_grid
+    assert _run(rec2.new_session(), pos, times) == out
+
+
+def test_n_edge_calibration_needs_enough_subjects(samples):
+    two = [dataclasses.replace(s, subject=str(i % 2)) for i, s in enumerate(samples)]
+    rec = OnlineRecognizer(_config(routing='threshold')).fit(two)
+    assert rec.n_edge_ == 3 and 'subject(s) < 3 folds' in rec.segmentation_cv_['note']
+
+
 def test_fitted_threshold_survives_save_load(recognizer, tmp_path, monkeypatch):
     from mhstp_ros import model_io
     for thr in (math.inf, 1e4):

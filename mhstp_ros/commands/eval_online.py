@@ -26,8 +26,13 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--labels', choices=LABEL_METHODS, default=d.labels,
                    help='neutral training labels: auto (first/last --n-edge windows), motion '
                         '(joint speed rule), ground-truth (skeleton-csv start_s/end_s)')
-    p.add_argument('--n-edge', type=int, default=d.n_edge,
-                   help='auto labels: neutral windows at each end of a sample')
+    p.add_argument('--n-edge', type=int, default=None,
+                   help='auto labels: neutral windows at each end of a sample, fixed (thesis: '
+                        '3); default: chosen from --n-edge-candidates on inner folds of the '
+                        'training subjects')
+    p.add_argument('--n-edge-candidates', type=int, nargs='+', metavar='N',
+                   default=list(d.n_edge_candidates),
+                   help='auto labels: --n-edge values tried on inner folds (ties: the first)')
     p.add_argument('--neutral-classes', nargs='+', default=[], metavar='LABEL',
                    help='classes whose every window is neutral (e.g. stand_still)')
     p.add_argument('--poses', type=int, default=d.n_poses, help='salient poses')
@@ -46,6 +51,12 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
                    help='C of --stage2-classifier svm')
     p.add_argument('--stage2-soft', type=float, default=d.stage2_soft,
                    help='vicinity update weight of the superposed stage-2 MH-STP (0 = off)')
+    p.add_argument('--stage2-arm-grid', action=argparse.BooleanOptionalAction,
+                   default=d.stage2_arm_grid,
+                   help='stage 2 also superposes a finer short MH-STP of the arms only '
+                        '(mhstp_ros.mhstp.arm_grid, 1.4 m cube, same cells) into '
+                        '--stage2-arm-segments segments, stacked beside the body grid')
+    p.add_argument('--stage2-arm-segments', type=int, default=d.stage2_arm_segments)
     p.add_argument('--relative-threshold', type=float, default=d.relative_threshold,
                    help='3b: a best action less than this many times as likely as the second '
                         'goes to stage 2 (used as given with --routing threshold)')
@@ -79,14 +90,18 @@ def config_from_args(args: argparse.Namespace):
     from mhstp_ros.mhstp import MHSTPConfig
     from mhstp_ros.online import OnlineConfig
 
+    d = OnlineConfig()
     cfg = OnlineConfig(
-        mode=args.mode, decoder=args.decoder, labels=args.labels, n_edge=args.n_edge,
+        mode=args.mode, decoder=args.decoder, labels=args.labels,
+        n_edge=d.n_edge if args.n_edge is None else args.n_edge,
+        n_edge_candidates=() if args.n_edge is not None else tuple(args.n_edge_candidates),
         neutral_classes=tuple(args.neutral_classes), n_poses=args.poses,
         graph_dim=args.graph_dim, graph_reducer=args.graph_reducer,
         neutral_dim=args.neutral_dim, stage2_dim=args.stage2_dim,
         stage2_segments=args.stage2_segments, stage2_reducer=args.stage2_reducer,
         stage2_classifier=args.stage2_classifier, stage2_svm_c=args.stage2_svm_c,
-        stage2_soft=args.stage2_soft, relative_threshold=args.relative_threshold,
+        stage2_soft=args.stage2_soft, stage2_arm_grid=args.stage2_arm_grid,
+        stage2_arm_segments=args.stage2_arm_segments, relative_threshold=args.relative_threshold,
         routing=args.routing,
         em_iter=args.em_iter, window_frames=args.window_frames, window_s=args.window_s,
         confirm_windows=args.confirm_windows, min_run_windows=args.min_run_windows,
@@ -180,6 +195,13 @@ def run(args: argparse.Namespace) -> int:
                               for t in r.thresholds)
                 print(f'  3b relative threshold ({how}): '
                       + ', '.join(f'{k} in {n} split(s)' for k, n in got.items()))
+            if cfg.labels == 'auto':
+                from collections import Counter
+                how = ('chosen on inner training folds from '
+                       f'{list(cfg.n_edge_candidates)}') if cfg.n_edge_candidates else 'fixed'
+                got = Counter(r.n_edges)
+                print(f'  auto-label n_edge ({how}): '
+                      + ', '.join(f'{k} in {n} split(s)' for k, n in sorted(got.items())))
     if not args.no_stream:
         streams = ev.evaluate_streams(dataset, args.protocol, cfg, repeats=args.repeats,
                                       seed=args.seed, gap_s=args.gap_s, mhstp_config=mcfg,
