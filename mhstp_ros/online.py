@@ -417,11 +417,16 @@ class OnlineRecognizer:
             raise ConfigError('no training sample produced a short MH-STP window')
         return per_sample, n_rejected
 
-    def _fit_windows(self, per_sample: list, n_edge: int) -> dict:
-        """Fit neutral SVM, action graph, stage 2 and routing on precomputed windows."""
+    def _fit_windows(self, per_sample: list, n_edge: int, cache: dict | None = None) -> dict:
+        """Fit neutral SVM, action graph, stage 2 and routing on precomputed windows.
+
+        ``cache`` (used by :meth:`_calibrate_n_edge`, which refits on many subsets of the
+        same windows) keeps window vectors and superposed stage-2 vectors between calls.
+        """
         from mhstp_ros.classifiers import fit_temperature
 
         c = self.config
+        cache = {} if cache is None else cache
         labels = [s.label for s, *_ in per_sample]
         counts = [len(w) for _, _, w, _, _ in per_sample]
         if c.labels == 'auto':
@@ -435,7 +440,7 @@ class OnlineRecognizer:
                 ground_truth_labels([w.t_start for w in wins], [w.t_end for w in wins],
                                     [iv]) | (s.label in c.neutral_classes)
                 for s, _, wins, _, iv in per_sample])
-        vecs = np.stack([window_vector(w.raw, c.pool) for _, _, ws, _, _ in per_sample
+        vecs = np.stack([self._cached_vector(w, cache) for _, _, ws, _, _ in per_sample
                          for w in ws])
         self.neutral_ = NeutralPoseClassifier(
             c.neutral_dim, max_samples=c.neutral_max_samples,
@@ -486,8 +491,7 @@ class OnlineRecognizer:
             if best.size else -np.inf
         # stage 2: the offline classifier on superposed training runs
         spans = [wins_all[ix[0]:ix[-1] + 1] for ix in run_idx]
-        full = np.stack([self.stage2_vector([w.raw for w in ws], [w.n_frames for w in ws],
-                                            [w.extra for w in ws]) for ws in spans])
+        full = np.stack([self._cached_stage2(ws, cache) for ws in spans])
         self.stage2_reducer_, self.stage2_ = self._fit_stage2(full, np.asarray(run_lab))
         self.relative_threshold_ = float(c.relative_threshold)
         self.routing_cv_: dict | None = None
@@ -496,6 +500,19 @@ class OnlineRecognizer:
                 z, lengths, np.asarray(run_lab), full, np.asarray(run_subjects))
         return {'n_windows': int(len(vecs)), 'n_neutral_windows': int(neutral.sum()),
                 'n_runs': len(run_idx)}
+
+    def _cached_vector(self, w: ShortWindow, cache: dict) -> np.ndarray:
+        key = ('vec', id(w))
+        if key not in cache:
+            cache[key] = window_vector(w.raw, self.config.pool)
+        return cache[key]
+
+    def _cached_stage2(self, ws: Sequence[ShortWindow], cache: dict) -> np.ndarray:
+        key = ('s2', id(ws[0]), len(ws))
+        if key not in cache:
+            cache[key] = self.stage2_vector([w.raw for w in ws], [w.n_frames for w in ws],
+                                            [w.extra for w in ws])
+        return cache[key]
 
     def _calibrate_n_edge(self, per_sample: list) -> tuple[int, dict]:
         """Choose the automatic-label edge width ``n_edge`` on inner folds by subject.
@@ -521,7 +538,10 @@ class OnlineRecognizer:
                                    'note': f'{len(subjects)} subject(s) < {k} folds'}
         fold_of = {g: i % k for i, g in enumerate(subjects)}
         folds = np.array([fold_of[str(s.subject)] for s, *_ in per_sample])
-        inner_cfg = {'n_edge_candidates': ()}
+        # a smaller neutral-SVM sample keeps the 9 refits affordable (RBF fit ~ n^2)
+        inner_cfg = {'n_edge_candidates': (),
+                     'neutral_max_samples': min(c.neutral_max_samples, 1500)}
+        cache: dict = {}
         accuracy: dict[int, float] = {}
         for cand in cands:
             correct = total = 0
@@ -533,13 +553,14 @@ class OnlineRecognizer:
                 inner.mhstp_config_ = self.mhstp_config_
                 inner.bone_lengths_ = self.bone_lengths_
                 try:
-                    inner._fit_windows(train, cand)
+                    inner._fit_windows(train, cand, cache)
                 except ConfigError:          # e.g. every window of a fold labelled neutral
                     continue
                 for s, _, wins, _, _ in test:
                     if s.label in c.neutral_classes:
                         continue
-                    correct += inner.classify_windows(wins).label == s.label
+                    vecs = np.stack([self._cached_vector(w, cache) for w in wins])
+                    correct += inner.classify_windows(wins, vecs).label == s.label
                     total += 1
             if total:
                 accuracy[cand] = correct / total
@@ -712,12 +733,17 @@ class OnlineRecognizer:
         wins, _, _ = self.sample_windows(times, positions)
         return self.classify_windows(wins)
 
-    def classify_windows(self, wins: Sequence[ShortWindow]) -> Decision:
-        """:meth:`classify_sequence` on the short windows of a sequence."""
+    def classify_windows(self, wins: Sequence[ShortWindow],
+                         vecs: np.ndarray | None = None) -> Decision:
+        """:meth:`classify_sequence` on the short windows of a sequence.
+
+        ``vecs``: their :meth:`window_vector` if already computed.
+        """
         if not wins:
             return Decision(0, UNKNOWN, 0.0, 1, math.nan, math.nan, math.nan, math.nan, 0,
                             reason='no_window')
-        vecs = np.stack([self.window_vector(w.raw) for w in wins])
+        if vecs is None:
+            vecs = np.stack([self.window_vector(w.raw) for w in wins])
         neutral = self.neutral_windows(vecs)
         keep = np.flatnonzero(~neutral)
         reason = 'segment'
