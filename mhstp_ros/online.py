@@ -144,6 +144,7 @@ class OnlineConfig:
     stage2_classifier: str = 'svm'
     stage2_svm_c: float = 3.0
     stage2_soft: float = 0.0
+    stage2_pool: int = 1
     stage2_arm_grid: bool = False
     stage2_arm_segments: int = 5
     pool: int = 2
@@ -175,7 +176,7 @@ class OnlineConfig:
         if not 0.0 <= self.stage2_soft < 1.0:
             raise ConfigError(f'stage2_soft must be in [0, 1), got {self.stage2_soft}')
         for name in ('window_frames', 'neutral_dim', 'graph_dim', 'n_poses', 'stage2_dim',
-                     'stage2_segments', 'stage2_arm_segments', 'pool',
+                     'stage2_segments', 'stage2_arm_segments', 'pool', 'stage2_pool',
                      'min_run_windows', 'confirm_windows', 'max_run_windows'):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f'{name} must be >= 1, got {getattr(self, name)}')
@@ -229,7 +230,7 @@ def window_vector(raw: np.ndarray, pool: int = 1) -> np.ndarray:
 
 
 def superposed_vector(raws: Sequence[np.ndarray], n_frames: Sequence[int],
-                      segments: int = 3, soft: float = 0.0) -> np.ndarray:
+                      segments: int = 3, soft: float = 0.0, pool: int = 1) -> np.ndarray:
     """Stage-2 feature of a run: its windows superposed into a ``segments``-segment MH-STP.
 
     Segment ``s`` is the superposition (thesis Figure 33) of the windows up to the end of
@@ -237,13 +238,15 @@ def superposed_vector(raws: Sequence[np.ndarray], n_frames: Sequence[int],
     state at that time, as :func:`mhstp_ros.mhstp.full_mhstp` computes it in batch; ``soft``
     > 0 applies the offline vicinity update (:func:`mhstp_ros.mhstp.vicinity`) to it; values
     are scaled over all segments together. One segment is the thesis' 10x10x10x1 stage 2.
+    ``pool`` > 1 max-pools the superposed grid first (:func:`pool_grid`: exactly the MH-STP
+    of a ``pool`` times coarser grid), e.g. 30^3 windows -> a 15^3 stage 2.
     """
     raws = np.stack(raws)
     n_frames = np.asarray(n_frames)
     w = len(raws)
     ends = np.maximum((np.arange(1, segments + 1) * w) // segments, 1)
     grid = np.stack([superpose_windows(raws[:e], n_frames[:e]) for e in ends])
-    return window_vector(_mhstp().vicinity(grid, soft))
+    return window_vector(_mhstp().vicinity(pool_grid(grid, pool), soft))
 
 
 @dataclass
@@ -302,7 +305,8 @@ class OnlineRecognizer:
         scaled to unit L2 norm, as the offline stacked features are.
         """
         c = self.config
-        main = superposed_vector(list(raws), list(n_frames), c.stage2_segments, c.stage2_soft)
+        main = superposed_vector(list(raws), list(n_frames), c.stage2_segments, c.stage2_soft,
+                                 c.stage2_pool)
         if not c.stage2_arm_grid:
             return main
         if len(extras) != len(raws) or any(len(e) != 1 for e in extras):
@@ -368,9 +372,10 @@ class OnlineRecognizer:
         m = _mhstp()
         self.mhstp_config_ = self.mhstp_config if self.mhstp_config is not None \
             else m.MHSTPConfig(cells=DEFAULT_CELLS)
-        if any(n % c.pool for n in self.mhstp_config_.shape):
-            raise ConfigError(f'pool {c.pool} does not divide the grid '
-                              f'{self.mhstp_config_.shape}')
+        for name in ('pool', 'stage2_pool'):
+            if any(n % getattr(c, name) for n in self.mhstp_config_.shape):
+                raise ConfigError(f'{name} {getattr(c, name)} does not divide the grid '
+                                  f'{self.mhstp_config_.shape}')
         seqs = []
         for s in samples:
             if s.start_s is None and s.end_s is None:
@@ -519,16 +524,23 @@ class OnlineRecognizer:
 
         How many windows at each end of a training clip are rest pose depends on how the
         dataset was cut (KARD clips start and end with a long rest, UTD-MHAD's are trimmed
-        close to the motion), so the thesis' fixed 3 is a fitted parameter here: for each
+        close to the motion), so the thesis' fixed 3 is a fitted parameter here. For each
         of ``n_edge_candidates`` the whole model (neutral SVM, graph, stage 2, routing) is
-        refitted on ``routing_folds - 1`` folds of the training subjects and the held-out
-        samples are classified as in the segmented evaluation; the highest accuracy wins,
-        ties going to the earlier candidate. The windows and bone lengths are computed once
-        on the whole training set (the lengths are a mild shared statistic, not labels).
+        refitted on ``routing_folds - 1`` folds of the training subjects; the held-out
+        subjects' clips are joined into one continuous stream per subject (1 s of neutral
+        hold between clips, :func:`mhstp_ros.eval_online.concatenate_samples`) and run
+        through a live session. The objective is the detection F1 on those streams (a
+        detection counts when its label is right and its span overlaps the clip): what a
+        robot lives on. Accuracy on the pre-cut clips alone would prefer the narrowest
+        edge, which makes the neutral SVM miss the rest between actions (KARD streams:
+        F1 0.78 -> 0.20 with ``n_edge = 1``). Ties go to the earlier candidate. Windows and
+        bone lengths are computed once on the whole training set.
 
         Returns:
-            ``(n_edge, report)``.
+            ``(n_edge, report)``; the report has the F1 and the clip accuracy per candidate.
         """
+        from mhstp_ros.eval_online import concatenate_samples, match_decisions
+
         c = self.config
         subjects = sorted({str(s.subject) for s, *_ in per_sample}, key=natural_key)
         k = int(c.routing_folds)
@@ -538,13 +550,32 @@ class OnlineRecognizer:
                                    'note': f'{len(subjects)} subject(s) < {k} folds'}
         fold_of = {g: i % k for i, g in enumerate(subjects)}
         folds = np.array([fold_of[str(s.subject)] for s, *_ in per_sample])
-        # a smaller neutral-SVM sample keeps the 9 refits affordable (RBF fit ~ n^2)
+        # a smaller neutral-SVM sample keeps the refits affordable (RBF fit ~ n^2)
         inner_cfg = {'n_edge_candidates': (),
                      'neutral_max_samples': min(c.neutral_max_samples, 1500)}
         cache: dict = {}
+        rng = np.random.default_rng(c.random_state)
+        streams: dict[int, list] = {}
+        for f in range(k):
+            by_subject: dict[str, list[Sample]] = {}
+            for p, fo in zip(per_sample, folds, strict=True):
+                if fo == f:
+                    by_subject.setdefault(str(p[0].subject), []).append(p[0])
+            streams[f] = []
+            for subj in sorted(by_subject, key=natural_key):
+                group = by_subject[subj]
+                order = rng.permutation(len(group))
+                dt = np.median(np.diff(group[0].segment().times)) \
+                    if len(group[0].segment().times) > 1 else 1 / 30
+                st = concatenate_samples([group[i] for i in order], gap_s=1.0,
+                                         fps=1.0 / max(float(dt), 1e-3))
+                wins, _, _ = self.sample_windows(st.sequence.times, st.sequence.positions)
+                vecs = [self._cached_vector(w, cache) for w in wins]
+                streams[f].append((st.truth, wins, vecs, float(st.sequence.times[-1])))
+        f1: dict[int, float] = {}
         accuracy: dict[int, float] = {}
         for cand in cands:
-            correct = total = 0
+            correct = total = tp = fp = fn = 0
             for f in range(k):
                 train = [p for p, fo in zip(per_sample, folds, strict=True) if fo != f]
                 test = [p for p, fo in zip(per_sample, folds, strict=True) if fo == f]
@@ -562,15 +593,26 @@ class OnlineRecognizer:
                     vecs = np.stack([self._cached_vector(w, cache) for w in wins])
                     correct += inner.classify_windows(wins, vecs).label == s.label
                     total += 1
-            if total:
-                accuracy[cand] = correct / total
-        if not accuracy:
+                for truth, wins, vecs, t_last in streams[f]:
+                    session = inner.new_session()
+                    out: list[Decision] = []
+                    for w, v in zip(wins, vecs, strict=True):
+                        out += session.push_window(0, w, v)
+                    out += session.flush(t_last)
+                    truth = [t for t in truth if t[0] not in c.neutral_classes]
+                    m, false_pos, missed = match_decisions(out, truth)
+                    tp, fp, fn = tp + len(m), fp + len(false_pos), fn + len(missed)
+            if tp + fp + fn:
+                f1[cand] = 2 * tp / (2 * tp + fp + fn)
+                accuracy[cand] = correct / total if total else float('nan')
+        if not f1:
             return int(c.n_edge), {'by': 'subject', 'chosen': int(c.n_edge),
                                    'note': 'no candidate could be evaluated'}
-        best = max(accuracy.values())
-        chosen = next(v for v in cands if v in accuracy and accuracy[v] >= best - 1e-12)
-        return chosen, {'by': 'subject', 'folds': k,
-                        'accuracy': {str(v): round(a, 4) for v, a in accuracy.items()},
+        best = max(f1.values())
+        chosen = next(v for v in cands if v in f1 and f1[v] >= best - 1e-12)
+        return chosen, {'by': 'subject', 'folds': k, 'objective': 'stream_f1',
+                        'stream_f1': {str(v): round(a, 4) for v, a in f1.items()},
+                        'clip_accuracy': {str(v): round(a, 4) for v, a in accuracy.items()},
                         'chosen': chosen}
 
     def _fit_stage2(self, full: np.ndarray, labels: np.ndarray):
@@ -895,8 +937,21 @@ class RecognitionSession:
             out.extend(self._end_run(body, st, last if last is not None else t, 'gap'))
         if win is None:
             return out
+        return out + self.push_window(body, win)
+
+    def push_window(self, body: int, win: ShortWindow, vec: np.ndarray | None = None
+                    ) -> list[Decision]:
+        """Feed one already built short window of ``body``.
+
+        This is what :meth:`push` does once the engine completes a window; it is public to
+        replay precomputed windows (training-time calibration). ``vec``: its
+        :meth:`OnlineRecognizer.window_vector`, if already computed.
+        """
+        out: list[Decision] = []
+        st = self._bodies.setdefault(body, _Body())
         self.n_windows += 1
-        vec = self.recognizer.window_vector(win.raw)
+        if vec is None:
+            vec = self.recognizer.window_vector(win.raw)
         neutral = bool(self.recognizer.neutral_.decision_function(vec[None])[0] > 0)
         run = st.run
         if neutral:

@@ -239,12 +239,18 @@ def test_routing_is_calibrated_on_inner_folds(recognizer, samples):
 def test_n_edge_is_calibrated_on_inner_folds(recognizer, samples, tmp_path):
     cv = recognizer.segmentation_cv_
     assert cv['by'] == 'subject' and cv['folds'] == 3
-    assert set(cv['accuracy']) == {'3', '2', '1'}
-    best = max(cv['accuracy'].values())
-    assert cv['chosen'] == recognizer.n_edge_ and cv['accuracy'][str(cv['chosen'])] == best
+    assert cv['objective'] == 'stream_f1'
+    assert set(cv['stream_f1']) == set(cv['clip_accuracy']) == {'3', '2', '1'}
+    best = max(cv['stream_f1'].values())
+    assert cv['chosen'] == recognizer.n_edge_ and cv['stream_f1'][str(cv['chosen'])] == best
     # ties go to the earlier candidate (the thesis' 3 comes first)
-    order = list(cv['accuracy'])
-    assert all(cv['accuracy'][k] < best for k in order[:order.index(str(cv['chosen']))])
+    order = list(cv['stream_f1'])
+    assert all(cv['stream_f1'][k] < best for k in order[:order.index(str(cv['chosen']))])
+    # the synthetic clips hold 3 rest windows at each end: every width classifies the cut
+    # clips, but a 1-window edge leaves the neutral SVM blind to the rest between actions
+    # in a stream; only the stream objective sees that
+    assert cv['clip_accuracy']['1'] == 1.0 and cv['stream_f1']['1'] < best - 0.3
+    assert recognizer.n_edge_ in (2, 3)
     assert recognizer.train_info_['n_edge'] == recognizer.n_edge_
     rec2 = OnlineRecognizer.load(recognizer.save(tmp_path / 'm.npz'))
     assert rec2.n_edge_ == recognizer.n_edge_ and rec2.segmentation_cv_ == cv

@@ -51,6 +51,9 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
                    help='C of --stage2-classifier svm')
     p.add_argument('--stage2-soft', type=float, default=d.stage2_soft,
                    help='vicinity update weight of the superposed stage-2 MH-STP (0 = off)')
+    p.add_argument('--stage2-pool', type=int, default=d.stage2_pool,
+                   help='stage 2 max-pools the superposed --cells grid by this factor (e.g. '
+                        '--cells 30 --pool 3 --stage2-pool 2: stage 1 on 10^3, stage 2 on 15^3)')
     p.add_argument('--stage2-arm-grid', action=argparse.BooleanOptionalAction,
                    default=d.stage2_arm_grid,
                    help='stage 2 also superposes a finer short MH-STP of the arms only '
@@ -100,7 +103,8 @@ def config_from_args(args: argparse.Namespace):
         neutral_dim=args.neutral_dim, stage2_dim=args.stage2_dim,
         stage2_segments=args.stage2_segments, stage2_reducer=args.stage2_reducer,
         stage2_classifier=args.stage2_classifier, stage2_svm_c=args.stage2_svm_c,
-        stage2_soft=args.stage2_soft, stage2_arm_grid=args.stage2_arm_grid,
+        stage2_soft=args.stage2_soft, stage2_pool=args.stage2_pool,
+        stage2_arm_grid=args.stage2_arm_grid,
         stage2_arm_segments=args.stage2_arm_segments, relative_threshold=args.relative_threshold,
         routing=args.routing,
         em_iter=args.em_iter, window_frames=args.window_frames, window_s=args.window_s,
