@@ -9,7 +9,7 @@ import pytest
 from _mhstp_synth import wave
 
 from mhstp_ros.errors import ConfigError, DataError
-from mhstp_ros.mhstp import MHSTPConfig, Normalization, raw_mhstp
+from mhstp_ros.mhstp import MHSTPConfig, Normalization, raw_mhstp, scale_values
 from mhstp_ros.streaming import (
     StreamEngine,
     mhstp_builder_factory,
@@ -224,3 +224,18 @@ def test_incremental_builder_state_is_constant():
     for i in range(40, 2000):
         eng.push(0, i / 30.0, pos[i % 40])
     assert {k: getattr(v, 'nbytes', None) for k, v in vars(b).items()} == sizes
+
+
+def test_pooled_superposition_is_the_coarser_grids_mhstp():
+    # stage 2 on a 30^3 stream pooled by 2 is exactly the 15^3 MH-STP of the same frames
+    # (noise_p = 1: a coarse cell's last touch is the latest of its sub-cells)
+    from mhstp_ros.online import superposed_vector
+    fine = MHSTPConfig(cells=30, normalization=Normalization(yaw='first'))
+    coarse = replace(fine, cells=15)
+    pos = wave(40, seed=3)
+    eng = StreamEngine(mhstp_builder_factory(fine), factory=True)
+    wins = [w for w in (eng.push(0, i / 30.0, pos[i]) for i in range(40)) if w is not None]
+    got = superposed_vector([w.raw for w in wins], [w.n_frames for w in wins], 1, 0.0, 2)
+    ref = scale_values(raw_mhstp(pos, replace(coarse, segments=1)))
+    assert ref.max() > 0
+    np.testing.assert_allclose(got, ref.ravel(), rtol=1e-6)
