@@ -249,6 +249,18 @@ def superposed_vector(raws: Sequence[np.ndarray], n_frames: Sequence[int],
     return window_vector(_mhstp().vicinity(pool_grid(grid, pool), soft))
 
 
+def _compact(raw: np.ndarray) -> np.ndarray:
+    """A raw window as uint8 when that is lossless, else unchanged.
+
+    MHI values are whole frames in [0, delay] (delay 100 by default). A run keeps up to
+    ``max_run_windows`` windows per body: 4x less memory than float32 (27 KB per 30^3
+    window instead of 108 KB).
+    """
+    if raw.size and raw.min() >= 0 and raw.max() <= 255 and np.array_equal(raw, np.round(raw)):
+        return raw.astype(np.uint8)
+    return raw
+
+
 @dataclass
 class _Run:
     raws: list = field(default_factory=list)      # every window from the run's start
@@ -963,7 +975,7 @@ class RecognitionSession:
         if run is None:
             run = st.run = _Run(t_start=win.t_start)
         for w in (*run.pending, win):   # a neutral blip inside the action: history only
-            run.raws.append(w.raw)
+            run.raws.append(_compact(w.raw))
             run.n_frames.append(w.n_frames)
             run.extras.append(w.extra)
         run.pending.clear()

@@ -430,3 +430,12 @@ def test_neutral_report_accepts_intervals_open_on_one_side():
     (rep,) = reports
     assert set(rep.agreement) == {'auto', 'motion', 'ground-truth'}
     assert rep.n_windows > 0 and all(0.0 <= v <= 100.0 for v in rep.agreement.values())
+
+
+def test_run_windows_are_kept_compactly_and_losslessly():
+    from mhstp_ros.online import _compact
+    raw = np.array([[0.0, 99.0], [100.0, 3.0]], dtype=np.float32)
+    small = _compact(raw)
+    assert small.dtype == np.uint8 and np.array_equal(small, raw)
+    for other in (raw - 5.0, raw + 0.5, raw * 3.0):     # negative, fractional, > 255
+        assert _compact(other) is other
