@@ -54,8 +54,9 @@ from mhstp_ros.streaming import (
 )
 
 MODES: tuple[str, ...] = ('1', '2', '3a', '3b')
-#: Short MH-STP grid when none is given: 20^3, stage 1 on it max-pooled to 10^3 (``pool=2``).
-DEFAULT_CELLS = 20
+#: Short MH-STP grid when none is given: 30^3; stage 1 on it max-pooled to 10^3 (``pool=3``),
+#: stage 2 to 15^3 (``stage2_pool=2``).
+DEFAULT_CELLS = 30
 MODEL_KIND = 'mhstp-online'
 STAGE2_CLASSIFIERS: tuple[str, ...] = ('cosine', 'svm')
 ROUTINGS: tuple[str, ...] = ('calibrated', 'threshold')
@@ -109,9 +110,14 @@ class OnlineConfig:
       the thesis' fixed 100 is ``routing='threshold'``);
     * stage 2 is PCA 70-D + linear SVM (thesis: OCL 40-D + mean cosine; KARD cross-subject
       90.6 % -> 93.3 % with calibrated routing);
-    * short MH-STPs on a 20^3 grid, stage 1 on it max-pooled to 10^3 (``pool=2``, exactly the
-      thesis' 10^3 features), stage 2 on the full 20^3 grid (UTD-MHAD cross-subject
-      38 % -> 67 %);
+    * short MH-STPs on a 30^3 grid; stage 1 sees it max-pooled to 10^3 (``pool=3``, exactly
+      the thesis' 10^3 features), stage 2 the superposed run max-pooled to 15^3
+      (``stage2_pool=2``) with the vicinity update ``stage2_soft=0.6``: the offline
+      representation chosen on MSR Action3D (a finer stage-2 grid than the thesis' 10^3 was
+      UTD-MHAD cross-subject 38 % -> 67 %; 15^3 soft vs 20^3: KARD 92.96 -> 94.07 %, stream
+      F1 0.765 -> 0.813, UTD-MHAD 78.84 -> 76.51 %, F1 0.714 both);
+    * ``n_edge`` of the automatic neutral labels is chosen on inner-fold streams
+      (``n_edge_candidates``);
     * a run ends after ``confirm_windows=2`` neutral windows (fewer split actions in streams);
     * the graph's 15-D reduction is PCA (``graph_reducer='pca'``: OCL fitted on single
       windows overfits, 17 % vs 44 % per-window nearest-mean accuracy on KARD cross-subject);
@@ -143,11 +149,11 @@ class OnlineConfig:
     stage2_reducer: str = 'pca'
     stage2_classifier: str = 'svm'
     stage2_svm_c: float = 3.0
-    stage2_soft: float = 0.0
-    stage2_pool: int = 1
+    stage2_soft: float = 0.6
+    stage2_pool: int = 2
     stage2_arm_grid: bool = False
     stage2_arm_segments: int = 5
-    pool: int = 2
+    pool: int = 3
     min_run_windows: int = 2
     confirm_windows: int = 2
     max_run_windows: int = 200

@@ -280,7 +280,7 @@ def test_stage2_arm_grid_streams_and_round_trips(samples, tmp_path):
     # stage 2 sees both blocks, each unit norm
     v = rec.stage2_vector([w.raw for w in wins], [w.n_frames for w in wins],
                           [w.extra for w in wins])
-    n_body = 3 * 20 ** 3
+    n_body = 3 * 15 ** 3                # the 30^3 windows pooled by stage2_pool=2
     assert v.shape == (n_body + 5 * 20 ** 3,)
     assert np.linalg.norm(v[:n_body]) == pytest.approx(1.0)
     assert np.linalg.norm(v[n_body:]) == pytest.approx(1.0)
