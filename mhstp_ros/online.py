@@ -63,6 +63,12 @@ ROUTINGS: tuple[str, ...] = ('calibrated', 'threshold')
 #: Relative thresholds ``routing='calibrated'`` chooses from; ``inf`` sends every run to stage 2.
 ROUTING_CANDIDATES: tuple[float, ...] = (1.0, 10.0, 100.0, 1e3, 1e4, 1e6, math.inf)
 UNKNOWN = 'unknown'
+#: What models written before a field existed did, for :meth:`OnlineConfig.from_dict`.
+LEGACY_CONFIG: dict = {
+    'routing': 'threshold', 'routing_folds': 3, 'stage2_reducer': 'ocl',
+    'stage2_classifier': 'cosine', 'stage2_svm_c': 1.0, 'stage2_soft': 0.0,
+    'stage2_pool': 1, 'stage2_arm_grid': False, 'n_edge_candidates': (),
+}
 
 
 @dataclass
@@ -199,9 +205,14 @@ class OnlineConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> OnlineConfig:
-        """From saved metadata, ignoring unknown keys."""
+        """From saved metadata, ignoring unknown keys.
+
+        A key missing from an older model file takes the value that model was trained
+        with (:data:`LEGACY_CONFIG`), not today's default.
+        """
         names = {f.name for f in fields(cls)}
-        return cls(**{k: v for k, v in d.items() if k in names}).validate()
+        values = {**LEGACY_CONFIG, **{k: v for k, v in d.items() if k in names}}
+        return cls(**values).validate()
 
 
 # ------------------------------------------------------------------ MH-STP feature glue

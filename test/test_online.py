@@ -439,3 +439,16 @@ def test_run_windows_are_kept_compactly_and_losslessly():
     assert small.dtype == np.uint8 and np.array_equal(small, raw)
     for other in (raw - 5.0, raw + 0.5, raw * 3.0):     # negative, fractional, > 255
         assert _compact(other) is other
+
+
+def test_config_of_an_older_model_file_keeps_what_it_was_trained_with():
+    # the OnlineConfig of a model written before stage 2 was configurable (fields as saved)
+    old = {'mode': '3b', 'n_edge': 3, 'stage2_dim': 40, 'stage2_segments': 3, 'pool': 2,
+           'relative_threshold': 100.0, 'neutral_classes': []}
+    cfg = OnlineConfig.from_dict(old)
+    assert (cfg.stage2_pool, cfg.stage2_soft, cfg.stage2_arm_grid) == (1, 0.0, False)
+    assert (cfg.stage2_reducer, cfg.stage2_classifier, cfg.routing) == ('ocl', 'cosine',
+                                                                        'threshold')
+    assert cfg.pool == 2 and cfg.n_edge_candidates == ()
+    # a file that has the keys keeps them
+    assert OnlineConfig.from_dict({**old, 'stage2_pool': 2}).stage2_pool == 2
