@@ -71,7 +71,7 @@ class SegmentedResult:
     train_seconds: list[float] = field(default_factory=list)
     decide_seconds: list[float] = field(default_factory=list)
     thresholds: list[float] = field(default_factory=list)   # fitted 3b relative thresholds
-    n_edges: list[int] = field(default_factory=list)        # fitted auto-label edge widths
+    segmentation: list[str] = field(default_factory=list)   # fitted 'n_edge/confirm/min_run'
 
     def add(self, decisions: Sequence[Decision], truth: Sequence[str]) -> None:
         """Count one split's decisions against its true labels."""
@@ -171,7 +171,8 @@ def evaluate_segmented(dataset: Dataset, protocol: str, config: OnlineConfig, *,
             rec = OnlineRecognizer(cfg, mhstp_config).fit([samples[i] for i in sp.train])
             res.train_seconds.append(time.perf_counter() - t0)
             res.thresholds.append(rec.relative_threshold_)
-            res.n_edges.append(rec.n_edge_)
+            res.segmentation.append(
+                f'{rec.n_edge_}/{rec.confirm_windows_}/{rec.min_run_windows_}')
             test_samples = [samples[i] for i in sp.test]
             t1 = time.perf_counter()
             decisions = segment_decisions(rec, test_samples)
@@ -627,7 +628,7 @@ def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult]
                 'total_error': round(x['total_error'], 4),
                 'train_seconds_median': float(np.median(r.train_seconds)),
                 'relative_thresholds': [None if math.isinf(t) else t for t in r.thresholds],
-                'n_edges': list(r.n_edges),
+                'segmentation': list(r.segmentation),
                 'seconds_per_test_sample': float(np.median(r.decide_seconds))}
         key = r.test if protocol == 'thesis' else 'Test 3'
         ref = THESIS_ONLINE.get(r.mode, {}).get(key)

@@ -68,6 +68,7 @@ LEGACY_CONFIG: dict = {
     'routing': 'threshold', 'routing_folds': 3, 'stage2_reducer': 'ocl',
     'stage2_classifier': 'cosine', 'stage2_svm_c': 1.0, 'stage2_soft': 0.0,
     'stage2_pool': 1, 'stage2_arm_grid': False, 'n_edge_candidates': (),
+    'confirm_candidates': (), 'min_run_candidates': (),
 }
 
 
@@ -137,6 +138,8 @@ class OnlineConfig:
     labels: str = 'auto'
     n_edge: int = 3
     n_edge_candidates: tuple[int, ...] = (3, 2, 1)
+    confirm_candidates: tuple[int, ...] = (2, 3)
+    min_run_candidates: tuple[int, ...] = (2, 3, 4)
     neutral_classes: tuple[str, ...] = ()
     neutral_dim: int = 20
     neutral_max_samples: int = 3000
@@ -201,6 +204,11 @@ class OnlineConfig:
         if int(self.n_edge) < 0 or any(v < 0 for v in self.n_edge_candidates):
             raise ConfigError(f'n_edge and n_edge_candidates must be >= 0, got '
                               f'{self.n_edge} and {self.n_edge_candidates}')
+        for name in ('confirm_candidates', 'min_run_candidates'):
+            values = tuple(int(v) for v in getattr(self, name))
+            if any(v < 1 for v in values):
+                raise ConfigError(f'{name} must all be >= 1, got {values}')
+            setattr(self, name, values)
         return self
 
     @classmethod
@@ -415,14 +423,17 @@ class OnlineRecognizer:
                 seqs.append((s.skeleton.crop(a - 1.0, b + 1.0), (a, b)))
         self.bone_lengths_ = learn_bone_lengths([q.positions for q, _ in seqs])
         per_sample, n_rejected = self._training_windows(seqs, samples)
-        self.n_edge_, self.segmentation_cv_ = int(c.n_edge), None
-        if c.labels == 'auto' and c.n_edge_candidates:
-            self.n_edge_, self.segmentation_cv_ = self._calibrate_n_edge(per_sample)
+        chosen = (int(c.n_edge), int(c.confirm_windows), int(c.min_run_windows))
+        self.segmentation_cv_ = None
+        if np.prod([len(v) for v in self._segmentation_candidates()]) > 1:
+            chosen, self.segmentation_cv_ = self._calibrate_segmentation(per_sample)
+        self.n_edge_, self.confirm_windows_, self.min_run_windows_ = chosen
         info = self._fit_windows(per_sample, self.n_edge_)
         self.train_info_ = {
             'n_samples': len(samples), 'n_used': len(per_sample), **info,
             'rejected_frames': int(n_rejected), 'neutral_cv_accuracy': self.neutral_.cv_accuracy_,
             'neutral_params': self.neutral_.best_params_, 'n_edge': self.n_edge_,
+            'confirm_windows': self.confirm_windows_, 'min_run_windows': self.min_run_windows_,
             'train_seconds': round(time.perf_counter() - t0, 3),
         }
         if verbose:
@@ -454,7 +465,7 @@ class OnlineRecognizer:
     def _fit_windows(self, per_sample: list, n_edge: int, cache: dict | None = None) -> dict:
         """Fit neutral SVM, action graph, stage 2 and routing on precomputed windows.
 
-        ``cache`` (used by :meth:`_calibrate_n_edge`, which refits on many subsets of the
+        ``cache`` (used by :meth:`_calibrate_segmentation`, which refits on many subsets of the
         same windows) keeps window vectors and superposed stage-2 vectors between calls.
         """
         from mhstp_ros.classifiers import fit_temperature
@@ -548,39 +559,53 @@ class OnlineRecognizer:
                                             [w.extra for w in ws])
         return cache[key]
 
-    def _calibrate_n_edge(self, per_sample: list) -> tuple[int, dict]:
-        """Choose the automatic-label edge width ``n_edge`` on inner folds by subject.
+    def _segmentation_candidates(self) -> tuple[list[int], list[int], list[int]]:
+        """Candidate ``n_edge``, ``confirm_windows`` and ``min_run_windows`` values."""
+        c = self.config
+        edge = [int(v) for v in c.n_edge_candidates] if c.labels == 'auto' \
+            and c.n_edge_candidates else [int(c.n_edge)]
+        confirm = [int(v) for v in c.confirm_candidates] or [int(c.confirm_windows)]
+        min_run = [int(v) for v in c.min_run_candidates] or [int(c.min_run_windows)]
+        return edge, confirm, min_run
+
+    def _calibrate_segmentation(self, per_sample: list) -> tuple[tuple[int, int, int], dict]:
+        """Choose ``n_edge``, ``confirm_windows`` and ``min_run_windows`` on inner folds.
 
         How many windows at each end of a training clip are rest pose depends on how the
         dataset was cut (KARD clips start and end with a long rest, UTD-MHAD's are trimmed
-        close to the motion), so the thesis' fixed 3 is a fitted parameter here. For each
-        of ``n_edge_candidates`` the whole model (neutral SVM, graph, stage 2, routing) is
-        refitted on ``routing_folds - 1`` folds of the training subjects; the held-out
-        subjects' clips are joined into one continuous stream per subject (1 s of neutral
-        hold between clips, :func:`mhstp_ros.eval_online.concatenate_samples`) and run
-        through a live session. The objective is the detection F1 on those streams (a
-        detection counts when its label is right and its span overlaps the clip): what a
-        robot lives on. Accuracy on the pre-cut clips alone would prefer the narrowest
-        edge, which makes the neutral SVM miss the rest between actions (KARD streams:
-        F1 0.78 -> 0.20 with ``n_edge = 1``). Ties go to the earlier candidate. Windows and
-        bone lengths are computed once on the whole training set.
+        close to the motion), and how long a neutral pose must last to end an action, or an
+        action to count at all, depends on the people and the sensor; the thesis fixed
+        them (3 edge windows, one confirming window). Here they are fitted: the training
+        subjects are split into ``routing_folds`` folds; for each ``n_edge`` candidate the
+        whole model (neutral SVM, graph, stage 2, routing) is refitted on the other folds;
+        the held-out subjects' clips are joined into one continuous stream per subject (1 s
+        of neutral hold between clips, :func:`mhstp_ros.eval_online.concatenate_samples`)
+        and replayed through a live session for every ``confirm_windows`` x
+        ``min_run_windows`` candidate. The objective is the pooled detection F1 on those
+        streams (a detection counts when its label is right and its span overlaps the
+        clip): what a robot lives on. Accuracy on the pre-cut clips alone (also reported)
+        would prefer the narrowest edge, which leaves the neutral SVM blind to the rest
+        between actions (KARD streams: F1 0.78 -> 0.20 with ``n_edge = 1``). Ties go to the
+        earlier candidates. Windows and bone lengths are computed once on the whole
+        training set.
 
         Returns:
-            ``(n_edge, report)``; the report has the F1 and the clip accuracy per candidate.
+            ``((n_edge, confirm_windows, min_run_windows), report)``.
         """
         from mhstp_ros.eval_online import concatenate_samples, match_decisions
 
         c = self.config
+        edges, confirms, min_runs = self._segmentation_candidates()
+        default = (int(c.n_edge), int(c.confirm_windows), int(c.min_run_windows))
         subjects = sorted({str(s.subject) for s, *_ in per_sample}, key=natural_key)
         k = int(c.routing_folds)
-        cands = [int(v) for v in c.n_edge_candidates]
         if len(subjects) < k:
-            return int(c.n_edge), {'by': 'none', 'chosen': int(c.n_edge),
-                                   'note': f'{len(subjects)} subject(s) < {k} folds'}
+            return default, {'by': 'none', 'note': f'{len(subjects)} subject(s) < {k} folds'}
         fold_of = {g: i % k for i, g in enumerate(subjects)}
         folds = np.array([fold_of[str(s.subject)] for s, *_ in per_sample])
         # a smaller neutral-SVM sample keeps the refits affordable (RBF fit ~ n^2)
-        inner_cfg = {'n_edge_candidates': (),
+        inner_cfg = {'n_edge_candidates': (), 'confirm_candidates': (),
+                     'min_run_candidates': (),
                      'neutral_max_samples': min(c.neutral_max_samples, 1500)}
         cache: dict = {}
         rng = np.random.default_rng(c.random_state)
@@ -594,26 +619,27 @@ class OnlineRecognizer:
             for subj in sorted(by_subject, key=natural_key):
                 group = by_subject[subj]
                 order = rng.permutation(len(group))
-                dt = np.median(np.diff(group[0].segment().times)) \
-                    if len(group[0].segment().times) > 1 else 1 / 30
+                times = group[0].segment().times
+                dt = float(np.median(np.diff(times))) if len(times) > 1 else 1 / 30
                 st = concatenate_samples([group[i] for i in order], gap_s=1.0,
-                                         fps=1.0 / max(float(dt), 1e-3))
+                                         fps=1.0 / max(dt, 1e-3))
                 wins, _, _ = self.sample_windows(st.sequence.times, st.sequence.positions)
                 vecs = [self._cached_vector(w, cache) for w in wins]
-                streams[f].append((st.truth, wins, vecs, float(st.sequence.times[-1])))
-        f1: dict[int, float] = {}
+                truth = [t for t in st.truth if t[0] not in c.neutral_classes]
+                streams[f].append((truth, wins, vecs, float(st.sequence.times[-1])))
+        counts: dict[tuple[int, int, int], np.ndarray] = {}     # (tp, fp, fn)
         accuracy: dict[int, float] = {}
-        for cand in cands:
-            correct = total = tp = fp = fn = 0
+        for edge in edges:
+            correct = total = 0
             for f in range(k):
                 train = [p for p, fo in zip(per_sample, folds, strict=True) if fo != f]
                 test = [p for p, fo in zip(per_sample, folds, strict=True) if fo == f]
-                inner = OnlineRecognizer(replace(c, n_edge=cand, **inner_cfg),
+                inner = OnlineRecognizer(replace(c, n_edge=edge, **inner_cfg),
                                          self.mhstp_config_)
                 inner.mhstp_config_ = self.mhstp_config_
                 inner.bone_lengths_ = self.bone_lengths_
                 try:
-                    inner._fit_windows(train, cand, cache)
+                    inner._fit_windows(train, edge, cache)
                 except ConfigError:          # e.g. every window of a fold labelled neutral
                     continue
                 for s, _, wins, _, _ in test:
@@ -622,27 +648,34 @@ class OnlineRecognizer:
                     vecs = np.stack([self._cached_vector(w, cache) for w in wins])
                     correct += inner.classify_windows(wins, vecs).label == s.label
                     total += 1
-                for truth, wins, vecs, t_last in streams[f]:
-                    session = inner.new_session()
-                    out: list[Decision] = []
-                    for w, v in zip(wins, vecs, strict=True):
-                        out += session.push_window(0, w, v)
-                    out += session.flush(t_last)
-                    truth = [t for t in truth if t[0] not in c.neutral_classes]
-                    m, false_pos, missed = match_decisions(out, truth)
-                    tp, fp, fn = tp + len(m), fp + len(false_pos), fn + len(missed)
-            if tp + fp + fn:
-                f1[cand] = 2 * tp / (2 * tp + fp + fn)
-                accuracy[cand] = correct / total if total else float('nan')
+                for confirm in confirms:
+                    for min_run in min_runs:
+                        key = (edge, confirm, min_run)
+                        acc = counts.setdefault(key, np.zeros(3, dtype=np.int64))
+                        for truth, wins, vecs, t_last in streams[f]:
+                            session = inner.new_session(confirm_windows=confirm,
+                                                        min_run_windows=min_run)
+                            out: list[Decision] = []
+                            for w, v in zip(wins, vecs, strict=True):
+                                out += session.push_window(0, w, v)
+                            out += session.flush(t_last)
+                            m, false_pos, missed = match_decisions(out, truth)
+                            acc += (len(m), len(false_pos), len(missed))
+            if total:
+                accuracy[edge] = correct / total
+        f1 = {key: 2 * tp / (2 * tp + fp + fn) for key, (tp, fp, fn) in counts.items()
+              if tp + fp + fn}
         if not f1:
-            return int(c.n_edge), {'by': 'subject', 'chosen': int(c.n_edge),
-                                   'note': 'no candidate could be evaluated'}
+            return default, {'by': 'subject', 'note': 'no candidate could be evaluated'}
         best = max(f1.values())
-        chosen = next(v for v in cands if v in f1 and f1[v] >= best - 1e-12)
-        return chosen, {'by': 'subject', 'folds': k, 'objective': 'stream_f1',
-                        'stream_f1': {str(v): round(a, 4) for v, a in f1.items()},
-                        'clip_accuracy': {str(v): round(a, 4) for v, a in accuracy.items()},
-                        'chosen': chosen}
+        chosen = next(key for key in f1 if f1[key] >= best - 1e-12)   # insertion order
+        return chosen, {
+            'by': 'subject', 'folds': k, 'objective': 'stream_f1',
+            'stream_f1': {'/'.join(map(str, key)): round(v, 4) for key, v in f1.items()},
+            'key': 'n_edge/confirm_windows/min_run_windows',
+            'clip_accuracy': {str(e): round(a, 4) for e, a in accuracy.items()},
+            'chosen': {'n_edge': chosen[0], 'confirm_windows': chosen[1],
+                       'min_run_windows': chosen[2]}}
 
     def _fit_stage2(self, full: np.ndarray, labels: np.ndarray):
         """Fit the stage-2 reducer and classifier on superposed runs ``full`` (n, D)."""
@@ -862,7 +895,8 @@ class OnlineRecognizer:
             'relative_threshold': (self.relative_threshold_
                                    if math.isfinite(self.relative_threshold_) else None),
             'routing_cv': self.routing_cv_,
-            'n_edge': self.n_edge_, 'segmentation_cv': self.segmentation_cv_,
+            'n_edge': self.n_edge_, 'confirm_windows': self.confirm_windows_,
+            'min_run_windows': self.min_run_windows_, 'segmentation_cv': self.segmentation_cv_,
             'novelty_threshold': self.novelty_threshold_ if np.isfinite(
                 self.novelty_threshold_) else None,
             'train_info': self.train_info_,
@@ -911,6 +945,8 @@ class OnlineRecognizer:
             self.routing_cv_ = meta.get('routing_cv')
             # models written before n_edge was calibrated: the configured one
             self.n_edge_ = int(meta.get('n_edge', self.config.n_edge))
+            self.confirm_windows_ = int(meta.get('confirm_windows', self.config.confirm_windows))
+            self.min_run_windows_ = int(meta.get('min_run_windows', self.config.min_run_windows))
             self.segmentation_cv_ = meta.get('segmentation_cv')
             nt = meta.get('novelty_threshold')
             self.novelty_threshold_ = -np.inf if nt is None else float(nt)
@@ -936,8 +972,11 @@ class RecognitionSession:
                  min_run_windows: int | None = None, max_run_windows: int | None = None):
         c = recognizer.config
         self.recognizer = recognizer
-        self.confirm_windows = int(confirm_windows or c.confirm_windows)
-        self.min_run_windows = int(min_run_windows or c.min_run_windows)
+        # the model's fitted values (see OnlineRecognizer._calibrate_segmentation)
+        self.confirm_windows = int(confirm_windows or getattr(recognizer, 'confirm_windows_',
+                                                              c.confirm_windows))
+        self.min_run_windows = int(min_run_windows or getattr(recognizer, 'min_run_windows_',
+                                                              c.min_run_windows))
         self.max_run_windows = int(max_run_windows or c.max_run_windows)
         self.engine = recognizer.new_engine()
         self._bodies: dict[int, _Body] = {}
@@ -1053,7 +1092,8 @@ def _linear(reducer, x: np.ndarray) -> np.ndarray:
 def _jsonable_config(c: OnlineConfig) -> dict:
     d = asdict(c)
     d['neutral_classes'] = list(c.neutral_classes)
-    d['n_edge_candidates'] = list(c.n_edge_candidates)
+    for name in ('n_edge_candidates', 'confirm_candidates', 'min_run_candidates'):
+        d[name] = list(getattr(c, name))
     return d
 
 

@@ -236,28 +236,44 @@ def test_routing_is_calibrated_on_inner_folds(recognizer, samples):
     assert fixed.relative_threshold_ == 30.0 and fixed.routing_cv_ is None
 
 
-def test_n_edge_is_calibrated_on_inner_folds(recognizer, samples, tmp_path):
+def test_segmentation_is_calibrated_on_inner_fold_streams(recognizer, samples, tmp_path):
     cv = recognizer.segmentation_cv_
-    assert cv['by'] == 'subject' and cv['folds'] == 3
-    assert cv['objective'] == 'stream_f1'
-    assert set(cv['stream_f1']) == set(cv['clip_accuracy']) == {'3', '2', '1'}
+    assert cv['by'] == 'subject' and cv['folds'] == 3 and cv['objective'] == 'stream_f1'
+    # every n_edge x confirm_windows x min_run_windows candidate was replayed
+    assert len(cv['stream_f1']) == 3 * 2 * 3 and set(cv['clip_accuracy']) == {'3', '2', '1'}
     best = max(cv['stream_f1'].values())
-    assert cv['chosen'] == recognizer.n_edge_ and cv['stream_f1'][str(cv['chosen'])] == best
-    # ties go to the earlier candidate (the thesis' 3 comes first)
+    ch = cv['chosen']
+    key = f"{ch['n_edge']}/{ch['confirm_windows']}/{ch['min_run_windows']}"
+    assert cv['stream_f1'][key] == best
+    assert (recognizer.n_edge_, recognizer.confirm_windows_, recognizer.min_run_windows_) == \
+        (ch['n_edge'], ch['confirm_windows'], ch['min_run_windows'])
+    # ties go to the earlier candidates (the thesis' n_edge 3 comes first)
     order = list(cv['stream_f1'])
-    assert all(cv['stream_f1'][k] < best for k in order[:order.index(str(cv['chosen']))])
+    assert all(cv['stream_f1'][k] < best for k in order[:order.index(key)])
     # the synthetic clips hold 3 rest windows at each end: every width classifies the cut
     # clips, but a 1-window edge leaves the neutral SVM blind to the rest between actions
     # in a stream; only the stream objective sees that
-    assert cv['clip_accuracy']['1'] == 1.0 and cv['stream_f1']['1'] < best - 0.3
+    assert cv['clip_accuracy']['1'] == 1.0 and cv['stream_f1']['1/2/2'] < best - 0.3
     assert recognizer.n_edge_ in (2, 3)
-    assert recognizer.train_info_['n_edge'] == recognizer.n_edge_
+    # the live session uses the fitted values, an override still wins
+    session = recognizer.new_session()
+    assert (session.confirm_windows, session.min_run_windows) == \
+        (recognizer.confirm_windows_, recognizer.min_run_windows_)
+    assert recognizer.new_session(confirm_windows=5).confirm_windows == 5
+    info = recognizer.train_info_
+    assert (info['n_edge'], info['confirm_windows']) == (ch['n_edge'], ch['confirm_windows'])
     rec2 = OnlineRecognizer.load(recognizer.save(tmp_path / 'm.npz'))
-    assert rec2.n_edge_ == recognizer.n_edge_ and rec2.segmentation_cv_ == cv
-    fixed = OnlineRecognizer(_config(n_edge=2, n_edge_candidates=())).fit(samples)
-    assert fixed.n_edge_ == 2 and fixed.segmentation_cv_ is None
+    assert rec2.segmentation_cv_ == cv
+    assert (rec2.n_edge_, rec2.confirm_windows_, rec2.min_run_windows_) == \
+        (recognizer.n_edge_, recognizer.confirm_windows_, recognizer.min_run_windows_)
+    fixed = OnlineRecognizer(_config(n_edge=2, n_edge_candidates=(), confirm_candidates=(),
+                                     min_run_candidates=(), confirm_windows=3)).fit(samples)
+    assert (fixed.n_edge_, fixed.confirm_windows_, fixed.min_run_windows_) == (2, 3, 2)
+    assert fixed.segmentation_cv_ is None
     with pytest.raises(ConfigError, match='n_edge'):
         _config(n_edge_candidates=(2, -1)).validate()
+    with pytest.raises(ConfigError, match='confirm_candidates'):
+        _config(confirm_candidates=(0,)).validate()
 
 
 def test_stage2_arm_grid_streams_and_round_trips(samples, tmp_path):
@@ -296,10 +312,11 @@ def test_stage2_arm_grid_streams_and_round_trips(samples, tmp_path):
     assert _run(rec2.new_session(), pos, times) == out
 
 
-def test_n_edge_calibration_needs_enough_subjects(samples):
+def test_segmentation_calibration_needs_enough_subjects(samples):
     two = [dataclasses.replace(s, subject=str(i % 2)) for i, s in enumerate(samples)]
     rec = OnlineRecognizer(_config(routing='threshold')).fit(two)
-    assert rec.n_edge_ == 3 and 'subject(s) < 3 folds' in rec.segmentation_cv_['note']
+    assert (rec.n_edge_, rec.confirm_windows_, rec.min_run_windows_) == (3, 2, 2)
+    assert 'subject(s) < 3 folds' in rec.segmentation_cv_['note']
 
 
 def test_fitted_threshold_survives_save_load(recognizer, tmp_path, monkeypatch):

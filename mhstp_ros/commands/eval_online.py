@@ -71,9 +71,16 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--window-frames', type=int, default=d.window_frames)
     p.add_argument('--window-s', type=float, default=None,
                    help='time-based windows of this many seconds (low-rate drivers)')
-    p.add_argument('--confirm-windows', type=int, default=d.confirm_windows,
-                   help='neutral windows that end a run')
-    p.add_argument('--min-run-windows', type=int, default=d.min_run_windows)
+    p.add_argument('--confirm-windows', type=int, default=None,
+                   help='neutral windows that end a run, fixed (default: chosen from '
+                        '--confirm-candidates on inner-fold streams)')
+    p.add_argument('--confirm-candidates', type=int, nargs='+', metavar='N',
+                   default=list(d.confirm_candidates))
+    p.add_argument('--min-run-windows', type=int, default=None,
+                   help='shortest run (windows) that is decided, fixed (default: chosen from '
+                        '--min-run-candidates on inner-fold streams)')
+    p.add_argument('--min-run-candidates', type=int, nargs='+', metavar='N',
+                   default=list(d.min_run_candidates))
     p.add_argument('--novelty', action='store_true',
                    help="report runs scoring below the training runs' --novelty-quantile "
                         'as unknown')
@@ -108,7 +115,14 @@ def config_from_args(args: argparse.Namespace):
         stage2_arm_segments=args.stage2_arm_segments, relative_threshold=args.relative_threshold,
         routing=args.routing,
         em_iter=args.em_iter, window_frames=args.window_frames, window_s=args.window_s,
-        confirm_windows=args.confirm_windows, min_run_windows=args.min_run_windows,
+        confirm_windows=d.confirm_windows if args.confirm_windows is None
+        else args.confirm_windows,
+        confirm_candidates=() if args.confirm_windows is not None
+        else tuple(args.confirm_candidates),
+        min_run_windows=d.min_run_windows if args.min_run_windows is None
+        else args.min_run_windows,
+        min_run_candidates=() if args.min_run_windows is not None
+        else tuple(args.min_run_candidates),
         novelty=args.novelty, novelty_quantile=args.novelty_quantile,
         pool=args.pool, random_state=args.seed).validate()
     mcfg = dataclasses.replace(MHSTPConfig(), cells=args.cells)
@@ -199,13 +213,11 @@ def run(args: argparse.Namespace) -> int:
                               for t in r.thresholds)
                 print(f'  3b relative threshold ({how}): '
                       + ', '.join(f'{k} in {n} split(s)' for k, n in got.items()))
-            if cfg.labels == 'auto':
-                from collections import Counter
-                how = ('chosen on inner training folds from '
-                       f'{list(cfg.n_edge_candidates)}') if cfg.n_edge_candidates else 'fixed'
-                got = Counter(r.n_edges)
-                print(f'  auto-label n_edge ({how}): '
-                      + ', '.join(f'{k} in {n} split(s)' for k, n in sorted(got.items())))
+            from collections import Counter
+            got = Counter(r.segmentation)
+            print('  segmentation n_edge/confirm_windows/min_run_windows (fixed values, or '
+                  'chosen on inner-fold streams): '
+                  + ', '.join(f'{k} in {n} split(s)' for k, n in sorted(got.items())))
     if not args.no_stream:
         streams = ev.evaluate_streams(dataset, args.protocol, cfg, repeats=args.repeats,
                                       seed=args.seed, gap_s=args.gap_s, mhstp_config=mcfg,
