@@ -9,6 +9,8 @@
 * :class:`LocalMeanCosineClassifier`: the thesis' mean cosine, but over the ``k`` most
   similar training samples of each class (a local-mean rule between 1-NN and the thesis').
 * :class:`LinearSVMClassifier`: a one-vs-rest linear SVM on L2-normalised features.
+* :class:`KernelSVMClassifier`: an RBF-kernel SVM (linear SVM on an exact Nystroem map of
+  the training rows), still plain arrays.
 
 All are scikit-learn classifiers (``classes_`` from ``np.unique``, ``decision_function``,
 ``predict_proba``) and serialise to plain arrays (``to_arrays`` / ``from_arrays``).
@@ -35,7 +37,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from mhstp_ros.errors import ConfigError, ModelError
 
 __all__ = ['MeanCosineClassifier', 'CosineKNNClassifier', 'LocalMeanCosineClassifier',
-           'LinearSVMClassifier',
+           'LinearSVMClassifier', 'KernelSVMClassifier',
            'CLASSIFIERS', 'make_classifier', 'classifier_from_arrays', 'fit_temperature']
 
 
@@ -370,17 +372,85 @@ class LinearSVMClassifier(_ScoreClassifier):
         return obj
 
 
+class KernelSVMClassifier(LinearSVMClassifier):
+    """RBF-kernel SVM as a linear SVM on an exact Nystroem map of the training set.
+
+    Rows are L2-normalised (so ``||x - y||^2 = 2 - 2 cos(x, y)``), mapped to
+    ``phi(x) = k(x, L) K_LL^{-1/2}`` with ``k(x, y) = exp(-gamma ||x - y||^2)`` and the
+    landmarks ``L`` = the training rows (a seeded random subset of ``max_landmarks`` if
+    there are more), and a one-vs-rest linear SVM is trained on ``phi``: with every training
+    row as a landmark, ``phi(x) . phi(y)`` is the kernel itself on the span of the training
+    set, i.e. a kernel SVM, but the fitted state is plain arrays (landmarks, the
+    ``K^{-1/2}`` matrix, weights) that the model files can hold without pickle.
+    The softmax temperature's 3-fold scores share the landmarks with the held-out rows
+    (slightly optimistic confidences; the decision is unaffected).
+    """
+
+    def __init__(self, C: float = 10.0, *, gamma: float = 0.5, max_landmarks: int = 1000,
+                 max_iter: int = 20000, random_state: int = 0):
+        self.C = C
+        self.gamma = gamma
+        self.max_landmarks = max_landmarks
+        self.max_iter = max_iter
+        self.random_state = random_state
+
+    def _kernel(self, X: np.ndarray) -> np.ndarray:
+        u = _unit_rows(X)
+        d2 = np.maximum(2.0 - 2.0 * (u @ self.landmarks_.T), 0.0)
+        return np.exp(-float(self.gamma) * d2)
+
+    def _prep(self, X: np.ndarray) -> np.ndarray:
+        return self._kernel(X) @ self.normalization_
+
+    def fit(self, X, y) -> KernelSVMClassifier:
+        """Choose landmarks, build the map, then train as :class:`LinearSVMClassifier`."""
+        X, _ = self._validate_fit(X, y)
+        if not float(self.gamma) > 0:
+            raise ConfigError(f'gamma must be > 0, got {self.gamma!r}')
+        if int(self.max_landmarks) < 1:
+            raise ConfigError(f'max_landmarks must be >= 1, got {self.max_landmarks!r}')
+        rows = np.arange(len(X))
+        if len(rows) > int(self.max_landmarks):
+            rng = np.random.default_rng(self.random_state)
+            rows = np.sort(rng.choice(len(X), int(self.max_landmarks), replace=False))
+        self.landmarks_ = _unit_rows(X[rows])
+        w, v = np.linalg.eigh(self._kernel(self.landmarks_))
+        self.normalization_ = (v / np.sqrt(np.maximum(w, 1e-12))) @ v.T
+        return super().fit(X, y)
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The fitted state as plain arrays."""
+        arrays = super().to_arrays()
+        arrays.update(landmarks=self.landmarks_, normalization=self.normalization_)
+        return arrays
+
+    @classmethod
+    def from_arrays(cls, arrays: dict[str, np.ndarray],
+                    params: dict | None = None) -> KernelSVMClassifier:
+        """Rebuild from :meth:`to_arrays` output."""
+        obj = super().from_arrays(arrays, params)
+        obj.landmarks_ = cls._get(arrays, 'landmarks').astype(np.float64)
+        obj.normalization_ = cls._get(arrays, 'normalization').astype(np.float64)
+        m = len(obj.landmarks_)
+        if obj.normalization_.shape != (m, m) or obj.coef_.shape[1] != m:
+            raise ModelError(f'kernel SVM arrays disagree: {m} landmarks, normalization '
+                             f'{obj.normalization_.shape}, weights {obj.coef_.shape}')
+        obj.n_features_in_ = int(obj.landmarks_.shape[1])
+        return obj
+
+
 #: Classifier names accepted on the command line and in model files.
 CLASSIFIERS: dict[str, type[_ScoreClassifier]] = {
     'cosine': MeanCosineClassifier,
     'knn': CosineKNNClassifier,
     'local': LocalMeanCosineClassifier,
     'svm': LinearSVMClassifier,
+    'rbf': KernelSVMClassifier,
 }
 
 
 def make_classifier(name: str, **params) -> _ScoreClassifier:
-    """A fresh classifier by name (``'cosine'``, ``'knn'``, ``'local'`` or ``'svm'``)."""
+    """A fresh classifier by name (a key of :data:`CLASSIFIERS`)."""
     try:
         cls = CLASSIFIERS[name]
     except KeyError:

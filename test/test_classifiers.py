@@ -6,6 +6,7 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from mhstp_ros.classifiers import (
     CosineKNNClassifier,
+    KernelSVMClassifier,
     LinearSVMClassifier,
     LocalMeanCosineClassifier,
     MeanCosineClassifier,
@@ -24,7 +25,8 @@ def _blobs(n_per=15, k=4, d=20, seed=0, spread=0.4):
 
 
 @parametrize_with_checks([MeanCosineClassifier(), CosineKNNClassifier(n_neighbors=3),
-                          LocalMeanCosineClassifier(n_neighbors=2), LinearSVMClassifier()])
+                          LocalMeanCosineClassifier(n_neighbors=2), LinearSVMClassifier(),
+                          KernelSVMClassifier(max_landmarks=40)])
 def test_sklearn_conventions(estimator, check):
     check(estimator)
 
@@ -44,7 +46,7 @@ def test_mean_cosine_is_mean_distance_to_all_training_samples():
 
 def test_classes_sorted_and_accuracy_on_separable_data():
     x, y = _blobs()
-    for name in ('cosine', 'knn', 'local', 'svm'):
+    for name in ('cosine', 'knn', 'local', 'svm', 'rbf'):
         clf = make_classifier(name).fit(x[::-1], y[::-1])
         assert list(clf.classes_) == sorted(set(y))
         assert clf.score(x, y) > 0.95
@@ -53,7 +55,7 @@ def test_classes_sorted_and_accuracy_on_separable_data():
 def test_predict_proba_consistent_and_temperature_positive():
     x, y = _blobs(spread=1.5)
     for clf in (MeanCosineClassifier(), CosineKNNClassifier(3), LocalMeanCosineClassifier(),
-                LinearSVMClassifier()):
+                LinearSVMClassifier(), KernelSVMClassifier()):
         clf.fit(x, y)
         p = clf.predict_proba(x)
         np.testing.assert_allclose(p.sum(axis=1), 1.0)
@@ -132,3 +134,26 @@ def test_knn_with_as_many_neighbours_as_training_samples_is_a_majority_vote():
     q = np.array([[0.05, 1.0]])
     assert CosineKNNClassifier(n_neighbors=5).fit(x, y).predict(q)[0] == 'a'
     assert CosineKNNClassifier(n_neighbors=1).fit(x, y).predict(q)[0] == 'b'
+
+
+def test_kernel_svm_is_a_kernel_machine_and_round_trips():
+    # directions on a circle, labelled by quadrant parity (XOR): no linear rule separates
+    # them, an RBF kernel on the unit rows does
+    rng = np.random.default_rng(4)
+    ang = rng.uniform(0, 2 * np.pi, 300)
+    a = np.stack([np.cos(ang), np.sin(ang)], axis=1) * rng.uniform(0.5, 2, (300, 1))
+    y = np.where(np.sign(a[:, 0]) == np.sign(a[:, 1]), 'same', 'diff')
+    lin = LinearSVMClassifier(C=10).fit(a[:200], y[:200]).score(a[200:], y[200:])
+    ker = KernelSVMClassifier(C=10, gamma=2.0).fit(a[:200], y[:200])
+    assert lin < 0.75 and ker.score(a[200:], y[200:]) > 0.9
+    # the map reproduces the kernel on the training span: phi(x) . phi(l) = k(x, l)
+    phi_x, phi_l = ker._prep(a[200:]), ker._prep(ker.landmarks_)
+    np.testing.assert_allclose(phi_x @ phi_l.T, ker._kernel(a[200:]), atol=1e-6)
+    again = KernelSVMClassifier.from_arrays(ker.to_arrays(), ker.get_params())
+    np.testing.assert_array_equal(again.predict(a), ker.predict(a))
+    np.testing.assert_allclose(again.predict_proba(a), ker.predict_proba(a))
+    assert again.n_features_in_ == 2
+    sub = KernelSVMClassifier(max_landmarks=10).fit(a, y)
+    assert sub.landmarks_.shape == (10, 2) and sub.coef_.shape[1] == 10
+    with pytest.raises(ConfigError, match='gamma'):
+        KernelSVMClassifier(gamma=0).fit(a, y)

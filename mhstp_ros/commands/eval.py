@@ -55,14 +55,20 @@ def _register_offline(sub: argparse._SubParsersAction) -> None:
     o.add_argument('--orthogonalize', action='store_true',
                    help='OCL step 3: map the class means onto a regular simplex (off by '
                         'default: it amplifies noise when there are many classes)')
-    o.add_argument('--classifier', choices=('cosine', 'knn', 'local', 'svm'), default='cosine',
+    o.add_argument('--classifier', choices=('cosine', 'knn', 'local', 'svm', 'rbf'),
+                   default='cosine',
                    help='cosine = thesis mean cosine distance to all training samples of a '
                         'class; local = mean cosine to the --neighbors closest of each class; '
                         'knn = nearest neighbours by cosine; svm = linear SVM on normalised '
-                        'features')
+                        'features; rbf = RBF-kernel SVM on normalised features (exact '
+                        'Nystroem map + linear SVM)')
     o.add_argument('--neighbors', type=int, default=None,
                    help='k of --classifier knn (default 1) or local (default 3)')
-    o.add_argument('--svm-c', type=float, default=1.0, help='C of --classifier svm')
+    o.add_argument('--svm-c', type=float, default=None,
+                   help='C of --classifier svm (default 1) or rbf (default 10)')
+    o.add_argument('--rbf-gamma', type=float, default=0.5,
+                   help='kernel width of --classifier rbf: k = exp(-gamma |x - y|^2) on unit '
+                        'rows')
     g = o.add_argument_group('MH-STP grid (defaults: thesis 10x10x10x3, delay 100)')
     g.add_argument('--cells', type=int, nargs='+', metavar='N',
                    help='cells per axis: one value or three (nx ny nz)')
@@ -163,7 +169,10 @@ def run_offline(args: argparse.Namespace) -> int:
     if args.classifier in ('knn', 'local'):
         cparams['n_neighbors'] = args.neighbors or (1 if args.classifier == 'knn' else 3)
     elif args.classifier == 'svm':
-        cparams['C'] = args.svm_c
+        cparams['C'] = 1.0 if args.svm_c is None else args.svm_c
+    elif args.classifier == 'rbf':
+        cparams['C'] = 10.0 if args.svm_c is None else args.svm_c
+        cparams['gamma'] = args.rbf_gamma
     variant = ev.Variant(args.reducer, args.dim, args.classifier,
                          tuple(sorted(rparams.items())), tuple(sorted(cparams.items())))
     dataset = load_dataset(args.dataset, progress=not args.quiet)
