@@ -70,7 +70,12 @@ class _ScoreClassifier(ClassifierMixin, BaseEstimator):
 
     def _validate_fit(self, X, y) -> tuple[np.ndarray, np.ndarray]:
         X, y = validate_data(self, X, y, dtype=np.float64)
-        check_classification_targets(y)
+        with warnings.catch_warnings():
+            # many classes with few samples each (small inner folds, e.g. MSR Action3D's 20
+            # actions) trip sklearn's "could be a regression target" heuristic
+            warnings.filterwarnings('ignore', message='The number of unique classes',
+                                    category=UserWarning)
+            check_classification_targets(y)
         self.classes_, yi = np.unique(y, return_inverse=True)
         return X, yi
 

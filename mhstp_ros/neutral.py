@@ -239,9 +239,16 @@ class NeutralPoseClassifier(ClassifierMixin, BaseEstimator):
         return (X - self.mean_) @ self.components_.T
 
     def decision_function(self, X: np.ndarray) -> np.ndarray:
-        """(n,) signed SVM margin, positive = neutral (same value as sklearn's SVC)."""
-        check_is_fitted(self, 'support_vectors_')
-        X = check_array(X, dtype=np.float64)
+        """(n,) signed SVM margin, positive = neutral (same value as sklearn's SVC).
+
+        Runs for every window of every body, so a well-formed float array skips sklearn's
+        (comparatively slow) validation; anything else goes through ``check_array``.
+        """
+        if not hasattr(self, 'support_vectors_'):
+            check_is_fitted(self, 'support_vectors_')        # raises NotFittedError
+        if not (isinstance(X, np.ndarray) and X.ndim == 2 and X.dtype == np.float64
+                and np.isfinite(X).all()):
+            X = check_array(X, dtype=np.float64)
         return self.decision_reduced(self._reduce(X))
 
     def decision_reduced(self, z: np.ndarray) -> np.ndarray:
