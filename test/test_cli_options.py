@@ -24,3 +24,24 @@ def test_unknown_value_names_the_option_and_what_exists():
     with pytest.raises(ConfigError, match=r"--subjects: \['3'\] not in the dataset "
                                           r'\(have: 1, 2, 10\)'):
         select_samples(SAMPLES, 'subject', ['1', '3'], option='--subjects')
+
+
+def test_online_options_fix_or_calibrate_the_segmentation():
+    import argparse
+
+    from mhstp_ros.commands.eval_online import add_model_arguments, config_from_args
+    p = argparse.ArgumentParser()
+    add_model_arguments(p)
+    cfg, mcfg = config_from_args(p.parse_args([]))
+    # defaults: every segmentation value chosen on inner-fold streams; 30^3 -> 10^3 / 15^3
+    assert cfg.n_edge_candidates == (3, 2, 1) and cfg.confirm_candidates == (2, 3)
+    assert cfg.min_run_candidates == (2, 3, 4)
+    assert (mcfg.shape, cfg.pool, cfg.stage2_pool, cfg.stage2_soft) == ((30, 30, 30), 3, 2, 0.6)
+    # giving a value fixes it and switches its calibration off
+    cfg, _ = config_from_args(p.parse_args(['--n-edge', '2', '--confirm-windows', '3',
+                                            '--min-run-windows', '2']))
+    assert (cfg.n_edge, cfg.confirm_windows, cfg.min_run_windows) == (2, 3, 2)
+    assert cfg.n_edge_candidates == cfg.confirm_candidates == cfg.min_run_candidates == ()
+    cfg, _ = config_from_args(p.parse_args(['--confirm-candidates', '2', '4',
+                                            '--stage2-arm-grid']))
+    assert cfg.confirm_candidates == (2, 4) and cfg.stage2_arm_grid
