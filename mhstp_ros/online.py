@@ -123,9 +123,10 @@ class OnlineConfig:
       representation chosen on MSR Action3D (a finer stage-2 grid than the thesis' 10^3 was
       UTD-MHAD cross-subject 38 % -> 67 %; 15^3 soft vs 20^3: KARD 92.96 -> 94.07 %, stream
       F1 0.765 -> 0.813, UTD-MHAD 78.84 -> 76.51 %, F1 0.714 both);
-    * ``n_edge`` of the automatic neutral labels is chosen on inner-fold streams
-      (``n_edge_candidates``);
-    * a run ends after ``confirm_windows=2`` neutral windows (fewer split actions in streams);
+    * the run segmentation is fitted by detection F1 on inner-fold streams of the training
+      subjects: ``n_edge`` of the automatic neutral labels (``n_edge_candidates``), the
+      neutral windows that end a run (``confirm_candidates``, thesis 1) and the shortest
+      decided run (``min_run_candidates``); KARD streams F1 0.779 -> 0.854;
     * the graph's 15-D reduction is PCA (``graph_reducer='pca'``: OCL fitted on single
       windows overfits, 17 % vs 44 % per-window nearest-mean accuracy on KARD cross-subject);
     * stage 2 superposes into ``stage2_segments=3`` segments (86 % vs 73 % for one segment).
