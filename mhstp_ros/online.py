@@ -287,6 +287,22 @@ def superposed_vector(raws: Sequence[np.ndarray], n_frames: Sequence[int],
     return window_vector(_mhstp().vicinity(pool_grid(grid, pool), soft))
 
 
+def _replay(session: RecognitionSession, stream: tuple, neutral: np.ndarray,
+            match) -> tuple[int, int, int]:
+    """(true, false, missed) detections of ``session`` on a precomputed stream.
+
+    ``stream`` is ``(truth, windows, window vectors, last time)``, ``neutral`` the model's
+    decision per window, ``match`` :func:`mhstp_ros.eval_online.match_decisions`.
+    """
+    truth, wins, vecs, t_last = stream
+    out: list[Decision] = []
+    for w, v, n in zip(wins, vecs, neutral, strict=True):
+        out += session.push_window(0, w, v, neutral=bool(n))
+    out += session.flush(t_last)
+    m, false_pos, missed = match(out, truth)
+    return len(m), len(false_pos), len(missed)
+
+
 def _compact(raw: np.ndarray) -> np.ndarray:
     """A raw window as uint8 when that is lossless, else unchanged.
 
@@ -661,19 +677,17 @@ class OnlineRecognizer:
                     vecs = np.stack([self._cached_vector(w, cache) for w in wins])
                     correct += inner.classify_windows(wins, vecs).label == s.label
                     total += 1
+                # the neutral decisions depend on the model only: once per stream, not per
+                # session setting
+                flags = [inner.neutral_windows(np.stack(vecs)) for _, _, vecs, _ in streams[f]]
                 for confirm in confirms:
                     for min_run in min_runs:
-                        key = (edge, confirm, min_run)
-                        acc = counts.setdefault(key, np.zeros(3, dtype=np.int64))
-                        for truth, wins, vecs, t_last in streams[f]:
+                        acc = counts.setdefault((edge, confirm, min_run),
+                                                np.zeros(3, dtype=np.int64))
+                        for stream, neutral in zip(streams[f], flags, strict=True):
                             session = inner.new_session(confirm_windows=confirm,
                                                         min_run_windows=min_run)
-                            out: list[Decision] = []
-                            for w, v in zip(wins, vecs, strict=True):
-                                out += session.push_window(0, w, v)
-                            out += session.flush(t_last)
-                            m, false_pos, missed = match_decisions(out, truth)
-                            acc += (len(m), len(false_pos), len(missed))
+                            acc += _replay(session, stream, neutral, match_decisions)
             if total:
                 accuracy[edge] = correct / total
         f1 = {key: 2 * tp / (2 * tp + fp + fn) for key, (tp, fp, fn) in counts.items()
@@ -1020,20 +1034,22 @@ class RecognitionSession:
             return out
         return out + self.push_window(body, win)
 
-    def push_window(self, body: int, win: ShortWindow, vec: np.ndarray | None = None
-                    ) -> list[Decision]:
+    def push_window(self, body: int, win: ShortWindow, vec: np.ndarray | None = None, *,
+                    neutral: bool | None = None) -> list[Decision]:
         """Feed one already built short window of ``body``.
 
         This is what :meth:`push` does once the engine completes a window; it is public to
         replay precomputed windows (training-time calibration). ``vec``: its
-        :meth:`OnlineRecognizer.window_vector`, if already computed.
+        :meth:`OnlineRecognizer.window_vector`, and ``neutral``: the neutral SVM's decision
+        on it, if already computed.
         """
         out: list[Decision] = []
         st = self._bodies.setdefault(body, _Body())
         self.n_windows += 1
         if vec is None:
             vec = self.recognizer.window_vector(win.raw)
-        neutral = bool(self.recognizer.neutral_.decision_function(vec[None])[0] > 0)
+        if neutral is None:
+            neutral = bool(self.recognizer.neutral_windows(vec[None])[0])
         run = st.run
         if neutral:
             if run is not None:

@@ -107,11 +107,15 @@ def test_augmentation_variants():
     np.testing.assert_allclose(out[0][..., 2], pos[..., 2])
     np.testing.assert_allclose(np.hypot(out[1][..., 0], out[1][..., 1]),
                                np.hypot(pos[..., 0], pos[..., 1]))
-    # a warp keeps both end frames exactly, and a missing joint stays missing, not zero
+    # a warp keeps both end frames exactly; the missing head stays missing (NaN, never a
+    # zero-filled blend) where it was interpolated from, every other joint stays finite
+    head = JOINT_INDEX['head']
+    others = np.arange(pos.shape[1]) != head
     for v in out[2:4]:
         np.testing.assert_array_equal(v[[0, -1]], pos[[0, -1]])
-        assert not np.any(v == 0.0) or not np.any(pos == 0.0)
-    assert np.isnan(time_warp(pos, 1.0)[3, JOINT_INDEX['head']]).all()
+        assert np.isnan(v[:, head]).any() and np.isfinite(v[:, head]).sum() >= len(v) - 3
+        assert np.isfinite(v[:, others]).all()
+    assert np.isnan(time_warp(pos, 1.0)[3, head]).all()
     np.testing.assert_array_equal(out[4], pos[4:36])
     assert augment_sequence(pos[:5]) == []
     with pytest.raises(ConfigError, match='crop'):

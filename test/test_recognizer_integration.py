@@ -64,33 +64,50 @@ def _spin_until(executor, predicate, timeout: float) -> bool:
     return False
 
 
+def _start_recognizer(model_path, danger_labels, *, body_timeout_s: float):
+    """The recognizer node as its own process (loopback env inherited from conftest)."""
+    return subprocess.Popen(
+        [sys.executable, '-m', 'mhstp_ros.recognizer_node', '--ros-args',
+         '-p', f'model_path:={model_path}',
+         '-p', 'danger_labels:=[' + ','.join(danger_labels) + ']',
+         '-p', 'diagnostics_period_s:=0.2', '-p', f'body_timeout_s:={body_timeout_s}'],
+        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def _skeleton_publisher(node, executor):
+    """A skeleton publisher the recognizer has subscribed to, and the /diagnostics it sends."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from visualization_msgs.msg import MarkerArray
+
+    from mhstp_ros.recognizer_node import SKELETON_QOS
+
+    diags = []
+    node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
+    pub = node.create_publisher(MarkerArray, 'body_tracking_data', SKELETON_QOS)
+    assert _spin_until(executor, lambda: pub.get_subscription_count() > 0, 60), \
+        'recognizer did not subscribe'
+    return pub, diags
+
+
 def test_recognizer_publishes_actions_and_alerts_and_survives_bad_input(
         kard, model_path, ros_node):
-    from diagnostic_msgs.msg import DiagnosticArray
     from std_msgs.msg import String
     from visualization_msgs.msg import Marker, MarkerArray
 
     from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
-    from mhstp_ros.recognizer_node import ACTIONS_QOS, ALERTS_QOS, SKELETON_QOS
+    from mhstp_ros.recognizer_node import ACTIONS_QOS, ALERTS_QOS
 
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
     node, executor = ros_node
-    proc = subprocess.Popen(
-        [sys.executable, '-m', 'mhstp_ros.recognizer_node', '--ros-args',
-         '-p', f'model_path:={model_path}',
-         '-p', 'danger_labels:=[' + ','.join(LABELS) + ']',  # every decision is an alert
-         '-p', 'diagnostics_period_s:=0.2', '-p', 'body_timeout_s:=0.5'],
-        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    actions, alerts, diags = [], [], []
+    # every decision is an alert
+    proc = _start_recognizer(model_path, LABELS, body_timeout_s=0.5)
+    actions, alerts = [], []
     node.create_subscription(String, 'actions', lambda m: actions.append(json.loads(m.data)),
                              ACTIONS_QOS)
     node.create_subscription(String, 'alerts', lambda m: alerts.append(json.loads(m.data)),
                              ALERTS_QOS)
-    node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
-    pub = node.create_publisher(MarkerArray, 'body_tracking_data', SKELETON_QOS)
     try:
-        assert _spin_until(executor, lambda: pub.get_subscription_count() > 0, 60), \
-            'recognizer did not subscribe'
+        pub, diags = _skeleton_publisher(node, executor)
         builder = MarkerArrayBuilder.for_rclpy()
         test = [s for s in kard.samples if s.label in LABELS and s.subject == '2'][:4]
         t_offset = 0.0
@@ -150,24 +167,12 @@ def test_pending_action_is_decided_and_published_at_shutdown(kard, model_path, r
     ``node.flush()``, so a run still pending at Ctrl-C / SIGTERM was never decided."""
     import signal
 
-    from diagnostic_msgs.msg import DiagnosticArray
-    from visualization_msgs.msg import MarkerArray
-
     from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
-    from mhstp_ros.recognizer_node import SKELETON_QOS
 
     node, executor = ros_node
-    proc = subprocess.Popen(
-        [sys.executable, '-m', 'mhstp_ros.recognizer_node', '--ros-args',
-         '-p', f'model_path:={model_path}', '-p', 'danger_labels:=[bend]',
-         '-p', 'diagnostics_period_s:=0.2', '-p', 'body_timeout_s:=60.0'],
-        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-    diags = []
-    node.create_subscription(DiagnosticArray, '/diagnostics', diags.append, 10)
-    pub = node.create_publisher(MarkerArray, 'body_tracking_data', SKELETON_QOS)
+    proc = _start_recognizer(model_path, ['bend'], body_timeout_s=60.0)
     try:
-        assert _spin_until(executor, lambda: pub.get_subscription_count() > 0, 60), \
-            'recognizer did not subscribe'
+        pub, diags = _skeleton_publisher(node, executor)
         builder = MarkerArrayBuilder.for_rclpy()
         sample = next(s for s in kard.samples if s.label == 'bend' and s.subject == '2')
         seq = sample.skeleton
