@@ -61,10 +61,12 @@ from mhstp_ros.skeleton import JOINT_INDEX, N_JOINTS, NITE_TO_CANONICAL, PARENT
 __all__ = [
     'THESIS_BONE_LENGTHS', 'MHSTPConfig', 'Normalization', 'full_mhstp', 'learn_bone_lengths',
     'mhstp_features', 'raw_mhstp', 'ARM_JOINTS', 'arm_grid', 'scale_values', 'short_mhstps',
-    'superpose', 'MHSTPStream', 'ShortMHSTP',
+    'superpose', 'MHSTPStream', 'ShortMHSTP', 'direction_grid', 'DIRECTIONS',
 ]
 
 HISTORY_MODES = ('continuous', 'per_segment')
+#: Allowed ``MHSTPConfig.directions``: 0 = plain MH-STP, 6 = one grid per axis direction.
+DIRECTIONS = (0, 6)
 
 #: The joints of both arms (shoulders to hands) in :data:`~mhstp_ros.skeleton.JOINTS` order.
 ARM_JOINTS: tuple[str, ...] = (
@@ -99,6 +101,17 @@ class MHSTPConfig:
             and facing need the hips and neck); the other joints and every bone reaching
             them are then left out, so e.g. :data:`ARM_JOINTS` gives a grid of the arms
             alone (see :func:`arm_grid`).
+        directions: 0 (the thesis' MH-STP) or 6: a *motion-direction* MH-STP, one grid per
+            direction of motion (+x, +y, +z, -x, -y, -z of the internal frame). Each
+            skeleton point that moved more than ``min_step`` since the previous frame
+            touches, in the grid of the axis direction it moved along most, the cell it is
+            in; points at rest touch nothing. The MHI keeps *where* the body moved, this
+            adds *which way* (e.g. a circle drawn clockwise or counter-clockwise, a swipe
+            left or right); see :func:`direction_grid`. Batch path only (no short MH-STPs,
+            no stream); no inter-frame interpolation (the direction is the frame-to-frame
+            displacement itself).
+        min_step: displacement (metres per frame) below which a point counts as at rest
+            in a direction grid.
         normalization: the :class:`~mhstp_ros.normalization.Normalization` to apply.
     """
 
@@ -116,6 +129,8 @@ class MHSTPConfig:
     clip_outside: bool = False
     soft: float = 0.0
     joints: tuple[str, ...] | None = None
+    directions: int = 0
+    min_step: float = 0.005
     normalization: Normalization = field(default_factory=Normalization)
 
     @property
@@ -140,9 +155,14 @@ class MHSTPConfig:
         return mask
 
     @property
+    def n_channels(self) -> int:
+        """Grids per time segment: 1, or ``directions`` for a motion-direction MH-STP."""
+        return max(1, int(self.directions))
+
+    @property
     def n_features(self) -> int:
         """Length of the flattened MH-STP."""
-        return self.segments * self.n_cells
+        return self.segments * self.n_channels * self.n_cells
 
     @property
     def step(self) -> float:
@@ -160,6 +180,7 @@ class MHSTPConfig:
             ('spacing', self.spacing > 0), ('interframe_step', self.step > 0),
             ('max_substeps', self.max_substeps >= 1), ('soft', 0 <= self.soft < 1),
             ('history', self.history in HISTORY_MODES),
+            ('directions', self.directions in DIRECTIONS), ('min_step', self.min_step >= 0),
         )
         for name, ok in checks:
             if not ok:
@@ -214,6 +235,45 @@ def arm_grid(base: MHSTPConfig | None = None, *, cells: int = 20, segments: int 
                    z_offset=float(z_offset), joints=ARM_JOINTS)
 
 
+def direction_grid(base: MHSTPConfig | None = None, *, cells: int = 10, segments: int = 3,
+                   extent: float = 1.4, z_offset: float = 0.35, delay: int = 50,
+                   min_step: float = 0.0025,
+                   joints: tuple[str, ...] | None = ARM_JOINTS) -> MHSTPConfig:
+    """A motion-direction MH-STP of the arms (``directions=6``), to stack beside the others.
+
+    Same cube as :func:`arm_grid` (1.4 m at chest height) with coarser 14 cm cells and 3
+    segments: the six direction grids multiply the cells by 6, and the direction already
+    tells what finer cells would (which way a hand went). A shorter MHI ``delay`` (50
+    frames) and a ``min_step`` of 2.5 mm per frame (7.5 cm/s at 30 Hz) were chosen on
+    UTD-MHAD *training* subjects (leave-one-training-subject-out; docs/offline.md); the
+    rest is copied from ``base`` except the vicinity update (off: it would blur one
+    direction into its neighbours' cells).
+    """
+    base = base or MHSTPConfig()
+    return replace(base, cells=int(cells), segments=int(segments), extent=float(extent),
+                   z_offset=float(z_offset), joints=joints, soft=0.0, directions=6,
+                   delay=int(delay), min_step=float(min_step))
+
+
+def direction_channels(points: np.ndarray, min_step: float) -> np.ndarray:
+    """(F, P) direction channel of every point of a (F, P, 3) sequence, -1 = at rest.
+
+    The channel of a point in frame ``f`` is the axis direction (0..5 = +x +y +z -x -y -z)
+    of its largest displacement component from frame ``f - 1`` (frame 0 uses the step to
+    frame 1); points that moved ``min_step`` metres or less, or are missing, get -1.
+    """
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.shape[0] < 2:
+        return np.full(pts.shape[:2], -1, dtype=np.intp)
+    d = np.empty_like(pts)
+    d[1:] = pts[1:] - pts[:-1]
+    d[0] = d[1]
+    ch = np.argmax(np.concatenate([d, -d], axis=2), axis=2)
+    with np.errstate(invalid='ignore'):
+        moving = np.sqrt(np.sum(d * d, axis=2)) > min_step     # False for NaN
+    return np.where(moving, ch, -1).astype(np.intp)
+
+
 # ----------------------------------------------------------------------------- low level
 
 
@@ -247,7 +307,8 @@ def cell_indices(points: np.ndarray, config: MHSTPConfig) -> tuple[np.ndarray, n
 
 
 def touches(points: np.ndarray, frame: np.ndarray, n_frames: int,
-            config: MHSTPConfig) -> tuple[np.ndarray, np.ndarray]:
+            config: MHSTPConfig, channel: np.ndarray | None = None
+            ) -> tuple[np.ndarray, np.ndarray]:
     """Touched ``(frame, cell)`` pairs, sorted by frame then cell.
 
     Args:
@@ -255,12 +316,16 @@ def touches(points: np.ndarray, frame: np.ndarray, n_frames: int,
         frame: (N,) frame of each point.
         n_frames: number of frames ``F``.
         config: grid and noise parameter ``noise_p``.
+        channel: (N,) direction channel of each point (``config.directions`` grids);
+            cell ``c`` of channel ``k`` is reported as ``k * n_cells + c``.
 
     Returns:
         ``(frames, cells)`` of the cells holding at least ``config.noise_p`` points in a frame.
     """
     index, valid = cell_indices(points, config)
-    n_cells = config.n_cells
+    n_cells = config.n_cells * config.n_channels
+    if channel is not None:
+        index = index + channel[valid] * config.n_cells
     key = frame[valid] * n_cells + index
     if config.noise_p <= 1:
         hit = np.zeros(n_frames * n_cells, dtype=bool)
@@ -336,6 +401,13 @@ def vicinity(raw: np.ndarray, weight: float) -> np.ndarray:
     return np.maximum(g, np.floor(weight * neigh)).astype(raw.dtype)
 
 
+def _no_directions(config: MHSTPConfig, what: str) -> None:
+    if config.directions:
+        raise ConfigError(f'{what} does not support a motion-direction MH-STP '
+                          f'(directions={config.directions}); use the batch path '
+                          f'(full_mhstp / mhstp_features)')
+
+
 # ----------------------------------------------------------------------------- batch API
 
 
@@ -392,6 +464,14 @@ def sequence_touches(positions: np.ndarray, config: MHSTPConfig,
     ref = reference_lengths(config.normalization, bone_lengths)
     layout = sequence_layout(norm, config, ref)
     pts = skeleton_points(norm, layout)
+    if config.directions:
+        ch = direction_channels(pts, config.min_step).ravel()
+        rows = pts.reshape(-1, 3)
+        frame = np.repeat(np.arange(pts.shape[0], dtype=np.intp), pts.shape[1])
+        moving = ch >= 0
+        frames, cells = touches(rows[moving], frame[moving], pos.shape[0], config,
+                                channel=ch[moving])
+        return frames, cells, pos.shape[0]
     if config.interframe:
         rows, frame = interpolate_frames(pts, config.step, config.max_substeps)
     else:
@@ -403,11 +483,17 @@ def sequence_touches(positions: np.ndarray, config: MHSTPConfig,
 
 def raw_mhstp(positions: np.ndarray, config: MHSTPConfig | None = None, *,
               bone_lengths: np.ndarray | None = None) -> np.ndarray:
-    """(segments, nx, ny, nz) float32 raw MHI values (frames) of one sequence."""
+    """(segments, nx, ny, nz) float32 raw MHI values (frames) of one sequence.
+
+    A motion-direction config (``directions=6``) gives (segments, 6, nx, ny, nz).
+    """
     config = config or MHSTPConfig()
     frames, cells, n_frames = sequence_touches(positions, config, bone_lengths)
     raw = mhi_from_touches(frames, cells, segment_bounds(n_frames, config.segments),
-                           config.n_cells, config.delay, config.history)
+                           config.n_cells * config.n_channels, config.delay, config.history)
+    if config.directions:
+        return vicinity(raw.reshape((config.segments, config.n_channels, *config.shape)),
+                        config.soft)
     raw = raw.reshape((config.segments, *config.shape))
     return vicinity(raw, config.soft)
 
@@ -451,6 +537,7 @@ def short_mhstps(positions: np.ndarray, config: MHSTPConfig | None = None, windo
     config = config or MHSTPConfig()
     if window < 1:
         raise ConfigError(f'window must be >= 1 frame, got {window}')
+    _no_directions(config, 'short MH-STPs')
     frames, cells, n_frames = sequence_touches(positions, config, bone_lengths)
     n_windows = n_frames // window
     if n_windows == 0:
@@ -551,6 +638,7 @@ class MHSTPStream:
                  max_gap: float = 0.5):
         self.config = config or MHSTPConfig()
         self.config.validate()
+        _no_directions(self.config, 'the streaming MH-STP')
         if window < 1:
             raise ConfigError(f'window must be >= 1 frame, got {window}')
         self.window = int(window)

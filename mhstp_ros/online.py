@@ -22,8 +22,11 @@ windows between neutral poses is one action: when the body is back in a neutral 
 
 Modes: ``1`` global matrices as counted; ``2`` zeros smoothed + per-action EM; ``3a``/``3b``
 as ``1`` plus stage 2. Unknown is reported as the label ``'unknown'``, never mapped to a
-class. Optional novelty rejection (off by default): a run whose best stage-1 score per window
-is below the ``novelty_quantile`` of the training runs' is reported unknown (stage 1).
+class. Optional novelty rejection (off by default, ``novelty``): a run stage 2 decides is
+reported unknown when its stage-2 features are less similar to every training clip than
+the ``novelty_quantile`` of what the training clips of one subject score against the other
+subjects' (:meth:`OnlineRecognizer.familiarity`); a run stage 1 decides, when its best
+per-window action score is below that quantile of the training runs'.
 """
 
 from __future__ import annotations
@@ -76,6 +79,7 @@ LEGACY_CONFIG: dict = {
     'stage2_pool': 1, 'stage2_arm_grid': False, 'n_edge_candidates': (),
     'confirm_candidates': (), 'min_run_candidates': (), 'stage2_features': 'superposed',
     'stage2_cells': 15, 'stage2_augment': False, 'stage2_context': 0,
+    'stage2_direction_grid': False,
 }
 
 
@@ -99,6 +103,12 @@ class Decision:
             or ``'routed'`` when the fitted relative threshold is infinite) or why the label
             is unknown (``'novelty'``); ``'+short'`` marks a run shorter than
             ``min_run_windows`` kept because of its label (``keep_short_labels``).
+        familiarity: stage 2 only: cosine similarity (-1..1) of the run's reduced stage-2
+            features to the nearest training clip; low = unlike anything trained on
+            (``nan`` when stage 1 decided or the model predates it).
+        rejected_label: the label stage 2 would have given a run that novelty rejection
+            turned into ``'unknown'`` (else ``''``); the recognizer node still alerts when
+            it is a danger label.
     """
 
     body: int
@@ -112,6 +122,8 @@ class Decision:
     n_windows: int
     stage1_label: str = UNKNOWN
     reason: str = ''
+    familiarity: float = math.nan
+    rejected_label: str = ''
 
 
 @dataclass
@@ -125,7 +137,10 @@ class OnlineConfig:
       the thesis' fixed 100 is ``routing='threshold'``);
     * stage 2 is the offline representation and classifier chosen on MSR Action3D
       (``stage2_features='batch'``): a 15^3 MH-STP (``stage2_cells``, vicinity update
-      ``stage2_soft=0.6``, 3 segments) plus the arm grid (``stage2_arm_grid``), PCA 70-D and
+      ``stage2_soft=0.6``, 3 segments) plus the arm grid (``stage2_arm_grid``) and, batch
+      only, the motion-direction MH-STP of the arms (``stage2_direction_grid``,
+      :func:`mhstp_ros.mhstp.direction_grid`; UTD-MHAD cross-subject 86.7 % without it,
+      see docs/results_online.md), PCA 70-D and
       an RBF SVM (``stage2_classifier='rbf'``, C 10), trained on the training clips and
       computed in batch from the run's frames with ``stage2_context`` windows each side.
       The thesis superposes the short MH-STPs instead (``'superposed'``, with ``pool`` /
@@ -178,6 +193,7 @@ class OnlineConfig:
     stage2_pool: int = 2
     stage2_arm_grid: bool = True
     stage2_arm_segments: int = 5
+    stage2_direction_grid: bool = True
     pool: int = 3
     min_run_windows: int = 2
     confirm_windows: int = 2
@@ -414,6 +430,8 @@ class OnlineRecognizer:
                        segments=int(c.stage2_segments), soft=float(c.stage2_soft))
         extra = ((_mhstp().arm_grid(grid, segments=int(c.stage2_arm_segments)),)
                  if c.stage2_arm_grid else ())
+        if c.stage2_direction_grid:
+            extra += (_mhstp().direction_grid(grid),)
         params = {'C': float(c.stage2_svm_c)} if c.stage2_classifier in ('svm', 'rbf') else {}
         model = OfflineRecognizer(grid, reducer=c.stage2_reducer,
                                   n_components=int(c.stage2_dim) if n_rows is None
@@ -665,6 +683,8 @@ class OnlineRecognizer:
             # runs' own features (with context, within their clip) serve routing only
             clips = [per_sample[k][0] for k in run_src]
             self.stage2_model_ = self._fit_stage2_batch(clips, cache)
+            ref = np.vstack([self._stage2_clip_rows(s, cache)[:1] for s in clips])
+            self._fit_novelty(_linear(self.stage2_model_.reducer_, ref), run_subjects)
             ctx = int(c.stage2_context)
             run_spans = [(ix[0], ix[-1], lo, hi) for ix, (lo, hi) in zip(run_idx, clip_span,
                                                                         strict=True)]
@@ -681,6 +701,7 @@ class OnlineRecognizer:
             spans = [wins_all[ix[0]:ix[-1] + 1] for ix in run_idx]
             full = np.stack([self._cached_stage2(ws, cache) for ws in spans])
             self.stage2_reducer_, self.stage2_ = self._fit_stage2(full, run_lab_arr)
+            self._fit_novelty(_linear(self.stage2_reducer_, full), run_subjects)
 
             def fit2(train):
                 return self._fit_stage2(full[train], run_lab_arr[train])
@@ -694,6 +715,35 @@ class OnlineRecognizer:
                 z, lengths, run_lab_arr, np.asarray(run_subjects), fit2, predict2)
         return {'n_windows': int(len(vecs)), 'n_neutral_windows': int(neutral.sum()),
                 'n_runs': len(run_idx)}
+
+    def _fit_novelty(self, z: np.ndarray, groups: Sequence[str]) -> None:
+        """Reference rows and threshold of the stage-2 novelty rejection.
+
+        ``z``: reduced stage-2 features of the training clips (runs), ``groups`` their
+        subjects. A run's *familiarity* is its cosine similarity to the nearest reference
+        row. The threshold is the ``novelty_quantile`` of the training clips' familiarity
+        to the clips of the *other* subjects (to the other clips with one subject): what a
+        trained action by a person the model never saw scores, so about that fraction of
+        known actions by new people is rejected.
+        """
+        zn = _unit_rows(z)
+        groups = np.asarray(groups)
+        sim = zn @ zn.T
+        same = (groups[:, None] == groups[None, :]) if len(set(groups)) > 1 \
+            else np.eye(len(zn), dtype=bool)
+        sim[same] = -np.inf
+        held = sim.max(axis=1) if len(zn) > 1 else np.array([np.inf])
+        held = held[np.isfinite(held)]
+        self.novelty_ref_ = zn.astype(np.float32)
+        self.novelty_threshold2_ = (float(np.quantile(held, self.config.novelty_quantile))
+                                    if held.size else -np.inf)
+
+    def familiarity(self, z2: np.ndarray) -> float:
+        """Cosine similarity of reduced stage-2 features ``(D,)`` to the nearest training clip."""
+        ref = getattr(self, 'novelty_ref_', None)
+        if ref is None or len(ref) == 0:
+            return math.nan
+        return float(np.max(ref @ _unit_rows(np.asarray(z2, dtype=np.float32)[None])[0]))
 
     def _cached_vector(self, w: ShortWindow, cache: dict) -> np.ndarray:
         key = ('vec', id(w))
@@ -967,9 +1017,6 @@ class OnlineRecognizer:
         common = dict(body=body, t_start=float(t_start), t_end=float(t_end),
                       t_decided=float(t_decided), margin=float(res.margin), n_windows=n,
                       stage1_label=s1)
-        if c.novelty and res.label is not None and np.max(per_win) < self.novelty_threshold_:
-            return Decision(label=UNKNOWN, confidence=0.0, stage=1,
-                            reason=f'{reason}+novelty', **common)
         why = ''
         if c.mode in ('3a', '3b') and res.label is None:
             why = 'unknown'
@@ -984,16 +1031,25 @@ class OnlineRecognizer:
                 if positions is None or len(positions) == 0:
                     raise ConfigError('the batch stage 2 needs the frames of the run')
                 m2 = self.stage2_model_
-                proba = m2.classifier_.predict_proba(
-                    _linear(m2.reducer_, self.stage2_batch_vector(positions)))[0]
+                z2 = _linear(m2.reducer_, self.stage2_batch_vector(positions))
+                proba = m2.classifier_.predict_proba(z2)[0]
                 classes = m2.classes_
             else:
                 full = self.stage2_vector(raws, n_frames, extras)
-                proba = self.stage2_.predict_proba(_linear(self.stage2_reducer_, full[None]))[0]
+                z2 = _linear(self.stage2_reducer_, full[None])
+                proba = self.stage2_.predict_proba(z2)[0]
                 classes = self.stage2_.classes_
             k = int(np.argmax(proba))
+            fam = self.familiarity(z2[0])
+            if c.novelty and fam < self.novelty_threshold2_:
+                return Decision(label=UNKNOWN, confidence=0.0, stage=2,
+                                reason=f'{reason}+{why}+novelty', familiarity=fam,
+                                rejected_label=str(classes[k]), **common)
             return Decision(label=str(classes[k]), confidence=float(proba[k]),
-                            stage=2, reason=f'{reason}+{why}', **common)
+                            stage=2, reason=f'{reason}+{why}', familiarity=fam, **common)
+        if c.novelty and np.max(per_win) < self.novelty_threshold_:
+            return Decision(label=UNKNOWN, confidence=0.0, stage=1, reason=f'{reason}+novelty',
+                            rejected_label=s1, **common)
         return Decision(label=s1, confidence=conf1, stage=1, reason=reason, **common)
 
     def classify_sequence(self, times: np.ndarray, positions: np.ndarray) -> Decision:
@@ -1060,6 +1116,7 @@ class OnlineRecognizer:
             for k, v in arr.items():
                 arrays[f'{prefix}__{k}'] = np.asarray(v)
         arrays['bone_lengths'] = np.asarray(self.bone_lengths_, dtype=np.float64)
+        arrays['novelty_ref'] = np.asarray(self.novelty_ref_, dtype=np.float32)
         meta = {
             'kind': MODEL_KIND, 'config': _jsonable_config(self.config),
             'mhstp_config': self.mhstp_config_.to_dict(),
@@ -1077,6 +1134,8 @@ class OnlineRecognizer:
             'min_run_windows': self.min_run_windows_, 'segmentation_cv': self.segmentation_cv_,
             'novelty_threshold': self.novelty_threshold_ if np.isfinite(
                 self.novelty_threshold_) else None,
+            'novelty_threshold2': self.novelty_threshold2_ if np.isfinite(
+                self.novelty_threshold2_) else None,
             'train_info': self.train_info_,
         }
         if batch:
@@ -1139,6 +1198,10 @@ class OnlineRecognizer:
             self.segmentation_cv_ = meta.get('segmentation_cv')
             nt = meta.get('novelty_threshold')
             self.novelty_threshold_ = -np.inf if nt is None else float(nt)
+            # models written before stage-2 novelty: no reference rows, nothing rejected
+            self.novelty_ref_ = arrays.get('novelty_ref', np.zeros((0, 1), np.float32))
+            nt2 = meta.get('novelty_threshold2')
+            self.novelty_threshold2_ = -np.inf if nt2 is None else float(nt2)
             self.train_info_ = meta.get('train_info', {})
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, ModelError):
@@ -1318,6 +1381,11 @@ def _make_reducer(name: str, dim: int, n_samples: int, n_classes: int):
     if name == 'pca':
         return PCAReducer(d)
     return OrthogonalClassLearning(d)
+
+
+def _unit_rows(x: np.ndarray) -> np.ndarray:
+    """Rows scaled to unit L2 norm (zero rows stay zero)."""
+    return x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-12)
 
 
 def _linear(reducer, x: np.ndarray) -> np.ndarray:

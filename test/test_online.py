@@ -464,8 +464,10 @@ def test_batch_stage2_is_the_offline_recognizer_on_the_run_frames(recognizer, sa
     assert c.stage2_features == 'batch' and c.stage2_context == 1
     m2 = recognizer.stage2_model_
     assert [str(x) for x in m2.classes_] == recognizer.classes_
-    # the offline representation of the run: 15^3 x 3 body grid plus the 20^3 x 5 arm grid
-    assert m2.featurizer_.n_features == 3 * 15 ** 3 + 5 * 20 ** 3
+    # the offline representation of the run: 15^3 x 3 body grid, the 20^3 x 5 arm grid and
+    # the 6 x 10^3 x 3 motion-direction grid of the arms
+    assert m2.featurizer_.n_features == 3 * 15 ** 3 + 5 * 20 ** 3 + 6 * 3 * 10 ** 3
+    assert [g.directions for g in m2.featurizer_.grids] == [0, 0, 6]
     assert m2.classifier == 'rbf'
     s = samples[3]
     wins, _, _ = recognizer.sample_windows(s.skeleton.times, s.skeleton.positions)

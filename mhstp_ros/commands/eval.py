@@ -93,6 +93,14 @@ def _register_offline(sub: argparse._SubParsersAction) -> None:
                    help='cells per axis of --arm-grid (default 20)')
     g.add_argument('--arm-segments', type=int, default=5, metavar='N',
                    help='time segments of --arm-grid (default 5)')
+    g.add_argument('--direction-grid', action='store_true',
+                   help='stack a motion-direction MH-STP of the arms beside the body grid '
+                        '(mhstp_ros.mhstp.direction_grid: 6 grids, one per axis direction a '
+                        'point moves in, 10^3 cells in the arm cube, 3 segments)')
+    g.add_argument('--direction-cells', type=int, default=10, metavar='N',
+                   help='cells per axis of --direction-grid (default 10)')
+    g.add_argument('--direction-delay', type=int, default=None, metavar='N',
+                   help='MHI delay of --direction-grid (default: mhstp_ros.mhstp.direction_grid)')
     g.add_argument('--augment', action='store_true',
                    help='add augmented copies of the training samples (time warp, crops, '
                         'small yaw turns; mhstp_ros.augmentation); test samples are never '
@@ -135,12 +143,16 @@ def _config(args: argparse.Namespace):
 
 
 def _extra_grids(args: argparse.Namespace, cfg) -> tuple:
-    from mhstp_ros.mhstp import arm_grid
-    if not args.arm_grid:
-        return ()
-    extra = arm_grid(cfg, cells=args.arm_cells, segments=args.arm_segments)
-    extra.validate()
-    return (extra,)
+    from mhstp_ros.mhstp import arm_grid, direction_grid
+    extra = []
+    if args.arm_grid:
+        extra.append(arm_grid(cfg, cells=args.arm_cells, segments=args.arm_segments))
+    if args.direction_grid:
+        kw = {} if args.direction_delay is None else {'delay': args.direction_delay}
+        extra.append(direction_grid(cfg, cells=args.direction_cells, **kw))
+    for g in extra:
+        g.validate()
+    return tuple(extra)
 
 
 def _yaw_note(cfg) -> str:
@@ -150,7 +162,9 @@ def _yaw_note(cfg) -> str:
 
 
 def _extras_note(extra: tuple, augment: bool) -> str:
-    parts = [f' + arm grid {"x".join(map(str, g.shape))}x{g.segments}' for g in extra]
+    parts = [f' + {"direction" if g.directions else "arm"} grid '
+             f'{"x".join(map(str, g.shape))}x{g.segments}'
+             + (f'x{g.directions}dir delay {g.delay}' if g.directions else '') for g in extra]
     return ''.join(parts) + (' + augmented training' if augment else '')
 
 

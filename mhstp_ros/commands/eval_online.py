@@ -83,6 +83,11 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
                         '(mhstp_ros.mhstp.arm_grid: 20^3 cells in a 1.4 m cube) in '
                         '--stage2-arm-segments segments, beside the body grid')
     p.add_argument('--stage2-arm-segments', type=int, default=d.stage2_arm_segments)
+    p.add_argument('--stage2-direction-grid', action=argparse.BooleanOptionalAction,
+                   default=d.stage2_direction_grid,
+                   help='batch stage 2 also uses the motion-direction MH-STP of the arms '
+                        '(mhstp_ros.mhstp.direction_grid; it has no streaming form, so the '
+                        'superposed stage 2 ignores it)')
     p.add_argument('--relative-threshold', type=float, default=d.relative_threshold,
                    help='3b: a best action less than this many times as likely as the second '
                         'goes to stage 2 (used as given with --routing threshold)')
@@ -137,6 +142,7 @@ def config_from_args(args: argparse.Namespace):
         stage2_arm_grid=args.stage2_arm_grid, stage2_features=args.stage2_features,
         stage2_cells=args.stage2_cells, stage2_context=args.stage2_context,
         stage2_augment=args.stage2_augment,
+        stage2_direction_grid=args.stage2_direction_grid,
         stage2_arm_segments=args.stage2_arm_segments, relative_threshold=args.relative_threshold,
         routing=args.routing,
         em_iter=args.em_iter, window_frames=args.window_frames, window_s=args.window_s,
