@@ -4,7 +4,9 @@ A decision whose label is one of the configured danger classes always becomes an
 whatever its confidence: the confidence travels with the alert so a dashboard can rank
 it, but a dangerous action that was detected is never dropped. Optionally an ``unknown``
 decision (the recogniser could not tell what happened) raises an alert too, because for a
-care robot an unrecognised action can be as bad as a missed one (thesis 4.4).
+care robot an unrecognised action can be as bad as a missed one (thesis 4.4). A decision
+that novelty rejection turned into ``unknown`` alerts when the class it would have had is
+a danger class.
 """
 
 from __future__ import annotations
@@ -53,10 +55,14 @@ class DangerPolicy:
                     f'(model classes: {sorted(known_labels)})')
         return cls(frozenset(labels), bool(alert_on_unknown))
 
-    def is_alert(self, label: str) -> bool:
-        """True when a decision with this label must be sent as an alert."""
+    def is_alert(self, label: str, rejected_label: str = '') -> bool:
+        """True when a decision with this label must be sent as an alert.
+
+        ``rejected_label``: the class a novelty-rejected (``unknown``) decision would have
+        had; a danger class there still alerts, the rejection does not drop it.
+        """
         if label == UNKNOWN:
-            return self.alert_on_unknown
+            return self.alert_on_unknown or rejected_label in self.danger_labels
         return label in self.danger_labels
 
 

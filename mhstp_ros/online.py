@@ -258,6 +258,8 @@ class OnlineConfig:
         """
         names = {f.name for f in fields(cls)}
         values = {**LEGACY_CONFIG, **{k: v for k, v in d.items() if k in names}}
+        if 'relative_threshold' in values and values['relative_threshold'] is None:
+            values['relative_threshold'] = math.inf      # saved as null
         return cls(**values).validate()
 
 
@@ -1344,7 +1346,8 @@ class RecognitionSession:
                                    t_start=run.t_start, t_end=run.t_end, t_decided=t,
                                    reason=reason, extras=run.extras, positions=positions)
         if short:
-            if d.label not in self.keep_short_labels:
+            if d.label not in self.keep_short_labels and \
+                    d.rejected_label not in self.keep_short_labels:
                 self.n_discarded_runs += 1
                 return []
             self.n_kept_short_runs += 1
@@ -1398,6 +1401,8 @@ def _jsonable_config(c: OnlineConfig) -> dict:
     d['neutral_classes'] = list(c.neutral_classes)
     for name in ('n_edge_candidates', 'confirm_candidates', 'min_run_candidates'):
         d[name] = list(getattr(c, name))
+    if math.isinf(c.relative_threshold):     # JSON has no infinity
+        d['relative_threshold'] = None
     return d
 
 

@@ -27,6 +27,12 @@ def test_danger_label_alerts_whatever_the_confidence():
     assert not policy.is_alert('unknown')
 
 
+def test_a_novelty_rejected_danger_action_still_alerts():
+    policy = DangerPolicy.create(['bend'])
+    assert policy.is_alert('unknown', rejected_label='bend')
+    assert not policy.is_alert('unknown', rejected_label='drink')
+
+
 def test_unknown_alerts_only_when_asked():
     assert DangerPolicy.create([], alert_on_unknown=True).is_alert('unknown')
 

@@ -333,15 +333,72 @@ def test_fitted_threshold_survives_save_load(recognizer, tmp_path, monkeypatch):
     assert OnlineRecognizer.load(old).relative_threshold_ == recognizer.config.relative_threshold
 
 
-def test_novelty_rejection_is_off_by_default_and_works(recognizer, samples, monkeypatch):
+def _forward_both(n, rng):
+    """Both arms raised forward to the horizontal and lowered: never in the training set."""
+    pos = _rest(n, rng)
+    ang = (math.pi / 2) * np.sin(np.linspace(0, math.pi, n))
+    for side in ('right', 'left'):
+        sh = REST[JOINT_INDEX[f'shoulder_{side}']]
+        for name, r in (('elbow', 0.27), ('wrist', 0.52), ('hand', 0.6)):
+            j = JOINT_INDEX[f'{name}_{side}']
+            pos[:, j, 0] = sh[0] - r * np.sin(ang)        # the body faces -x
+            pos[:, j, 1] = sh[1]
+            pos[:, j, 2] = sh[2] - r * np.cos(ang)
+    return pos
+
+
+def test_novelty_stage1_rule_and_off_by_default(recognizer, samples, monkeypatch):
     s = samples[3]
     assert recognizer.config.novelty is False
     d = recognizer.classify_sequence(s.skeleton.times, s.skeleton.positions)
-    assert d.label == s.label
+    assert d.label == s.label and d.rejected_label == ''
+    # a run stage 1 decides is rejected by the stage-1 score rule
+    monkeypatch.setattr(recognizer, 'relative_threshold_', 1.0)
     monkeypatch.setattr(recognizer.config, 'novelty', True)
     monkeypatch.setattr(recognizer, 'novelty_threshold_', 1e9)
     d = recognizer.classify_sequence(s.skeleton.times, s.skeleton.positions)
-    assert d.label == 'unknown' and d.reason.endswith('+novelty')
+    assert d.stage == 1 and d.label == 'unknown' and d.reason.endswith('+novelty')
+    assert d.rejected_label == s.label
+
+
+@pytest.fixture(scope='module')
+def routed(samples):
+    """Every run to stage 2, novelty rejection on."""
+    return OnlineRecognizer(_config(routing='threshold', relative_threshold=math.inf,
+                                    novelty=True, novelty_quantile=0.05)).fit(samples)
+
+
+def test_stage2_novelty_rejects_an_untrained_action_and_keeps_trained_ones(routed, samples):
+    rng = np.random.default_rng(42)
+    # the threshold is the 5 % quantile of other-subject familiarity of the training clips
+    assert 0.0 < routed.novelty_threshold2_ < 1.0
+    assert routed.novelty_ref_.shape == (len(samples), routed.config.stage2_dim)
+    known = [_sample(side, i, rng) for side in ('right', 'left') for i in range(20, 24)]
+    ds = [routed.classify_sequence(s.skeleton.times, s.skeleton.positions) for s in known]
+    assert all(d.stage == 2 and np.isfinite(d.familiarity) for d in ds)
+    assert sum(d.label == s.label for d, s in zip(ds, known, strict=True)) >= 7
+    novel = []
+    for _ in range(4):
+        pos = np.concatenate([_rest(15, rng), _forward_both(30, rng), _rest(15, rng)])
+        novel.append(routed.classify_sequence(np.arange(len(pos)) / FPS, _to_sensor(pos)))
+    assert all(d.label == 'unknown' and d.reason.endswith('+novelty') for d in novel)
+    assert all(d.rejected_label in routed.classes_ for d in novel)
+    assert max(d.familiarity for d in novel) < min(d.familiarity for d in ds)
+
+
+def test_novelty_reference_round_trips_and_old_models_reject_nothing(routed, samples, tmp_path):
+    from mhstp_ros import model_io
+    path = routed.save(tmp_path / 'n.npz')
+    back = OnlineRecognizer.load(path)
+    np.testing.assert_array_equal(back.novelty_ref_, routed.novelty_ref_)
+    assert back.novelty_threshold2_ == routed.novelty_threshold2_
+    assert math.isinf(back.config.relative_threshold)     # saved as JSON null
+    arrays, meta = model_io.load_model(path, 'mhstp-online')
+    del arrays['novelty_ref'], meta['novelty_threshold2']
+    old = OnlineRecognizer.load(model_io.save_model(tmp_path / 'old.npz', arrays, meta))
+    s = samples[0]
+    d = old.classify_sequence(s.skeleton.times, s.skeleton.positions)
+    assert math.isnan(d.familiarity) and d.label == s.label
 
 
 def test_mode2_fits_and_has_no_zero_transitions(samples):
@@ -573,3 +630,23 @@ def test_config_of_an_older_model_file_keeps_what_it_was_trained_with():
                                                                              False)
     # a file that has the keys keeps them
     assert OnlineConfig.from_dict({**old, 'stage2_pool': 2}).stage2_pool == 2
+
+
+def test_novelty_result_scores_rejections_and_auroc():
+    from mhstp_ros.eval_online import NoveltyResult
+
+    def dec(label, fam, rejected=False):
+        return Decision(0, 'unknown' if rejected else label, 0.5, 2, 0.0, 1.0, 1.0, 0.0, 3,
+                        reason='neutral+routed' + ('+novelty' if rejected else ''),
+                        familiarity=fam, rejected_label=label if rejected else '')
+    r = NoveltyResult('all', 'cross-subject', 1)
+    truth = ['a', 'a', 'b', 'c', 'c']             # 'c' was left out of training
+    r.add([dec('a', 0.9), dec('b', 0.8), dec('b', 0.7, rejected=True), dec('a', 0.4, True),
+           dec('b', 0.75)], truth, ['c'])
+    x = r.summary()
+    # novel 0.4 and 0.75 vs known 0.9, 0.8, 0.7: 5 of the 6 pairs have the novel one lower
+    assert x['auroc'] == pytest.approx(5 / 6)
+    assert x['novel_rejected'] == pytest.approx(50.0)
+    assert x['known_rejected'] == pytest.approx(100 / 3)
+    assert x['known_accuracy'] == pytest.approx(100 / 3)      # only the first 'a' is right
+    assert r.n_novel_test == [2] and r.n_known_test == [3]

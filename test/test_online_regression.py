@@ -114,3 +114,22 @@ def test_cli_train_and_eval_online(datasets, tmp_path, capsys):
     for key in ('f1_mean', 'precision_mean', 'recall_mean', 'latency_p50_s', 'latency_p95_s'):
         assert key in stream
     assert main(['eval', 'online', '--dataset', spec, '--labels-only', 'nope']) == 2
+
+
+def test_cli_novelty_evaluation_on_real_data(datasets, tmp_path, capsys):
+    import json
+
+    from mhstp_ros.cli import main
+
+    spec = f'kard:{datasets / "KARD"}'
+    js = tmp_path / 'n.json'
+    assert main(['eval', 'online', '--dataset', spec, '--labels-only', *SLICES['kard'][1],
+                 '--novel-classes', '1', '--novelty-quantile', '0.05', '--no-segmented',
+                 '--no-stream', '--quiet', '--json', str(js)]) == 0
+    assert 'novelty rejection (1 random actions left out' in capsys.readouterr().out
+    (item,) = json.loads(js.read_text())['results']
+    assert item['kind'] == 'novelty' and len(item['novel_labels'][0]) == 1
+    assert item['n_novel_test'] > 0 and item['n_test'] > item['n_novel_test']
+    # the held-out action must be told from the trained ones better than chance
+    assert item['auroc_mean'] > 0.6
+    assert 0 <= item['known_rejected_mean'] <= 100 and 0 <= item['novel_rejected_mean'] <= 100

@@ -110,8 +110,10 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument('--min-run-candidates', type=int, nargs='+', metavar='N',
                    default=list(d.min_run_candidates))
     p.add_argument('--novelty', action='store_true',
-                   help="report runs scoring below the training runs' --novelty-quantile "
-                        'as unknown')
+                   help='report a run unknown (reason +novelty) when it is less similar to '
+                        'every training clip than --novelty-quantile of the training clips '
+                        "are to other subjects' clips (stage 2; a stage-1 decision: its "
+                        'per-window score against the training runs)')
     p.add_argument('--novelty-quantile', type=float, default=d.novelty_quantile)
     p.add_argument('--cells', type=int, default=DEFAULT_CELLS,
                    help='cells per axis of the short MH-STP')
@@ -184,6 +186,10 @@ def register(eval_subparsers: argparse._SubParsersAction) -> None:
                    help='also report the neutral SVM per label method (auto, motion, and '
                         'ground-truth for skeleton-csv streams) on the first split: segment '
                         'agreement and thesis Figures 45-48 profiles, for these actions')
+    p.add_argument('--novel-classes', type=int, default=0, metavar='K',
+                   help='novelty evaluation: leave K random actions out of every training '
+                        'split and report how well --novelty rejects them (AUROC of the '
+                        'familiarity, rejected novel / known samples); 0 = off')
     p.add_argument('--gap-s', type=float, default=1.0,
                    help='neutral gap between concatenated test samples (s)')
     p.add_argument('--labels-only', nargs='+', metavar='LABEL',
@@ -218,7 +224,7 @@ def run(args: argparse.Namespace) -> int:
           f'{split_note(args)}',
           flush=True)
     t0 = time.perf_counter()
-    seg, streams, neutral = [], [], []
+    seg, streams, neutral, novelty = [], [], [], []
     if args.neutral_report is not None:
         methods = ['auto', 'motion']
         if all(s.start_s is not None for s in dataset.samples):
@@ -259,6 +265,11 @@ def run(args: argparse.Namespace) -> int:
         print(f'continuous streams (test samples concatenated with {args.gap_s:g} s neutral '
               'gaps, or skeleton-csv recordings):')
         print(ev.format_streams(streams))
+    if args.novel_classes:
+        novelty = ev.evaluate_novelty(dataset, args.protocol, cfg, args.novel_classes,
+                                      repeats=args.repeats, seed=args.seed, mhstp_config=mcfg,
+                                      progress=progress, split_by=args.split_by)
+        print(ev.format_novelty(novelty, cfg.novelty_quantile))
     print(f'took {time.perf_counter() - t0:.0f} s')
     if args.json:
         from dataclasses import asdict
@@ -267,7 +278,7 @@ def run(args: argparse.Namespace) -> int:
                   'mhstp_config': mcfg.to_dict(), 'gap_s': args.gap_s,
                   'command': ' '.join(sys.argv)}
         params['config']['neutral_classes'] = list(cfg.neutral_classes)
-        doc = ev.results_json(seg, streams, args.protocol, params, neutral)
+        doc = ev.results_json(seg, streams, args.protocol, params, neutral, novelty)
         out = Path(args.json)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(doc, indent=2) + '\n')
