@@ -11,6 +11,7 @@ from __future__ import annotations
 import signal
 import time
 from collections import Counter
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -61,6 +62,10 @@ class RecognizerNode(Node):
             description="Classify runs shorter than the model's min_run_windows too and "
                         'publish those decided as a danger label (else such fragments are '
                         'dropped).', read_only=True))
+        self.declare_parameter('novelty', 'model', ParameterDescriptor(
+            description="Novelty rejection of actions unlike every training clip: 'model' "
+                        "(as trained, off unless trained with --novelty), 'on' or 'off'.",
+            read_only=True))
         self.declare_parameter('body_timeout_s', 2.0, ParameterDescriptor(
             description='Forget a body not seen for this long (s); its pending action is '
                         'decided first.', read_only=True,
@@ -73,6 +78,14 @@ class RecognizerNode(Node):
         if not model_path:
             raise MhstpError('parameter model_path is required (train one with `mhstp train`)')
         self.recognizer = OnlineRecognizer.load(model_path)
+        novelty = str(self.get_parameter('novelty').value)
+        if novelty not in ('model', 'on', 'off'):
+            raise MhstpError(f"parameter novelty must be 'model', 'on' or 'off', got {novelty!r}")
+        if novelty != 'model':
+            self.recognizer.config = replace(self.recognizer.config, novelty=novelty == 'on')
+        if self.recognizer.config.novelty and not len(self.recognizer.novelty_ref_):
+            self.get_logger().warn(f'{model_path} predates stage-2 novelty rejection: only '
+                                   'stage-1 decisions can be rejected (retrain to enable it)')
         danger = [d for d in self.get_parameter('danger_labels').value if d != '__none__']
         self.policy = DangerPolicy.create(
             danger, alert_on_unknown=self.get_parameter('alert_on_unknown').value,
@@ -102,7 +115,8 @@ class RecognizerNode(Node):
             float(self.get_parameter('diagnostics_period_s').value), self.on_diagnostics_timer)
         self.get_logger().info(
             f'recognising {len(self.recognizer.classes_)} actions from {model_path}; '
-            f'danger classes: {sorted(self.policy.danger_labels) or "none"}')
+            f'danger classes: {sorted(self.policy.danger_labels) or "none"}; novelty '
+            f'rejection {"on" if self.recognizer.config.novelty else "off"}')
 
     # -- callbacks ---------------------------------------------------------------------
     def on_body_tracking(self, msg: MarkerArray) -> None:

@@ -245,3 +245,31 @@ def test_core_error_is_counted_and_the_node_keeps_serving(kard, model_path):
     finally:
         node.destroy_node()
         rclpy.shutdown(context=ctx)
+
+
+def test_novelty_parameter_overrides_the_model_and_refuses_a_bad_value(model_path):
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.parameter import Parameter
+
+    from mhstp_ros.errors import MhstpError
+    from mhstp_ros.recognizer_node import RecognizerNode
+
+    def params(novelty):
+        return [Parameter('model_path', Parameter.Type.STRING, str(model_path)),
+                Parameter('novelty', Parameter.Type.STRING, novelty)]
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        node = RecognizerNode(context=ctx, parameter_overrides=params('model'))
+        assert node.recognizer.config.novelty is False        # trained without --novelty
+        node.destroy_node()
+        node = RecognizerNode(context=ctx, parameter_overrides=params('on'))
+        assert node.recognizer.config.novelty is True
+        assert len(node.recognizer.novelty_ref_) > 0
+        node.destroy_node()
+        with pytest.raises(MhstpError, match="novelty must be 'model', 'on' or 'off'"):
+            RecognizerNode(context=ctx, parameter_overrides=params('maybe'))
+    finally:
+        rclpy.shutdown(context=ctx)
