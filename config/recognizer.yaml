@@ -7,5 +7,6 @@
     danger_labels: [bend, sit_down, stand_up]   # KARD names: fall-risk actions
     alert_on_unknown: false
     alert_short_runs: true    # publish too-short runs decided as a danger label
+    novelty: model            # model | on | off: reject runs unlike every training clip
     body_timeout_s: 2.0
     diagnostics_period_s: 1.0

@@ -149,11 +149,13 @@ THESIS_MHSTP = '~2 ms/frame (Matlab, 10^3x3)'
 THESIS_MHSTP_20 = '2-9 ms/frame (Matlab, 10^3-30^3)'
 
 
-def _batch(cells: int) -> Callable[[BenchContext], list[float]]:
+def _batch(cells: int, directions: bool = False) -> Callable[[BenchContext], list[float]]:
     def run(ctx: BenchContext) -> list[float]:
-        from mhstp_ros.mhstp import MHSTPConfig, full_mhstp
+        from mhstp_ros.mhstp import MHSTPConfig, direction_grid, full_mhstp
 
         cfg = MHSTPConfig(cells=cells)
+        if directions:
+            cfg = direction_grid(cfg, cells=cells)
         bones = ctx.bone_lengths()
         samples = []
         for pos in ctx.sequences():
@@ -196,6 +198,9 @@ def register_benchmarks(add: Callable[[Benchmark], None]) -> None:
         add(Benchmark(
             f'mhstp.batch.{cells}', _batch(cells), 'ms/frame', 0.05, thesis,
             f'full_mhstp of a whole sequence / frames, {cells}^3x3 grid, same points'))
+    add(Benchmark(
+        'mhstp.batch.direction', _batch(10, directions=True), 'ms/frame', 0.05, 'n/a (ours)',
+        'full_mhstp / frames of the motion-direction grid (direction_grid: arms, 6 x 10^3 x 3)'))
 
 
 # ----------------------------------------------------------------------------- command
@@ -255,7 +260,7 @@ def run(args: argparse.Namespace) -> int:
     except DataError as exc:
         raise DataError(f'{exc} (use --dataset synthetic to time on synthetic data)') from None
     print(f'mhstp bench: {source}; {args.repeats} repeats; medians')
-    header = (f'{"benchmark":18s} {"median":>8s} {"mean":>8s} {"unit":9s} {"target":>9s}  '
+    header = (f'{"benchmark":21s} {"median":>8s} {"mean":>8s} {"unit":9s} {"target":>9s}  '
               f'{"result":6s} thesis')
     print(header)
     print('-' * len(header))
@@ -267,7 +272,7 @@ def run(args: argparse.Namespace) -> int:
         mean = float(np.mean(samples)) if samples.size else float('nan')
         verdict = '' if b.target is None else ('PASS' if median <= b.target else 'MISS')
         target = '' if b.target is None else f'<= {b.target:g}'
-        print(f'{n:18s} {median:8.4f} {mean:8.4f} {b.unit:9s} {target:>9s}  {verdict:6s} '
+        print(f'{n:21s} {median:8.4f} {mean:8.4f} {b.unit:9s} {target:>9s}  {verdict:6s} '
               f'{b.thesis}')
         sys.stdout.flush()
         results.append({'name': n, 'median': median, 'mean': mean, 'unit': b.unit,
