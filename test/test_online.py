@@ -594,6 +594,16 @@ def test_short_runs_with_a_kept_label_are_not_dropped(recognizer, monkeypatch):
     assert left[0].confidence == out[0].confidence
 
 
+def test_a_short_novelty_rejected_run_of_a_kept_label_is_not_dropped(routed, monkeypatch):
+    pos, times, truth = _stream(np.random.default_rng(23))
+    monkeypatch.setattr(routed, 'novelty_threshold2_', 2.0)   # above any cosine: reject all
+    keep = routed.new_session(min_run_windows=50, keep_short_labels=['raise_left'])
+    out = _run(keep, pos, times)
+    # the raise_left run is kept although its label became unknown; raise_right is dropped
+    assert [(d.label, d.rejected_label) for d in out] == [('unknown', 'raise_left')]
+    assert out[0].reason.endswith('+novelty+short') and keep.n_discarded_runs == 2
+
+
 def test_superposed_stage2_is_still_available(samples, tmp_path):
     rec = OnlineRecognizer(_config(stage2_features='superposed', stage2_classifier='svm',
                                    stage2_svm_c=3.0, stage2_arm_grid=False,
