@@ -8,5 +8,6 @@
     alert_on_unknown: false
     alert_short_runs: true    # publish too-short runs decided as a danger label
     novelty: model            # model | on | off: reject runs unlike every training clip
+    novelty_quantile: -1.0    # -1 = the model's; else in [0, 1) (docs/online.md)
     body_timeout_s: 2.0
     diagnostics_period_s: 1.0

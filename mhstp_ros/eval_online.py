@@ -188,73 +188,89 @@ def evaluate_segmented(dataset: Dataset, protocol: str, config: OnlineConfig, *,
     return out
 
 
+#: Quantiles of the held-out familiarity at which :func:`evaluate_novelty` reports rejection.
+NOVELTY_QUANTILES = (0.01, 0.05, 0.1, 0.2)
+
+
 @dataclass
 class NoveltyResult:
     """Rejection of actions never trained on, for one (subset, test) over its splits.
 
     In every split ``n_novel`` random actions are removed from the training set; the model
-    (with ``novelty=True``) then decides every test sample. Per split: the AUROC of the
-    stage-2 familiarity separating novel from known test samples (threshold-free), the
-    share of novel / known samples the fitted threshold rejects, and the accuracy on the
-    known samples (a rejected known sample counts as wrong).
+    then decides every test sample. Per split: the AUROC of the stage-2 familiarity
+    separating novel from known test samples (threshold-free) and, for each quantile of
+    :data:`NOVELTY_QUANTILES` (the model's ``novelty_quantile``: the share of known
+    actions by new people it is meant to reject), the share of novel / known test samples
+    whose familiarity is below that threshold, and the accuracy on the known ones when
+    those are rejected (a rejected known sample counts as wrong).
     """
 
     subset: str
     test: str
     n_novel: int
     auroc: list[float] = field(default_factory=list)
-    novel_rejected: list[float] = field(default_factory=list)
-    known_rejected: list[float] = field(default_factory=list)
-    known_accuracy: list[float] = field(default_factory=list)
+    novel_rejected: dict[float, list[float]] = field(default_factory=dict)
+    known_rejected: dict[float, list[float]] = field(default_factory=dict)
+    known_accuracy: dict[float, list[float]] = field(default_factory=dict)
     novel_labels: list[list[str]] = field(default_factory=list)
     n_novel_test: list[int] = field(default_factory=list)
     n_known_test: list[int] = field(default_factory=list)
 
-    def add(self, decisions: Sequence[Decision], truth: Sequence[str],
-            novel: Sequence[str]) -> None:
-        """Score one split's decisions; ``novel``: the labels left out of its training."""
+    def add(self, decisions: Sequence[Decision], truth: Sequence[str], novel: Sequence[str],
+            thresholds: dict[float, float]) -> None:
+        """Score one split's decisions.
+
+        ``novel``: the labels left out of its training; ``thresholds``: quantile ->
+        familiarity threshold of its model.
+        """
         from sklearn.metrics import roc_auc_score
 
         is_novel = np.array([y in set(novel) for y in truth])
-        rejected = np.array(['novelty' in d.reason for d in decisions])
         fam = np.array([d.familiarity for d in decisions], dtype=np.float64)
         ok = np.isfinite(fam)             # stage-2 decisions carry a familiarity
         both = ok & is_novel, ok & ~is_novel
         self.auroc.append(float(roc_auc_score(is_novel[ok], -fam[ok]))
                           if both[0].any() and both[1].any() else math.nan)
-        self.novel_rejected.append(float(rejected[is_novel].mean()) if is_novel.any()
-                                   else math.nan)
-        self.known_rejected.append(float(rejected[~is_novel].mean()) if (~is_novel).any()
-                                   else math.nan)
-        correct = [d.label == y for d, y, n in zip(decisions, truth, is_novel, strict=True)
-                   if not n]
-        self.known_accuracy.append(float(np.mean(correct)) if correct else math.nan)
+        right = np.array([d.label == y for d, y in zip(decisions, truth, strict=True)])
+        for q, thr in thresholds.items():
+            rejected = ok & (fam < thr)
+            self.novel_rejected.setdefault(q, []).append(
+                float(rejected[is_novel].mean()) if is_novel.any() else math.nan)
+            self.known_rejected.setdefault(q, []).append(
+                float(rejected[~is_novel].mean()) if (~is_novel).any() else math.nan)
+            self.known_accuracy.setdefault(q, []).append(
+                float((right & ~rejected)[~is_novel].mean()) if (~is_novel).any()
+                else math.nan)
         self.novel_labels.append(sorted(novel))
         self.n_novel_test.append(int(is_novel.sum()))
         self.n_known_test.append(int((~is_novel).sum()))
 
-    def summary(self) -> dict[str, float]:
-        """Means over splits (AUROC 0..1, the rest in percent)."""
+    def summary(self) -> dict:
+        """Means over splits: ``auroc`` (0..1) and per quantile the rates in percent."""
         def m(v, scale=100.0):
             v = np.asarray(v, dtype=np.float64)
             return float(scale * np.nanmean(v)) if np.isfinite(v).any() else math.nan
-        return {'auroc': m(self.auroc, 1.0), 'novel_rejected': m(self.novel_rejected),
-                'known_rejected': m(self.known_rejected),
-                'known_accuracy': m(self.known_accuracy)}
+        return {'auroc': m(self.auroc, 1.0),
+                'by_quantile': {q: {'novel_rejected': m(self.novel_rejected[q]),
+                                    'known_rejected': m(self.known_rejected[q]),
+                                    'known_accuracy': m(self.known_accuracy[q])}
+                                for q in sorted(self.novel_rejected)}}
 
 
 def evaluate_novelty(dataset: Dataset, protocol: str, config: OnlineConfig, n_novel: int, *,
                      repeats: int = 1, seed: int = 0, mhstp_config=None, progress=None,
-                     split_by: str = 'class') -> list[NoveltyResult]:
+                     split_by: str = 'class',
+                     quantiles: Sequence[float] = NOVELTY_QUANTILES) -> list[NoveltyResult]:
     """Hold ``n_novel`` random actions out of every training split (see :class:`NoveltyResult`).
 
     The held-out actions are drawn per split from its training labels with the split's
     seed; the test samples are all of the split's, so the known ones also measure what
-    novelty rejection costs.
+    novelty rejection costs. Decisions are made with rejection off and the thresholds
+    applied to their familiarity afterwards (identical to rejecting live, for every
+    quantile from one model).
     """
     if n_novel < 1:
         raise ConfigError(f'n_novel must be >= 1, got {n_novel}')
-    cfg0 = dataclasses.replace(config, novelty=True)
     out = []
     for subset, test, samples, jobs in _plan(dataset, protocol, repeats, seed, split_by):
         res = NoveltyResult(subset, test, n_novel)
@@ -266,32 +282,37 @@ def evaluate_novelty(dataset: Dataset, protocol: str, config: OnlineConfig, n_no
             rng = np.random.default_rng(rs)
             novel = [labels[k] for k in rng.choice(len(labels), n_novel, replace=False)]
             train = [samples[i] for i in sp.train if samples[i].label not in novel]
-            rec = OnlineRecognizer(dataclasses.replace(cfg0, random_state=rs),
+            rec = OnlineRecognizer(dataclasses.replace(config, novelty=False, random_state=rs),
                                    mhstp_config).fit(train)
             test_samples = [samples[i] for i in sp.test]
             res.add(segment_decisions(rec, test_samples), [s.label for s in test_samples],
-                    novel)
+                    novel, {q: rec.novelty_threshold(q) for q in quantiles})
             if progress:
+                q = quantiles[len(quantiles) // 2]
                 progress(f'{subset} {test} {sp.name} seed {rs}: novel {",".join(novel)}: '
-                         f'AUROC {res.auroc[-1]:.3f}, rejected novel '
-                         f'{100 * res.novel_rejected[-1]:.1f}% / known '
-                         f'{100 * res.known_rejected[-1]:.1f}%')
+                         f'AUROC {res.auroc[-1]:.3f}; at quantile {q:g} rejected novel '
+                         f'{100 * res.novel_rejected[q][-1]:.1f}% / known '
+                         f'{100 * res.known_rejected[q][-1]:.1f}%')
         out.append(res)
     return out
 
 
-def format_novelty(results: Sequence[NoveltyResult], quantile: float) -> str:
+def format_novelty(results: Sequence[NoveltyResult]) -> str:
     """Table of :func:`evaluate_novelty` results."""
-    lines = [f'novelty rejection ({results[0].n_novel if results else 0} random actions left '
-             f'out of each training split; threshold = {100 * quantile:g} % quantile of '
-             'other-subject familiarity of the training clips):',
-             f'{"subset":6s} {"test":16s} {"AUROC":>6s} {"novel rejected":>15s} '
+    n = results[0].n_novel if results else 0
+    lines = [f'novelty rejection ({n} random actions left out of each training split; the '
+             "threshold is a quantile of the training clips' familiarity to other "
+             "subjects' clips):",
+             f'{"subset":6s} {"test":16s} {"AUROC":>6s} {"quantile":>8s} {"novel rejected":>15s} '
              f'{"known rejected":>15s} {"known accuracy":>15s} {"splits":>6s}']
     for r in results:
         x = r.summary()
-        lines.append(f'{r.subset:6s} {r.test:16s} {x["auroc"]:6.3f} '
-                     f'{x["novel_rejected"]:14.1f}% {x["known_rejected"]:14.1f}% '
-                     f'{x["known_accuracy"]:14.1f}% {len(r.auroc):6d}')
+        for i, (q, v) in enumerate(x['by_quantile'].items()):
+            head = (f'{r.subset:6s} {r.test:16s} {x["auroc"]:6.3f}' if i == 0
+                    else ' ' * 30)
+            lines.append(f'{head} {q:8g} {v["novel_rejected"]:14.1f}% '
+                         f'{v["known_rejected"]:14.1f}% {v["known_accuracy"]:14.1f}% '
+                         f'{len(r.auroc):6d}')
     return '\n'.join(lines)
 
 
@@ -729,9 +750,10 @@ def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult]
         x = r.summary()
         res.append({'kind': 'novelty', 'subset': r.subset, 'test': r.test,
                     'n_novel_classes': r.n_novel, 'auroc_mean': x['auroc'],
-                    'novel_rejected_mean': x['novel_rejected'],
-                    'known_rejected_mean': x['known_rejected'],
-                    'known_accuracy_mean': x['known_accuracy'],
+                    'by_quantile': [{'quantile': q, 'novel_rejected_mean': v['novel_rejected'],
+                                     'known_rejected_mean': v['known_rejected'],
+                                     'known_accuracy_mean': v['known_accuracy']}
+                                    for q, v in x['by_quantile'].items()],
                     'auroc': list(r.auroc), 'novel_labels': r.novel_labels,
                     'n_novel_test': int(np.sum(r.n_novel_test)),
                     'n_test': int(np.sum(r.n_novel_test) + np.sum(r.n_known_test))})

@@ -719,14 +719,15 @@ class OnlineRecognizer:
                 'n_runs': len(run_idx)}
 
     def _fit_novelty(self, z: np.ndarray, groups: Sequence[str]) -> None:
-        """Reference rows and threshold of the stage-2 novelty rejection.
+        """Reference rows and held-out familiarities of the stage-2 novelty rejection.
 
         ``z``: reduced stage-2 features of the training clips (runs), ``groups`` their
         subjects. A run's *familiarity* is its cosine similarity to the nearest reference
-        row. The threshold is the ``novelty_quantile`` of the training clips' familiarity
-        to the clips of the *other* subjects (to the other clips with one subject): what a
-        trained action by a person the model never saw scores, so about that fraction of
-        known actions by new people is rejected.
+        row. Each training clip's familiarity to the clips of the *other* subjects (to the
+        other clips with one subject) is what a trained action by a person the model never
+        saw scores; they are kept (``novelty_held_``) and the rejection threshold is their
+        ``novelty_quantile`` (:meth:`novelty_threshold`), so about that fraction of known
+        actions by new people is rejected.
         """
         zn = _unit_rows(z)
         groups = np.asarray(groups)
@@ -734,11 +735,20 @@ class OnlineRecognizer:
         same = (groups[:, None] == groups[None, :]) if len(set(groups)) > 1 \
             else np.eye(len(zn), dtype=bool)
         sim[same] = -np.inf
-        held = sim.max(axis=1) if len(zn) > 1 else np.array([np.inf])
-        held = held[np.isfinite(held)]
+        held = sim.max(axis=1) if len(zn) > 1 else np.zeros(0)
         self.novelty_ref_ = zn.astype(np.float32)
-        self.novelty_threshold2_ = (float(np.quantile(held, self.config.novelty_quantile))
-                                    if held.size else -np.inf)
+        self.novelty_held_ = np.sort(held[np.isfinite(held)]).astype(np.float32)
+
+    def novelty_threshold(self, quantile: float | None = None) -> float:
+        """Familiarity below which a stage-2 decision is novel (default: the config's quantile).
+
+        ``-inf`` (nothing rejected) for a model without held-out familiarities.
+        """
+        held = getattr(self, 'novelty_held_', np.zeros(0))
+        q = self.config.novelty_quantile if quantile is None else float(quantile)
+        if not 0.0 <= q < 1.0:
+            raise ConfigError(f'novelty quantile must be in [0, 1), got {q}')
+        return float(np.quantile(held, q)) if len(held) else -math.inf
 
     def familiarity(self, z2: np.ndarray) -> float:
         """Cosine similarity of reduced stage-2 features ``(D,)`` to the nearest training clip."""
@@ -1043,7 +1053,7 @@ class OnlineRecognizer:
                 classes = self.stage2_.classes_
             k = int(np.argmax(proba))
             fam = self.familiarity(z2[0])
-            if c.novelty and fam < self.novelty_threshold2_:
+            if c.novelty and fam < self.novelty_threshold():
                 return Decision(label=UNKNOWN, confidence=0.0, stage=2,
                                 reason=f'{reason}+{why}+novelty', familiarity=fam,
                                 rejected_label=str(classes[k]), **common)
@@ -1119,6 +1129,7 @@ class OnlineRecognizer:
                 arrays[f'{prefix}__{k}'] = np.asarray(v)
         arrays['bone_lengths'] = np.asarray(self.bone_lengths_, dtype=np.float64)
         arrays['novelty_ref'] = np.asarray(self.novelty_ref_, dtype=np.float32)
+        arrays['novelty_held'] = np.asarray(self.novelty_held_, dtype=np.float32)
         meta = {
             'kind': MODEL_KIND, 'config': _jsonable_config(self.config),
             'mhstp_config': self.mhstp_config_.to_dict(),
@@ -1136,8 +1147,6 @@ class OnlineRecognizer:
             'min_run_windows': self.min_run_windows_, 'segmentation_cv': self.segmentation_cv_,
             'novelty_threshold': self.novelty_threshold_ if np.isfinite(
                 self.novelty_threshold_) else None,
-            'novelty_threshold2': self.novelty_threshold2_ if np.isfinite(
-                self.novelty_threshold2_) else None,
             'train_info': self.train_info_,
         }
         if batch:
@@ -1202,8 +1211,7 @@ class OnlineRecognizer:
             self.novelty_threshold_ = -np.inf if nt is None else float(nt)
             # models written before stage-2 novelty: no reference rows, nothing rejected
             self.novelty_ref_ = arrays.get('novelty_ref', np.zeros((0, 1), np.float32))
-            nt2 = meta.get('novelty_threshold2')
-            self.novelty_threshold2_ = -np.inf if nt2 is None else float(nt2)
+            self.novelty_held_ = arrays.get('novelty_held', np.zeros(0, np.float32))
             self.train_info_ = meta.get('train_info', {})
         except (KeyError, TypeError, ValueError) as exc:
             if isinstance(exc, ModelError):

@@ -66,6 +66,9 @@ class RecognizerNode(Node):
             description="Novelty rejection of actions unlike every training clip: 'model' "
                         "(as trained, off unless trained with --novelty), 'on' or 'off'.",
             read_only=True))
+        self.declare_parameter('novelty_quantile', -1.0, ParameterDescriptor(
+            description='Share of known actions by new people that novelty rejection may '
+                        "reject, in [0, 1); -1 = the model's (default 0.01).", read_only=True))
         self.declare_parameter('body_timeout_s', 2.0, ParameterDescriptor(
             description='Forget a body not seen for this long (s); its pending action is '
                         'decided first.', read_only=True,
@@ -83,6 +86,12 @@ class RecognizerNode(Node):
             raise MhstpError(f"parameter novelty must be 'model', 'on' or 'off', got {novelty!r}")
         if novelty != 'model':
             self.recognizer.config = replace(self.recognizer.config, novelty=novelty == 'on')
+        quantile = float(self.get_parameter('novelty_quantile').value)
+        if quantile != -1.0:
+            if not 0.0 <= quantile < 1.0:
+                raise MhstpError(f'parameter novelty_quantile must be -1 or in [0, 1), got '
+                                 f'{quantile}')
+            self.recognizer.config = replace(self.recognizer.config, novelty_quantile=quantile)
         if self.recognizer.config.novelty and not len(self.recognizer.novelty_ref_):
             self.get_logger().warn(f'{model_path} predates stage-2 novelty rejection: only '
                                    'stage-1 decisions can be rejected (retrain to enable it)')

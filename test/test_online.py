@@ -371,7 +371,13 @@ def routed(samples):
 def test_stage2_novelty_rejects_an_untrained_action_and_keeps_trained_ones(routed, samples):
     rng = np.random.default_rng(42)
     # the threshold is the 5 % quantile of other-subject familiarity of the training clips
-    assert 0.0 < routed.novelty_threshold2_ < 1.0
+    assert 0.0 < routed.novelty_threshold() < 1.0
+    # one held-out familiarity per training clip; the threshold is their 5 % quantile
+    assert len(routed.novelty_held_) == len(samples)
+    assert np.mean(routed.novelty_held_ < routed.novelty_threshold()) <= 0.05
+    assert routed.novelty_threshold(0.5) > routed.novelty_threshold()
+    with pytest.raises(ConfigError, match='quantile'):
+        routed.novelty_threshold(1.5)
     assert routed.novelty_ref_.shape == (len(samples), routed.config.stage2_dim)
     known = [_sample(side, i, rng) for side in ('right', 'left') for i in range(20, 24)]
     ds = [routed.classify_sequence(s.skeleton.times, s.skeleton.positions) for s in known]
@@ -391,10 +397,11 @@ def test_novelty_reference_round_trips_and_old_models_reject_nothing(routed, sam
     path = routed.save(tmp_path / 'n.npz')
     back = OnlineRecognizer.load(path)
     np.testing.assert_array_equal(back.novelty_ref_, routed.novelty_ref_)
-    assert back.novelty_threshold2_ == routed.novelty_threshold2_
+    np.testing.assert_array_equal(back.novelty_held_, routed.novelty_held_)
+    assert back.novelty_threshold() == routed.novelty_threshold()
     assert math.isinf(back.config.relative_threshold)     # saved as JSON null
     arrays, meta = model_io.load_model(path, 'mhstp-online')
-    del arrays['novelty_ref'], meta['novelty_threshold2']
+    del arrays['novelty_ref'], arrays['novelty_held']
     old = OnlineRecognizer.load(model_io.save_model(tmp_path / 'old.npz', arrays, meta))
     s = samples[0]
     d = old.classify_sequence(s.skeleton.times, s.skeleton.positions)
@@ -596,7 +603,7 @@ def test_short_runs_with_a_kept_label_are_not_dropped(recognizer, monkeypatch):
 
 def test_a_short_novelty_rejected_run_of_a_kept_label_is_not_dropped(routed, monkeypatch):
     pos, times, truth = _stream(np.random.default_rng(23))
-    monkeypatch.setattr(routed, 'novelty_threshold2_', 2.0)   # above any cosine: reject all
+    monkeypatch.setattr(routed, 'novelty_held_', np.array([2.0]))   # above any cosine
     keep = routed.new_session(min_run_windows=50, keep_short_labels=['raise_left'])
     out = _run(keep, pos, times)
     # the raise_left run is kept although its label became unknown; raise_right is dropped
@@ -645,18 +652,20 @@ def test_config_of_an_older_model_file_keeps_what_it_was_trained_with():
 def test_novelty_result_scores_rejections_and_auroc():
     from mhstp_ros.eval_online import NoveltyResult
 
-    def dec(label, fam, rejected=False):
-        return Decision(0, 'unknown' if rejected else label, 0.5, 2, 0.0, 1.0, 1.0, 0.0, 3,
-                        reason='neutral+routed' + ('+novelty' if rejected else ''),
-                        familiarity=fam, rejected_label=label if rejected else '')
+    def dec(label, fam):
+        return Decision(0, label, 0.5, 2, 0.0, 1.0, 1.0, 0.0, 3, reason='neutral+routed',
+                        familiarity=fam)
     r = NoveltyResult('all', 'cross-subject', 1)
     truth = ['a', 'a', 'b', 'c', 'c']             # 'c' was left out of training
-    r.add([dec('a', 0.9), dec('b', 0.8), dec('b', 0.7, rejected=True), dec('a', 0.4, True),
-           dec('b', 0.75)], truth, ['c'])
+    r.add([dec('a', 0.9), dec('b', 0.8), dec('b', 0.7), dec('a', 0.4), dec('b', 0.75)],
+          truth, ['c'], {0.05: 0.72, 0.5: 0.85})
     x = r.summary()
     # novel 0.4 and 0.75 vs known 0.9, 0.8, 0.7: 5 of the 6 pairs have the novel one lower
     assert x['auroc'] == pytest.approx(5 / 6)
-    assert x['novel_rejected'] == pytest.approx(50.0)
-    assert x['known_rejected'] == pytest.approx(100 / 3)
-    assert x['known_accuracy'] == pytest.approx(100 / 3)      # only the first 'a' is right
+    lo, hi = x['by_quantile'][0.05], x['by_quantile'][0.5]
+    assert lo['novel_rejected'] == pytest.approx(50.0)         # 0.4 < 0.72, 0.75 is not
+    assert lo['known_rejected'] == pytest.approx(100 / 3)      # the 0.7 one
+    assert lo['known_accuracy'] == pytest.approx(100 / 3)      # only the first 'a' is right
+    assert hi['novel_rejected'] == pytest.approx(100.0)
+    assert hi['known_rejected'] == pytest.approx(200 / 3)
     assert r.n_novel_test == [2] and r.n_known_test == [3]

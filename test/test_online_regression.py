@@ -124,12 +124,17 @@ def test_cli_novelty_evaluation_on_real_data(datasets, tmp_path, capsys):
     spec = f'kard:{datasets / "KARD"}'
     js = tmp_path / 'n.json'
     assert main(['eval', 'online', '--dataset', spec, '--labels-only', *SLICES['kard'][1],
-                 '--novel-classes', '1', '--novelty-quantile', '0.05', '--no-segmented',
-                 '--no-stream', '--quiet', '--json', str(js)]) == 0
+                 '--novel-classes', '1', '--no-segmented', '--no-stream', '--quiet',
+                 '--json', str(js)]) == 0
     assert 'novelty rejection (1 random actions left out' in capsys.readouterr().out
     (item,) = json.loads(js.read_text())['results']
     assert item['kind'] == 'novelty' and len(item['novel_labels'][0]) == 1
     assert item['n_novel_test'] > 0 and item['n_test'] > item['n_novel_test']
     # the held-out action must be told from the trained ones better than chance
     assert item['auroc_mean'] > 0.6
-    assert 0 <= item['known_rejected_mean'] <= 100 and 0 <= item['novel_rejected_mean'] <= 100
+    rates = item['by_quantile']
+    assert [r['quantile'] for r in rates] == [0.01, 0.05, 0.1, 0.2]
+    # a higher quantile rejects at least as much of both
+    for key in ('novel_rejected_mean', 'known_rejected_mean'):
+        values = [r[key] for r in rates]
+        assert values == sorted(values) and 0 <= values[0] and values[-1] <= 100

@@ -255,9 +255,10 @@ def test_novelty_parameter_overrides_the_model_and_refuses_a_bad_value(model_pat
     from mhstp_ros.errors import MhstpError
     from mhstp_ros.recognizer_node import RecognizerNode
 
-    def params(novelty):
+    def params(novelty, quantile=-1.0):
         return [Parameter('model_path', Parameter.Type.STRING, str(model_path)),
-                Parameter('novelty', Parameter.Type.STRING, novelty)]
+                Parameter('novelty', Parameter.Type.STRING, novelty),
+                Parameter('novelty_quantile', Parameter.Type.DOUBLE, quantile)]
 
     ctx = Context()
     rclpy.init(context=ctx)
@@ -265,11 +266,14 @@ def test_novelty_parameter_overrides_the_model_and_refuses_a_bad_value(model_pat
         node = RecognizerNode(context=ctx, parameter_overrides=params('model'))
         assert node.recognizer.config.novelty is False        # trained without --novelty
         node.destroy_node()
-        node = RecognizerNode(context=ctx, parameter_overrides=params('on'))
-        assert node.recognizer.config.novelty is True
-        assert len(node.recognizer.novelty_ref_) > 0
+        node = RecognizerNode(context=ctx, parameter_overrides=params('on', 0.2))
+        rec = node.recognizer
+        assert rec.config.novelty is True and rec.config.novelty_quantile == 0.2
+        assert len(rec.novelty_ref_) > 0 and rec.novelty_threshold() > rec.novelty_threshold(0.01)
         node.destroy_node()
         with pytest.raises(MhstpError, match="novelty must be 'model', 'on' or 'off'"):
             RecognizerNode(context=ctx, parameter_overrides=params('maybe'))
+        with pytest.raises(MhstpError, match='novelty_quantile must be -1 or in'):
+            RecognizerNode(context=ctx, parameter_overrides=params('on', 1.5))
     finally:
         rclpy.shutdown(context=ctx)

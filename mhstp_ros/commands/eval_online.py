@@ -188,8 +188,9 @@ def register(eval_subparsers: argparse._SubParsersAction) -> None:
                         'agreement and thesis Figures 45-48 profiles, for these actions')
     p.add_argument('--novel-classes', type=int, default=0, metavar='K',
                    help='novelty evaluation: leave K random actions out of every training '
-                        'split and report how well --novelty rejects them (AUROC of the '
-                        'familiarity, rejected novel / known samples); 0 = off')
+                        'split and report how well novelty rejection finds them (AUROC of '
+                        'the familiarity; rejected novel / known samples at quantiles 0.01 '
+                        '0.05 0.1 0.2); 0 = off')
     p.add_argument('--gap-s', type=float, default=1.0,
                    help='neutral gap between concatenated test samples (s)')
     p.add_argument('--labels-only', nargs='+', metavar='LABEL',
@@ -269,7 +270,7 @@ def run(args: argparse.Namespace) -> int:
         novelty = ev.evaluate_novelty(dataset, args.protocol, cfg, args.novel_classes,
                                       repeats=args.repeats, seed=args.seed, mhstp_config=mcfg,
                                       progress=progress, split_by=args.split_by)
-        print(ev.format_novelty(novelty, cfg.novelty_quantile))
+        print(ev.format_novelty(novelty))
     print(f'took {time.perf_counter() - t0:.0f} s')
     if args.json:
         from dataclasses import asdict
