@@ -569,7 +569,7 @@ class OnlineRecognizer:
         if np.prod([len(v) for v in self._segmentation_candidates()]) > 1:
             chosen, self.segmentation_cv_ = self._calibrate_segmentation(per_sample)
         self.n_edge_, self.confirm_windows_, self.min_run_windows_ = chosen
-        info = self._fit_windows(per_sample, self.n_edge_)
+        info = self._fit_windows(per_sample, self.n_edge_, cross_fit_novelty=True)
         self.train_info_ = {
             'n_samples': len(samples), 'n_used': len(per_sample), **info,
             'rejected_frames': int(n_rejected), 'neutral_cv_accuracy': self.neutral_.cv_accuracy_,
@@ -603,7 +603,8 @@ class OnlineRecognizer:
             raise ConfigError('no training sample produced a short MH-STP window')
         return per_sample, n_rejected
 
-    def _fit_windows(self, per_sample: list, n_edge: int, cache: dict | None = None) -> dict:
+    def _fit_windows(self, per_sample: list, n_edge: int, cache: dict | None = None, *,
+                     cross_fit_novelty: bool = False) -> dict:
         """Fit neutral SVM, action graph, stage 2 and routing on precomputed windows.
 
         ``cache`` (used by :meth:`_calibrate_segmentation`, which refits on many subsets of the
@@ -686,7 +687,8 @@ class OnlineRecognizer:
             clips = [per_sample[k][0] for k in run_src]
             self.stage2_model_ = self._fit_stage2_batch(clips, cache)
             ref = np.vstack([self._stage2_clip_rows(s, cache)[:1] for s in clips])
-            self._fit_novelty(_linear(self.stage2_model_.reducer_, ref), run_subjects)
+            self._fit_novelty(_linear(self.stage2_model_.reducer_, ref), run_subjects,
+                              ref if cross_fit_novelty and c.stage2_reducer == 'pca' else None)
             ctx = int(c.stage2_context)
             run_spans = [(ix[0], ix[-1], lo, hi) for ix, (lo, hi) in zip(run_idx, clip_span,
                                                                         strict=True)]
@@ -718,26 +720,56 @@ class OnlineRecognizer:
         return {'n_windows': int(len(vecs)), 'n_neutral_windows': int(neutral.sum()),
                 'n_runs': len(run_idx)}
 
-    def _fit_novelty(self, z: np.ndarray, groups: Sequence[str]) -> None:
+    def _fit_novelty(self, z: np.ndarray, groups: Sequence[str],
+                     x: np.ndarray | None = None) -> None:
         """Reference rows and held-out familiarities of the stage-2 novelty rejection.
 
         ``z``: reduced stage-2 features of the training clips (runs), ``groups`` their
         subjects. A run's *familiarity* is its cosine similarity to the nearest reference
-        row. Each training clip's familiarity to the clips of the *other* subjects (to the
-        other clips with one subject) is what a trained action by a person the model never
-        saw scores; they are kept (``novelty_held_``) and the rejection threshold is their
-        ``novelty_quantile`` (:meth:`novelty_threshold`), so about that fraction of known
-        actions by new people is rejected.
+        row. What a trained action by a person the model never saw scores is estimated on
+        the training clips: each clip's familiarity to the clips of the *other* subjects.
+        With ``x`` (the clips' unreduced features, PCA stage 2) the reduction is refitted
+        without the held-out subjects first (:meth:`_cross_fitted_familiarity`): a clip the
+        PCA was fitted on keeps its own idiosyncrasies in the reduced space and looks less
+        familiar than a new one would, so the in-sample estimate rejects far fewer known
+        actions than its quantile says. The values are kept (``novelty_held_``); the
+        threshold is their ``novelty_quantile`` (:meth:`novelty_threshold`).
         """
         zn = _unit_rows(z)
-        groups = np.asarray(groups)
-        sim = zn @ zn.T
-        same = (groups[:, None] == groups[None, :]) if len(set(groups)) > 1 \
-            else np.eye(len(zn), dtype=bool)
-        sim[same] = -np.inf
-        held = sim.max(axis=1) if len(zn) > 1 else np.zeros(0)
         self.novelty_ref_ = zn.astype(np.float32)
+        groups = np.asarray(groups)
+        if x is not None and len(set(groups)) > 1:
+            held = self._cross_fitted_familiarity(np.asarray(x, dtype=np.float64), groups)
+        else:
+            sim = zn @ zn.T
+            same = (groups[:, None] == groups[None, :]) if len(set(groups)) > 1 \
+                else np.eye(len(zn), dtype=bool)
+            sim[same] = -np.inf
+            held = sim.max(axis=1) if len(zn) > 1 else np.zeros(0)
         self.novelty_held_ = np.sort(held[np.isfinite(held)]).astype(np.float32)
+
+    def _cross_fitted_familiarity(self, x: np.ndarray, groups: np.ndarray) -> np.ndarray:
+        """Familiarity of each clip to the other subjects' clips, PCA refitted without it.
+
+        Subjects are dealt into at most ``max(routing_folds, 10)`` folds; per fold the
+        stage-2 PCA (same dimension) is fitted on the other folds' clips and the held-out
+        clips' nearest cosine similarity to them is taken in that space.
+        """
+        from mhstp_ros.neutral import fast_pca
+
+        subjects = sorted(set(groups.tolist()), key=natural_key)
+        k = min(len(subjects), max(int(self.config.routing_folds), 10))
+        fold_of = {g: i % k for i, g in enumerate(subjects)}
+        folds = np.array([fold_of[g] for g in groups.tolist()])
+        held = np.full(len(x), np.nan)
+        for f in range(k):
+            test = folds == f
+            train = ~test
+            mean, comps = fast_pca(x[train], min(int(self.config.stage2_dim),
+                                                 int(train.sum()) - 1))
+            ref = _unit_rows((x[train] - mean) @ comps.T)
+            held[test] = (_unit_rows((x[test] - mean) @ comps.T) @ ref.T).max(axis=1)
+        return held
 
     def novelty_threshold(self, quantile: float | None = None) -> float:
         """Familiarity below which a stage-2 decision is novel (default: the config's quantile).
