@@ -225,7 +225,8 @@ class NoveltyResult:
         """
         from sklearn.metrics import roc_auc_score
 
-        is_novel = np.array([y in set(novel) for y in truth])
+        novel_set = set(novel)
+        is_novel = np.array([y in novel_set for y in truth])
         fam = np.array([d.familiarity for d in decisions], dtype=np.float64)
         ok = np.isfinite(fam)             # stage-2 decisions carry a familiarity
         both = ok & is_novel, ok & ~is_novel
