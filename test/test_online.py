@@ -370,9 +370,9 @@ def routed(samples):
 
 def test_stage2_novelty_rejects_an_untrained_action_and_keeps_trained_ones(routed, samples):
     rng = np.random.default_rng(42)
-    # the threshold is the 5 % quantile of other-subject familiarity of the training clips
     assert 0.0 < routed.novelty_threshold() < 1.0
-    # one held-out familiarity per training clip; the threshold is their 5 % quantile
+    # one held-out (other-subject) familiarity per training clip; the threshold is their
+    # 5 % quantile
     assert len(routed.novelty_held_) == len(samples)
     assert np.mean(routed.novelty_held_ < routed.novelty_threshold()) <= 0.05
     assert routed.novelty_threshold(0.5) > routed.novelty_threshold()
