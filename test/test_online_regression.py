@@ -21,8 +21,9 @@ SLICES = {
     'utd-mhad': ('UTD-MHAD', ['wave', 'clap', 'sit_to_stand', 'stand_to_sit', 'squat']),
 }
 #: floors per dataset: segmented mode-3b accuracy, stream recall (measured 2026-12-14 with
-#: the current defaults, batch stage 2: KARD 0.956 / 0.911, UTD-MHAD 0.983 / 0.950; with the
-#: previous superposed stage 2: KARD 0.978 / 0.911, UTD-MHAD 0.983 / 0.933)
+#: the current defaults, batch stage 2 with the direction grid: KARD 0.933 / 0.889,
+#: UTD-MHAD 0.983 / 0.933; without the direction grid: KARD 0.956 / 0.911, UTD-MHAD
+#: 0.983 / 0.950; with the superposed stage 2: KARD 0.978 / 0.911, UTD-MHAD 0.983 / 0.933)
 FLOORS = {'kard': (0.85, 0.8), 'utd-mhad': (0.85, 0.8)}
 
 
