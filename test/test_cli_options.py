@@ -56,7 +56,9 @@ def test_online_stage2_options():
     cfg, _ = config_from_args(p.parse_args([]))
     assert (cfg.stage2_features, cfg.stage2_cells, cfg.stage2_context) == ('batch', 15, 1)
     assert (cfg.stage2_classifier, cfg.stage2_svm_c, cfg.stage2_arm_grid) == ('rbf', 10.0, True)
-    assert not cfg.stage2_augment
+    assert not cfg.stage2_augment and cfg.stage2_direction_grid
+    assert not config_from_args(p.parse_args(['--no-stage2-direction-grid']))[0] \
+        .stage2_direction_grid
     cfg, _ = config_from_args(p.parse_args([
         '--stage2-features', 'superposed', '--stage2-classifier', 'svm', '--stage2-svm-c', '3',
         '--no-stage2-arm-grid', '--stage2-context', '0', '--stage2-augment']))
@@ -75,3 +77,23 @@ def test_offline_yaw_option():
     args = p.parse_args(['offline', '--dataset', 'x', '--yaw', 'first', '--cells', '15'])
     cfg = _config(args)
     assert cfg.normalization.yaw == 'first' and cfg.shape == (15, 15, 15)
+
+
+def test_offline_direction_grid_options():
+    import argparse
+
+    from mhstp_ros.commands.eval import _config, _extra_grids, _register_offline
+    p = argparse.ArgumentParser()
+    _register_offline(p.add_subparsers())
+
+    def grids(*argv):
+        args = p.parse_args(['offline', '--dataset', 'x', *argv])
+        return _extra_grids(args, _config(args))
+    assert grids() == ()
+    arm, direction = grids('--arm-grid', '--direction-grid')
+    assert (arm.directions, direction.directions) == (0, 6)
+    assert (direction.shape, direction.delay) == ((10, 10, 10), 50)
+    (d,) = grids('--direction-grid', '--direction-cells', '8', '--direction-delay', '30')
+    assert (d.shape, d.delay) == ((8, 8, 8), 30)
+    with pytest.raises(ConfigError, match='cells'):
+        grids('--direction-grid', '--direction-cells', '0')
