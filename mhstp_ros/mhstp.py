@@ -464,20 +464,17 @@ def sequence_touches(positions: np.ndarray, config: MHSTPConfig,
     ref = reference_lengths(config.normalization, bone_lengths)
     layout = sequence_layout(norm, config, ref)
     pts = skeleton_points(norm, layout)
-    if config.directions:
-        ch = direction_channels(pts, config.min_step).ravel()
-        rows = pts.reshape(-1, 3)
-        frame = np.repeat(np.arange(pts.shape[0], dtype=np.intp), pts.shape[1])
-        moving = ch >= 0
-        frames, cells = touches(rows[moving], frame[moving], pos.shape[0], config,
-                                channel=ch[moving])
-        return frames, cells, pos.shape[0]
-    if config.interframe:
+    channel = None
+    if config.interframe and not config.directions:   # a direction grid has no sub-steps
         rows, frame = interpolate_frames(pts, config.step, config.max_substeps)
     else:
         rows = pts.reshape(-1, 3)
         frame = np.repeat(np.arange(pts.shape[0], dtype=np.intp), pts.shape[1])
-    frames, cells = touches(rows, frame, pos.shape[0], config)
+    if config.directions:
+        ch = direction_channels(pts, config.min_step).ravel()
+        moving = ch >= 0                                # points at rest touch nothing
+        rows, frame, channel = rows[moving], frame[moving], ch[moving]
+    frames, cells = touches(rows, frame, pos.shape[0], config, channel=channel)
     return frames, cells, pos.shape[0]
 
 

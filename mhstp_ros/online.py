@@ -139,8 +139,8 @@ class OnlineConfig:
       (``stage2_features='batch'``): a 15^3 MH-STP (``stage2_cells``, vicinity update
       ``stage2_soft=0.6``, 3 segments) plus the arm grid (``stage2_arm_grid``) and, batch
       only, the motion-direction MH-STP of the arms (``stage2_direction_grid``,
-      :func:`mhstp_ros.mhstp.direction_grid`; UTD-MHAD cross-subject 86.7 % without it,
-      see docs/results_online.md), PCA 70-D and
+      :func:`mhstp_ros.mhstp.direction_grid`; UTD-MHAD cross-subject 90.3 % with it,
+      86.7 % without, docs/results_online.md), PCA 70-D and
       an RBF SVM (``stage2_classifier='rbf'``, C 10), trained on the training clips and
       computed in batch from the run's frames with ``stage2_context`` windows each side.
       The thesis superposes the short MH-STPs instead (``'superposed'``, with ``pool`` /

@@ -208,7 +208,7 @@ class RecognizerNode(Node):
         self.get_logger().warn(reason, throttle_duration_sec=5.0)
 
     def _publish(self, decision: Any) -> None:
-        danger = self.policy.is_alert(decision.label, getattr(decision, 'rejected_label', ''))
+        danger = self.policy.is_alert(decision.label, decision.rejected_label)
         text = encode(decision, danger=danger)
         self.actions_pub.publish(String(data=text))
         self.n_actions += 1
