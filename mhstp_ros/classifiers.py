@@ -19,7 +19,10 @@ All are scikit-learn classifiers (``classes_`` from ``np.unique``, ``decision_fu
 training data by minimising the negative log-likelihood of the true labels; the training
 scores used for that are *leave-one-out* (cosine rules) or 3-fold cross-validated (SVM), so
 the temperature is not fitted on scores the classifier has memorised. It is meant as a
-confidence for thresholds (e.g. "unknown"), not as an exact probability.
+confidence for thresholds (e.g. "unknown"), not as an exact probability. Those held-out
+training scores are kept as ``cv_scores_`` (not saved with the model) so a model that adds
+two classifiers' scores can fit the temperature of the sum the same way
+(:class:`mhstp_ros.offline.OfflineRecognizer` with its trajectory view).
 """
 
 from __future__ import annotations
@@ -157,6 +160,7 @@ class MeanCosineClassifier(_ScoreClassifier):
         s[np.arange(len(yi)), yi] = own
         with np.errstate(invalid='ignore', divide='ignore'):
             loo = np.where(denom > 0, s / np.maximum(denom, 1.0), 0.0)
+        self.cv_scores_ = loo
         self.temperature_ = fit_temperature(loo, yi)
         return self
 
@@ -224,7 +228,8 @@ class CosineKNNClassifier(_TrainingSetClassifier):
         self.train_index_ = yi.astype(np.int64)
         sims = self.train_unit_ @ self.train_unit_.T
         np.fill_diagonal(sims, -np.inf)                          # leave-one-out
-        self.temperature_ = (fit_temperature(self._vote(sims, leave_one_out=True), yi)
+        self.cv_scores_ = self._vote(sims, leave_one_out=True) if len(yi) > 1 else None
+        self.temperature_ = (fit_temperature(self.cv_scores_, yi)
                              if len(yi) > 1 else 1.0)
         return self
 
@@ -280,7 +285,8 @@ class LocalMeanCosineClassifier(_TrainingSetClassifier):
         self.train_index_ = yi.astype(np.int64)
         sims = self.train_unit_ @ self.train_unit_.T
         np.fill_diagonal(sims, np.nan)                           # leave-one-out
-        self.temperature_ = fit_temperature(self._local(sims), yi) if len(yi) > 1 else 1.0
+        self.cv_scores_ = self._local(sims) if len(yi) > 1 else None
+        self.temperature_ = fit_temperature(self.cv_scores_, yi) if len(yi) > 1 else 1.0
         return self
 
     def _local(self, sims: np.ndarray) -> np.ndarray:
@@ -353,6 +359,7 @@ class LinearSVMClassifier(_ScoreClassifier):
                 break
             coef, icpt = self._fit_svm(xp[tr], yi[tr])
             cv[~tr] = xp[~tr] @ coef.T + icpt
+        self.cv_scores_ = cv if ok else None
         self.temperature_ = fit_temperature(cv, yi) if ok else 1.0
         self.n_iter_ = n_iter
         return self

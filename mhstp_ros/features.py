@@ -39,6 +39,10 @@ class MHSTPFeaturizer:
             (without one, the single block keeps its [0, 1] values, as in the thesis).
         augment: :meth:`fit_transform_train` adds the variants of
             :func:`mhstp_ros.augmentation.augment_sequence` of every training sample.
+        trajectory_steps: when > 0, the joint-trajectory vector of
+            :mod:`mhstp_ros.trajectory` (that many resampling steps, the main config's
+            normalisation) is appended after the MH-STP blocks, unscaled; the first
+            :attr:`n_mhstp_features` columns are exactly the features without it.
 
     Attributes:
         bone_lengths_: (n_bones,) reference lengths learned from the training samples, or
@@ -46,11 +50,12 @@ class MHSTPFeaturizer:
     """
 
     def __init__(self, config=None, *, learn_sizes: bool = True, extra_grids: tuple = (),
-                 augment: bool = False):
+                 augment: bool = False, trajectory_steps: int = 0):
         self.config = config
         self.learn_sizes = learn_sizes
         self.extra_grids = extra_grids
         self.augment = augment
+        self.trajectory_steps = trajectory_steps
 
     def _config(self):
         from mhstp_ros.mhstp import MHSTPConfig
@@ -62,9 +67,21 @@ class MHSTPFeaturizer:
         return [self._config(), *self.extra_grids]
 
     @property
+    def n_mhstp_features(self) -> int:
+        """Length of the MH-STP part (every grid) of one feature vector."""
+        return int(sum(g.n_features for g in self.grids))
+
+    @property
+    def n_trajectory_features(self) -> int:
+        """Length of the trajectory part (0 without ``trajectory_steps``)."""
+        from mhstp_ros.trajectory import n_trajectory_features
+        steps = int(self.trajectory_steps)
+        return n_trajectory_features(steps) if steps > 0 else 0
+
+    @property
     def n_features(self) -> int:
         """Length of one feature vector."""
-        return int(sum(g.n_features for g in self.grids))
+        return self.n_mhstp_features + self.n_trajectory_features
 
     def fit(self, samples: Sequence[Sample]) -> MHSTPFeaturizer:
         """Learn the reference bone lengths from the training ``samples``."""
@@ -87,11 +104,15 @@ class MHSTPFeaturizer:
         from mhstp_ros.mhstp import mhstp_features
         blocks = [np.asarray(mhstp_features(positions, g, bone_lengths=self.bone_lengths_),
                              dtype=np.float32) for g in self.grids]
-        if len(blocks) == 1:
-            return blocks[0]
-        for b in blocks:
-            b /= np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
-        return np.hstack(blocks)
+        if len(blocks) > 1:
+            for b in blocks:
+                b /= np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
+        if self.n_trajectory_features:
+            from mhstp_ros.trajectory import trajectory_features
+            blocks.append(trajectory_features(positions, int(self.trajectory_steps),
+                                              normalization=self._config().normalization,
+                                              bone_lengths=self.bone_lengths_))
+        return blocks[0] if len(blocks) == 1 else np.hstack(blocks)
 
     def fit_transform(self, samples: Sequence[Sample]) -> np.ndarray:
         """:meth:`fit` then :meth:`transform` on the same samples."""

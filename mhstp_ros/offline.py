@@ -6,6 +6,11 @@ training samples), a reducer (:mod:`mhstp_ros.reduction`, OCL by default) and a 
 (:mod:`mhstp_ros.classifiers`, the thesis' mean cosine rule by default). It works on
 :class:`~mhstp_ros.skeleton.Sample` lists and saves to one ``.npz`` model file
 (:mod:`mhstp_ros.model_io`, kind ``'mhstp-offline'``).
+
+With ``trajectory_steps`` a second view, the joint trajectories of
+:mod:`mhstp_ros.trajectory`, gets its own PCA and a classifier of the same kind; a sample's
+class scores are the sum of both views' scores (late fusion: each view keeps its own
+reduced space, so neither drowns the other's variance in a shared PCA).
 """
 
 from __future__ import annotations
@@ -45,15 +50,24 @@ class OfflineRecognizer:
             :func:`mhstp_ros.mhstp.arm_grid`; see :class:`~mhstp_ros.features.MHSTPFeaturizer`).
         augment: train on augmented copies of the training samples too
             (:mod:`mhstp_ros.augmentation`).
+        trajectory_steps: 0 (off) or the resampling steps of the trajectory view (16 is
+            the setting of docs/offline.md); it is reduced by PCA to
+            ``trajectory_components`` dimensions and classified by a classifier built like
+            the main one.
+        trajectory_components: reduced dimension of the trajectory view.
 
     Attributes (after :meth:`fit`):
-        featurizer_, reducer_, classifier_, classes_.
+        featurizer_, reducer_, classifier_, classes_; with the trajectory view also
+        trajectory_reducer_, trajectory_classifier_ and fusion_temperature_ (softmax
+        temperature of the summed scores, fitted on the two classifiers' cross-validated
+        training scores).
     """
 
     def __init__(self, config=None, *, reducer: str = 'ocl', n_components: int = 40,
                  classifier: str = 'cosine', reducer_params: dict | None = None,
                  classifier_params: dict | None = None, learn_sizes: bool = True,
-                 extra_grids: tuple = (), augment: bool = False):
+                 extra_grids: tuple = (), augment: bool = False,
+                 trajectory_steps: int = 0, trajectory_components: int = 40):
         self.config = config
         self.reducer = reducer
         self.n_components = n_components
@@ -63,13 +77,27 @@ class OfflineRecognizer:
         self.learn_sizes = learn_sizes
         self.extra_grids = tuple(extra_grids)
         self.augment = augment
+        self.trajectory_steps = trajectory_steps
+        self.trajectory_components = trajectory_components
 
     def make_featurizer(self) -> MHSTPFeaturizer:
         """An unfitted featurizer with this recognizer's grids and augmentation."""
         for g in self.extra_grids:
             g.validate()
+        steps = int(self.trajectory_steps)
+        if steps != 0 and steps < 2:
+            raise ConfigError(f'trajectory_steps must be 0 (off) or >= 2, got {steps}')
+        if steps and int(self.trajectory_components) < 1:
+            raise ConfigError('trajectory_components must be >= 1, '
+                              f'got {self.trajectory_components}')
         return MHSTPFeaturizer(self._config(), learn_sizes=self.learn_sizes,
-                               extra_grids=self.extra_grids, augment=self.augment)
+                               extra_grids=self.extra_grids, augment=self.augment,
+                               trajectory_steps=steps)
+
+    @property
+    def uses_trajectory(self) -> bool:
+        """Whether the trajectory view is on."""
+        return int(self.trajectory_steps) > 0
 
     def _config(self):
         from mhstp_ros.mhstp import MHSTPConfig
@@ -91,12 +119,39 @@ class OfflineRecognizer:
         """Fit reducer and classifier on precomputed features (needs ``featurizer_``)."""
         if not hasattr(self, 'featurizer_'):
             raise ConfigError('fit_features needs a fitted featurizer_; call fit()')
+        from mhstp_ros.classifiers import fit_temperature
+
+        x = np.asarray(x)
+        if x.ndim != 2 or x.shape[1] != self.featurizer_.n_features:
+            raise ConfigError(f'features must have shape (n, {self.featurizer_.n_features}), '
+                              f'got {x.shape}')
         self.reducer_ = make_reducer(self.reducer, self.n_components, **self.reducer_params)
-        z = self.reducer_.fit_transform(x, y)
+        z = self.reducer_.fit_transform(self.mhstp_part(x), y)
         self.classifier_ = make_classifier(self.classifier, **self.classifier_params)
         self.classifier_.fit(z, y)
         self.classes_ = self.classifier_.classes_
+        if self.uses_trajectory:
+            self.trajectory_reducer_ = make_reducer(
+                'pca', min(int(self.trajectory_components), len(x) - 1))
+            zt = self.trajectory_reducer_.fit_transform(self.trajectory_part(x), y)
+            self.trajectory_classifier_ = make_classifier(self.classifier,
+                                                          **self.classifier_params).fit(zt, y)
+            cv = (getattr(self.classifier_, 'cv_scores_', None),
+                  getattr(self.trajectory_classifier_, 'cv_scores_', None))
+            _, yi = np.unique(y, return_inverse=True)
+            self.fusion_temperature_ = (
+                fit_temperature(cv[0] + cv[1], yi) if cv[0] is not None and cv[1] is not None
+                else self.classifier_.temperature_ + self.trajectory_classifier_.temperature_)
         return self
+
+    def mhstp_part(self, features: np.ndarray) -> np.ndarray:
+        """The MH-STP columns of feature rows (all of them without the trajectory view)."""
+        return features[:, :self.featurizer_.n_mhstp_features] if self.uses_trajectory \
+            else features
+
+    def trajectory_part(self, features: np.ndarray) -> np.ndarray:
+        """The trajectory columns of feature rows (needs the trajectory view)."""
+        return features[:, self.featurizer_.n_mhstp_features:]
 
     def _check_fitted(self) -> None:
         if not hasattr(self, 'classifier_'):
@@ -108,23 +163,39 @@ class OfflineRecognizer:
         return self.featurizer_.transform(list(samples))
 
     def reduce(self, features: np.ndarray) -> np.ndarray:
-        """Reduced features (n, n_components) of MH-STP feature vectors."""
+        """Reduced MH-STP view (n, n_components) of feature rows (trajectory part ignored)."""
         self._check_fitted()
-        return self.reducer_.transform(features)
+        return self.reducer_.transform(self.mhstp_part(np.asarray(features)))
+
+    def scores_features(self, features: np.ndarray) -> np.ndarray:
+        """(n, n_classes) class scores of feature rows; both views' scores summed."""
+        self._check_fitted()
+        features = np.asarray(features)
+        s = self.classifier_.class_scores(self.reducer_.transform(self.mhstp_part(features)))
+        if self.uses_trajectory:
+            s = s + self.trajectory_classifier_.class_scores(
+                self.trajectory_reducer_.transform(self.trajectory_part(features)))
+        return s
+
+    def predict_proba_features(self, features: np.ndarray) -> np.ndarray:
+        """(n, n_classes) confidences of feature rows (softmax of the class scores)."""
+        from scipy.special import softmax
+        if not self.uses_trajectory:
+            self._check_fitted()
+            return self.classifier_.predict_proba(self.reducer_.transform(features))
+        return softmax(self.scores_features(features) / self.fusion_temperature_, axis=1)
 
     def predict(self, samples: Sequence[Sample]) -> np.ndarray:
         """Predicted label per sample."""
         return self.predict_features(self.features(samples))
 
     def predict_features(self, features: np.ndarray) -> np.ndarray:
-        """Predicted label per MH-STP feature vector."""
-        self._check_fitted()
-        return self.classifier_.predict(self.reducer_.transform(features))
+        """Predicted label per feature vector."""
+        return self.classes_[np.argmax(self.scores_features(features), axis=1)]
 
     def predict_proba(self, samples: Sequence[Sample]) -> np.ndarray:
         """(n, n_classes) confidences (softmax of class scores, see classifiers)."""
-        self._check_fitted()
-        return self.classifier_.predict_proba(self.reducer_.transform(self.features(samples)))
+        return self.predict_proba_features(self.features(samples))
 
     def score(self, samples: Sequence[Sample]) -> float:
         """Fraction of ``samples`` whose label is predicted correctly."""
@@ -149,6 +220,8 @@ class OfflineRecognizer:
             'learn_sizes': bool(self.learn_sizes),
             'extra_grids': [g.to_dict() for g in self.extra_grids],
             'augment': bool(self.augment),
+            'trajectory_steps': int(self.trajectory_steps),
+            'trajectory_components': int(self.trajectory_components),
             'classes': [str(c) for c in self.classes_],
         }
 
@@ -164,6 +237,12 @@ class OfflineRecognizer:
             arrays[f'reducer_{k}'] = v
         for k, v in self.classifier_.to_arrays().items():
             arrays[f'classifier_{k}'] = v
+        if self.uses_trajectory:
+            for k, v in self.trajectory_reducer_.to_arrays().items():
+                arrays[f'trajreducer_{k}'] = v
+            for k, v in self.trajectory_classifier_.to_arrays().items():
+                arrays[f'trajclassifier_{k}'] = v
+            arrays['fusion_temperature'] = np.array(self.fusion_temperature_, np.float64)
         if self.featurizer_.bone_lengths_ is not None:
             arrays['bone_lengths'] = np.asarray(self.featurizer_.bone_lengths_, np.float64)
         return arrays, self._meta()
@@ -206,28 +285,51 @@ class OfflineRecognizer:
                       classifier=meta['classifier'], reducer_params=meta['reducer_params'],
                       classifier_params=meta['classifier_params'],
                       learn_sizes=meta['learn_sizes'], extra_grids=extra,
-                      augment=bool(meta.get('augment', False)))
+                      augment=bool(meta.get('augment', False)),
+                      trajectory_steps=int(meta.get('trajectory_steps', 0)),
+                      trajectory_components=int(meta.get('trajectory_components', 40)))
         except (KeyError, TypeError, ValueError) as exc:  # ValueError includes ConfigError
             raise ModelError(f'{path}: incomplete offline model metadata ({exc})') from None
-        red = {k[len('reducer_'):]: v for k, v in arrays.items() if k.startswith('reducer_')}
-        clf = {k[len('classifier_'):]: v for k, v in arrays.items()
-               if k.startswith('classifier_')}
+        red = _prefixed(arrays, 'reducer_')
+        clf = _prefixed(arrays, 'classifier_')
         try:
             obj.reducer_ = reducer_from_arrays(
                 obj.reducer, red, {'n_components': obj.n_components, **obj.reducer_params})
             obj.classifier_ = classifier_from_arrays(obj.classifier, clf,
                                                      obj.classifier_params)
+            if obj.uses_trajectory:
+                obj.trajectory_reducer_ = reducer_from_arrays(
+                    'pca', _prefixed(arrays, 'trajreducer_'),
+                    {'n_components': obj.trajectory_components})
+                obj.trajectory_classifier_ = classifier_from_arrays(
+                    obj.classifier, _prefixed(arrays, 'trajclassifier_'),
+                    obj.classifier_params)
+                if 'fusion_temperature' not in arrays:
+                    raise ModelError('no fusion_temperature for the trajectory view')
+                obj.fusion_temperature_ = float(arrays['fusion_temperature'])
         except ModelError as exc:
             raise ModelError(f'{path}: {exc}') from None
         except (TypeError, ValueError, IndexError) as exc:
             # unknown estimator parameters, arrays of the wrong shape or dtype
             raise ModelError(f'{path}: malformed offline model ({exc})') from None
         obj.featurizer_ = obj.make_featurizer()
-        if obj.reducer_.components_.shape[1] != obj.featurizer_.n_features:
+        n_mhstp = obj.featurizer_.n_mhstp_features
+        if obj.reducer_.components_.shape[1] != n_mhstp:
             raise ModelError(f'{path}: reducer expects {obj.reducer_.components_.shape[1]} '
-                             f'features but the grids have {obj.featurizer_.n_features}')
+                             f'features but the grids have {n_mhstp}')
         if obj.classifier_.n_features_in_ != obj.reducer_.components_.shape[0]:
             raise ModelError(f'{path}: classifier and reducer dimensions disagree')
+        if obj.uses_trajectory:
+            n_traj = obj.featurizer_.n_trajectory_features
+            tr, tc = obj.trajectory_reducer_, obj.trajectory_classifier_
+            if tr.components_.shape[1] != n_traj:
+                raise ModelError(f'{path}: trajectory reducer expects '
+                                 f'{tr.components_.shape[1]} features, the view has {n_traj}')
+            if tc.n_features_in_ != tr.components_.shape[0]:
+                raise ModelError(f'{path}: trajectory classifier and reducer dimensions '
+                                 'disagree')
+            if list(tc.classes_) != list(obj.classifier_.classes_):
+                raise ModelError(f'{path}: the two views disagree on the class list')
         bones = arrays.get('bone_lengths')
         if bones is not None and (bones.shape != (len(BONES),) or bones.dtype.kind != 'f'):
             raise ModelError(f'{path}: bone_lengths must be {len(BONES)} floats, got shape '
@@ -238,6 +340,11 @@ class OfflineRecognizer:
         if [str(c) for c in obj.classes_] != meta.get('classes'):
             raise ModelError(f'{path}: class list in metadata does not match the arrays')
         return obj
+
+
+def _prefixed(arrays: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:
+    """The arrays whose key starts with ``prefix``, the prefix removed."""
+    return {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
 
 
 # ----------------------------------------------------------------------------- benchmarks

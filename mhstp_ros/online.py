@@ -79,7 +79,7 @@ LEGACY_CONFIG: dict = {
     'stage2_pool': 1, 'stage2_arm_grid': False, 'n_edge_candidates': (),
     'confirm_candidates': (), 'min_run_candidates': (), 'stage2_features': 'superposed',
     'stage2_cells': 15, 'stage2_augment': False, 'stage2_context': 0,
-    'stage2_direction_grid': False,
+    'stage2_direction_grid': False, 'stage2_trajectory': 0,
 }
 
 
@@ -142,7 +142,10 @@ class OnlineConfig:
       :func:`mhstp_ros.mhstp.direction_grid`; UTD-MHAD cross-subject 90.3 % with it,
       86.7 % without, docs/results_online.md), PCA 70-D and
       an RBF SVM (``stage2_classifier='rbf'``, C 10), trained on the training clips and
-      computed in batch from the run's frames with ``stage2_context`` windows each side.
+      computed in batch from the run's frames with ``stage2_context`` windows each side;
+      batch only, its class scores are added to those of a joint-trajectory view
+      (``stage2_trajectory`` resampling steps, :mod:`mhstp_ros.trajectory`, PCA
+      ``stage2_trajectory_dim``, same classifier; 0 turns it off).
       The thesis superposes the short MH-STPs instead (``'superposed'``, with ``pool`` /
       ``stage2_pool``); those are normalised with a running yaw estimate, which on a
       pre-cut clip starts from its first frames: UTD-MHAD cross-subject 81.6 % superposed
@@ -194,6 +197,8 @@ class OnlineConfig:
     stage2_arm_grid: bool = True
     stage2_arm_segments: int = 5
     stage2_direction_grid: bool = True
+    stage2_trajectory: int = 16
+    stage2_trajectory_dim: int = 40
     pool: int = 3
     min_run_windows: int = 2
     confirm_windows: int = 2
@@ -223,13 +228,16 @@ class OnlineConfig:
                               f'got {self.stage2_features!r}')
         if int(self.stage2_context) < 0:
             raise ConfigError(f'stage2_context must be >= 0, got {self.stage2_context}')
+        if int(self.stage2_trajectory) != 0 and int(self.stage2_trajectory) < 2:
+            raise ConfigError('stage2_trajectory must be 0 (off) or >= 2 steps, '
+                              f'got {self.stage2_trajectory}')
         if not self.stage2_svm_c > 0:
             raise ConfigError(f'stage2_svm_c must be > 0, got {self.stage2_svm_c}')
         if not 0.0 <= self.stage2_soft < 1.0:
             raise ConfigError(f'stage2_soft must be in [0, 1), got {self.stage2_soft}')
         for name in ('window_frames', 'neutral_dim', 'graph_dim', 'n_poses', 'stage2_dim',
                      'stage2_segments', 'stage2_arm_segments', 'pool', 'stage2_pool',
-                     'stage2_cells',
+                     'stage2_cells', 'stage2_trajectory_dim',
                      'min_run_windows', 'confirm_windows', 'max_run_windows'):
             if int(getattr(self, name)) < 1:
                 raise ConfigError(f'{name} must be >= 1, got {getattr(self, name)}')
@@ -440,7 +448,9 @@ class OnlineRecognizer:
                                   else max(1, min(int(c.stage2_dim), n_rows - 1)),
                                   classifier=c.stage2_classifier, classifier_params=params,
                                   learn_sizes=False, extra_grids=extra,
-                                  augment=bool(c.stage2_augment))
+                                  augment=bool(c.stage2_augment),
+                                  trajectory_steps=int(c.stage2_trajectory),
+                                  trajectory_components=int(c.stage2_trajectory_dim))
         model.featurizer_ = model.make_featurizer()
         model.featurizer_.bone_lengths_ = np.asarray(self.bone_lengths_, dtype=np.float64)
         model.featurizer_.fitted_ = True
@@ -686,7 +696,8 @@ class OnlineRecognizer:
             # runs' own features (with context, within their clip) serve routing only
             clips = [per_sample[k][0] for k in run_src]
             self.stage2_model_ = self._fit_stage2_batch(clips, cache)
-            ref = np.vstack([self._stage2_clip_rows(s, cache)[:1] for s in clips])
+            ref = self.stage2_model_.mhstp_part(
+                np.vstack([self._stage2_clip_rows(s, cache)[:1] for s in clips]))
             self._fit_novelty(_linear(self.stage2_model_.reducer_, ref), run_subjects,
                               ref if cross_fit_novelty and c.stage2_reducer == 'pca' else None)
             ctx = int(c.stage2_context)
@@ -1075,8 +1086,9 @@ class OnlineRecognizer:
                 if positions is None or len(positions) == 0:
                     raise ConfigError('the batch stage 2 needs the frames of the run')
                 m2 = self.stage2_model_
-                z2 = _linear(m2.reducer_, self.stage2_batch_vector(positions))
-                proba = m2.classifier_.predict_proba(z2)[0]
+                feat = self.stage2_batch_vector(positions)
+                z2 = _linear(m2.reducer_, m2.mhstp_part(feat))
+                proba = m2.predict_proba_features(feat)[0]
                 classes = m2.classes_
             else:
                 full = self.stage2_vector(raws, n_frames, extras)

@@ -529,8 +529,11 @@ def test_batch_stage2_is_the_offline_recognizer_on_the_run_frames(recognizer, sa
     m2 = recognizer.stage2_model_
     assert [str(x) for x in m2.classes_] == recognizer.classes_
     # the offline representation of the run: 15^3 x 3 body grid, the 20^3 x 5 arm grid and
-    # the 6 x 10^3 x 3 motion-direction grid of the arms
-    assert m2.featurizer_.n_features == 3 * 15 ** 3 + 5 * 20 ** 3 + 6 * 3 * 10 ** 3
+    # the 6 x 10^3 x 3 motion-direction grid of the arms, then the trajectory view (16 steps
+    # of positions and velocities of 20 joints)
+    assert m2.featurizer_.n_mhstp_features == 3 * 15 ** 3 + 5 * 20 ** 3 + 6 * 3 * 10 ** 3
+    assert m2.featurizer_.n_trajectory_features == 2 * 16 * 20 * 3
+    assert m2.trajectory_reducer_.components_.shape[1] == 2 * 16 * 20 * 3
     assert [g.directions for g in m2.featurizer_.grids] == [0, 0, 6]
     assert m2.classifier == 'rbf'
     s = samples[3]

@@ -101,6 +101,13 @@ def _register_offline(sub: argparse._SubParsersAction) -> None:
                    help='cells per axis of --direction-grid (default 10)')
     g.add_argument('--direction-delay', type=int, default=None, metavar='N',
                    help='MHI delay of --direction-grid (default: mhstp_ros.mhstp.direction_grid)')
+    g.add_argument('--trajectory', type=int, default=0, metavar='STEPS',
+                   help='add the joint-trajectory view (mhstp_ros.trajectory: normalised '
+                        'joint positions and velocities at STEPS instants, own PCA and '
+                        'classifier, class scores added to the MH-STP ones); 0 = off '
+                        '(default), 16 = the online stage 2 setting')
+    g.add_argument('--trajectory-dim', type=int, default=40, metavar='N',
+                   help='reduced dimension of --trajectory (default 40)')
     g.add_argument('--augment', action='store_true',
                    help='add augmented copies of the training samples (time warp, crops, '
                         'small yaw turns; mhstp_ros.augmentation); test samples are never '
@@ -215,7 +222,12 @@ def run_offline(args: argparse.Namespace) -> int:
         'extra_grids': [g.to_dict() for g in extra], 'augment': args.augment,
         'subsets': args.subsets, 'tests': args.tests, 'command': ' '.join(sys.argv),
         'exclude_labels': args.exclude_labels, 'split_by': args.split_by,
+        'trajectory_steps': args.trajectory, 'trajectory_components': args.trajectory_dim,
     }
+    if args.trajectory and (args.trajectory < 2 or args.trajectory_dim < 1):
+        raise ConfigError('--trajectory takes 0 (off) or >= 2 steps and --trajectory-dim '
+                          f'>= 1, got {args.trajectory} and {args.trajectory_dim}')
+    traj = {'trajectory_steps': args.trajectory, 'trajectory_components': args.trajectory_dim}
     t0 = time.perf_counter()
     if args.sweep:
         sweep = ev.parse_sweep(args.sweep)
@@ -224,7 +236,7 @@ def run_offline(args: argparse.Namespace) -> int:
                               repeats=args.repeats, seed=args.seed, subsets=args.subsets,
                               tests=args.tests, progress=not args.quiet,
                               learn_sizes=not args.no_learn_sizes, extra_grids=extra,
-                              augment=args.augment, split_by=args.split_by)
+                              augment=args.augment, split_by=args.split_by, **traj)
         print(f'{dataset.name}: {len(dataset.samples)} samples, protocol {args.protocol}, '
               f'{args.repeats} repeat(s), seed {args.seed}, sweep {args.sweep}')
         print(ev.format_sweep(results, configs, variants, labels))
@@ -241,12 +253,14 @@ def run_offline(args: argparse.Namespace) -> int:
                           repeats=args.repeats, seed=args.seed, subsets=args.subsets,
                           tests=args.tests, progress=not args.quiet,
                           learn_sizes=not args.no_learn_sizes, extra_grids=extra,
-                          augment=args.augment, split_by=args.split_by)
+                          augment=args.augment, split_by=args.split_by, **traj)
     cells = results[(0, 0)]
     print(f'{dataset.name}: {len(dataset.samples)} samples, {len(dataset.labels)} actions, '
           f'{len(dataset.subjects)} subjects; protocol {args.protocol}; '
           f'{variant.label()}; grid {"x".join(map(str, cfg.shape))}x{cfg.segments} '
-          f'delay {cfg.delay}{_yaw_note(cfg)}{_extras_note(extra, args.augment)}; '
+          f'delay {cfg.delay}{_yaw_note(cfg)}{_extras_note(extra, args.augment)}'
+          + (f' + trajectory {args.trajectory} steps PCA {args.trajectory_dim}'
+             if args.trajectory else '') + '; '
           f'repeats {args.repeats}, '
           f'seed {args.seed}{split_note(args)}')
     print(ev.format_table(cells, args.protocol))

@@ -88,6 +88,12 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
                    help='batch stage 2 also uses the motion-direction MH-STP of the arms '
                         '(mhstp_ros.mhstp.direction_grid; it has no streaming form, so the '
                         'superposed stage 2 ignores it)')
+    p.add_argument('--stage2-trajectory', type=int, default=d.stage2_trajectory,
+                   metavar='STEPS',
+                   help='batch stage 2 adds the joint-trajectory view (mhstp_ros.trajectory) '
+                        'with STEPS resampling steps; 0 = off')
+    p.add_argument('--stage2-trajectory-dim', type=int, default=d.stage2_trajectory_dim,
+                   metavar='N', help='reduced dimension of the trajectory view')
     p.add_argument('--relative-threshold', type=float, default=d.relative_threshold,
                    help='3b: a best action less than this many times as likely as the second '
                         'goes to stage 2 (used as given with --routing threshold)')
@@ -145,6 +151,8 @@ def config_from_args(args: argparse.Namespace):
         stage2_cells=args.stage2_cells, stage2_context=args.stage2_context,
         stage2_augment=args.stage2_augment,
         stage2_direction_grid=args.stage2_direction_grid,
+        stage2_trajectory=args.stage2_trajectory,
+        stage2_trajectory_dim=args.stage2_trajectory_dim,
         stage2_arm_segments=args.stage2_arm_segments, relative_threshold=args.relative_threshold,
         routing=args.routing,
         em_iter=args.em_iter, window_frames=args.window_frames, window_s=args.window_s,

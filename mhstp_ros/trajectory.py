@@ -1,0 +1,111 @@
+"""Joint-trajectory features: the normalised skeleton resampled to a fixed number of steps.
+
+An MH-STP records *where* and (coarsely, by its segments) *when* a limb moved through the
+grid; within a 10-20 cm cell it cannot tell a small wave from a small push, and its time
+axis is three or five segments. The trajectory view keeps what the grid throws away: every
+joint's position at ``steps`` instants spread evenly over the action, and its velocity
+between them. It is classified by its own reducer and classifier and the class scores of
+both views are added (late fusion, :class:`mhstp_ros.offline.OfflineRecognizer`), so each
+view keeps its own reduced space. This view is not in the thesis; docs/offline.md has the
+measurements behind it and the inner folds its settings were chosen on.
+
+Layout of one feature vector (``2 * steps * 20 * 3`` values): positions ``(steps, 20, 3)``
+in metres, then velocities ``(steps, 20, 3)`` in metres per action duration times
+:data:`VELOCITY_WEIGHT`. Both are taken after the same normalisation as the MH-STP
+(location, yaw, size), so they are invariant to where the person stands and which way
+they face. The weight puts both halves on a similar spread: over UTD-MHAD clips the
+position coordinates vary by about 0.025 m across clips (most joints hardly move) and the
+velocities by about 0.24, so positions would otherwise hardly count.
+
+Missing joints: a joint missing in some frames takes the nearest earlier (else later)
+observed position; a joint the sequence never has (a 15-joint layout) is 0 everywhere,
+the same constant for every sequence of that layout.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from mhstp_ros.errors import ConfigError
+from mhstp_ros.normalization import Normalization, normalize
+from mhstp_ros.skeleton import N_JOINTS
+
+__all__ = ['VELOCITY_WEIGHT', 'fill_gaps', 'resample', 'trajectory_features',
+           'trajectory_vector', 'n_trajectory_features']
+
+#: Weight of the velocity half of the vector (see the module docstring).
+VELOCITY_WEIGHT = 0.1
+
+
+def n_trajectory_features(steps: int) -> int:
+    """Length of one trajectory vector for ``steps`` resampling steps."""
+    return 2 * int(steps) * N_JOINTS * 3
+
+
+def fill_gaps(positions: np.ndarray) -> np.ndarray:
+    """(F, J, 3) copy with every missing joint position filled along time.
+
+    A frame where a joint is missing (any ``NaN`` coordinate) takes the joint's last
+    observed position, or the first one for frames before it; a joint never observed is 0.
+    """
+    pos = np.array(positions, dtype=np.float64)
+    n_frames = pos.shape[0]
+    ok = np.isfinite(pos).all(axis=2)                       # (F, J)
+    idx = np.where(ok, np.arange(n_frames)[:, None], -1)
+    last = np.maximum.accumulate(idx, axis=0)               # last observed frame, -1 if none
+    first = np.where(ok.any(axis=0), np.argmax(ok, axis=0), 0)
+    src = np.where(last >= 0, last, first[None, :])         # (F, J)
+    out = np.take_along_axis(pos, src[..., None], axis=0)
+    out[:, ~ok.any(axis=0)] = 0.0
+    return out
+
+
+def resample(positions: np.ndarray, steps: int) -> np.ndarray:
+    """(steps, J, 3) linear interpolation of (F, J, 3) frames at evenly spaced instants.
+
+    The first and last instants are the first and last frames; one frame is repeated.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    n_frames = pos.shape[0]
+    if n_frames == 1:
+        return np.repeat(pos, steps, axis=0)
+    t = np.linspace(0.0, n_frames - 1, int(steps))
+    i0 = np.minimum(np.floor(t).astype(np.intp), n_frames - 2)
+    w = (t - i0)[:, None, None]
+    return pos[i0] * (1.0 - w) + pos[i0 + 1] * w
+
+
+def trajectory_vector(normalized: np.ndarray, steps: int) -> np.ndarray:
+    """Trajectory vector of one already-normalised, gap-free (F, J, 3) sequence."""
+    steps = int(steps)
+    pos = resample(normalized, steps)
+    vel = np.diff(resample(normalized, steps + 1), axis=0) * steps
+    return np.concatenate([pos.ravel(), VELOCITY_WEIGHT * vel.ravel()])
+
+
+def trajectory_features(list_of_positions: Sequence[np.ndarray], steps: int = 16, *,
+                        normalization: Normalization | None = None,
+                        bone_lengths: np.ndarray | None = None) -> np.ndarray:
+    """(n, :func:`n_trajectory_features`) float32 trajectory vectors of each sequence.
+
+    Args:
+        list_of_positions: (F, 20, 3) joint positions per sequence, internal frame, metres,
+            ``NaN`` = missing.
+        steps: resampling instants over each sequence (16 default, chosen on the inner
+            folds of docs/offline.md).
+        normalization: the normalisation to apply (default: the MH-STP default).
+        bone_lengths: reference lengths for ``size='learned'`` (as for the MH-STP).
+    """
+    if int(steps) < 2:
+        raise ConfigError(f'trajectory steps must be >= 2, got {steps}')
+    out = np.zeros((len(list_of_positions), n_trajectory_features(steps)), dtype=np.float32)
+    for i, positions in enumerate(list_of_positions):
+        pos = np.asarray(positions, dtype=np.float64)
+        if pos.ndim != 3 or pos.shape[0] == 0 or pos.shape[1:] != (N_JOINTS, 3):
+            raise ValueError(f'sequence {i}: positions must have shape (frames >= 1, '
+                             f'{N_JOINTS}, 3), got {pos.shape}')
+        norm = fill_gaps(normalize(pos, normalization, bone_lengths))
+        out[i] = trajectory_vector(norm, steps)
+    return out
