@@ -1,0 +1,175 @@
+"""Joint-trajectory view: features, invariances, late fusion, model files (SYNTHETIC data).
+
+Real-data effect of the view: test/test_online_regression.py floors (the batch stage 2 has
+it on by default) and docs/offline.md (measured with `mhstp eval offline --trajectory 16`).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from _mhstp_synth import wave, yaw_rotate
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from mhstp_ros.errors import ConfigError, ModelError
+from mhstp_ros.mhstp import MHSTPConfig
+from mhstp_ros.normalization import Normalization
+from mhstp_ros.offline import OfflineRecognizer
+from mhstp_ros.online import OnlineConfig
+from mhstp_ros.skeleton import JOINT_INDEX, N_JOINTS, Sample, SkeletonSequence
+from mhstp_ros.trajectory import (
+    VELOCITY_WEIGHT,
+    fill_gaps,
+    n_trajectory_features,
+    resample,
+    trajectory_features,
+    trajectory_vector,
+)
+
+
+def test_fill_gaps_takes_the_last_observed_else_the_first_and_zero_for_absent_joints():
+    pos = np.zeros((5, 3, 3))
+    pos[:, 0, 0] = np.arange(5.0)
+    pos[[0, 1, 3], 0] = np.nan                    # joint 0 seen in frames 2 and 4 only
+    pos[:, 1] = np.nan                            # joint 1 never seen
+    pos[:, 2, 2] = 7.0
+    out = fill_gaps(pos)
+    np.testing.assert_array_equal(out[:, 0, 0], [2.0, 2.0, 2.0, 2.0, 4.0])
+    assert np.array_equal(out[:, 1], np.zeros((5, 3)))
+    np.testing.assert_array_equal(out[:, 2, 2], np.full(5, 7.0))
+    assert np.isnan(pos[0, 0, 0])                 # the input is not modified
+
+
+def test_resample_keeps_the_end_frames_and_samples_linear_motion_exactly():
+    f = np.arange(11.0)
+    pos = np.stack([f, 2 * f, -f], axis=1)[:, None, :]           # (11, 1, 3) straight line
+    out = resample(pos, 6)
+    np.testing.assert_allclose(out[:, 0, 0], np.linspace(0, 10, 6))
+    np.testing.assert_allclose(out[:, 0, 1], 2 * np.linspace(0, 10, 6))
+    assert np.array_equal(resample(pos[:1], 4), np.repeat(pos[:1], 4, axis=0))
+
+
+def test_velocity_half_is_the_weighted_displacement_per_action_duration():
+    f = np.linspace(0.0, 1.0, 31)                                 # 1 m along x over the action
+    pos = np.zeros((31, N_JOINTS, 3))
+    pos[:, :, 0] = f[:, None]
+    vec = trajectory_vector(pos, 8)
+    assert vec.shape == (n_trajectory_features(8),)
+    vel = vec[8 * N_JOINTS * 3:].reshape(8, N_JOINTS, 3)
+    np.testing.assert_allclose(vel[..., 0], VELOCITY_WEIGHT * 1.0)
+    np.testing.assert_allclose(vel[..., 1:], 0.0, atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(angle=st.floats(-np.pi, np.pi), dx=st.floats(-2, 2), dy=st.floats(-2, 2),
+       dz=st.floats(-0.5, 0.5), seed=st.integers(0, 1000))
+def test_invariant_to_yaw_rotation_and_translation(angle, dx, dy, dz, seed):
+    pos = wave(30, seed=seed)
+    moved = yaw_rotate(pos, angle, about=(0.3, -0.2)) + np.array([dx, dy, dz])
+    np.testing.assert_allclose(trajectory_features([moved]), trajectory_features([pos]),
+                               atol=1e-5)
+
+
+@settings(max_examples=15, deadline=None)
+@given(scale=st.floats(0.6, 1.5), seed=st.integers(0, 1000))
+def test_invariant_to_body_size_under_size_normalisation(scale, seed):
+    pos = wave(30, seed=seed)
+    hips = pos[:, :1]
+    bigger = (pos - hips) * scale + hips
+    norm = Normalization(size='thesis')
+    np.testing.assert_allclose(trajectory_features([bigger], normalization=norm),
+                               trajectory_features([pos], normalization=norm), atol=1e-5)
+
+
+def test_a_missing_layout_gives_zeros_and_a_dropout_the_last_seen_position():
+    pos = wave(30, seed=1)
+    pos[:, JOINT_INDEX['foot_left']] = np.nan             # a layout without that joint
+    pos[10:13, JOINT_INDEX['hand_right']] = np.nan        # a three-frame dropout
+    x = trajectory_features([pos], 16).reshape(2, 16, N_JOINTS, 3)
+    assert np.isfinite(x).all()
+    assert np.array_equal(x[:, :, JOINT_INDEX['foot_left']], np.zeros((2, 16, 3)))
+
+
+def test_bad_input_is_refused_with_what_was_wrong():
+    with pytest.raises(ConfigError, match='steps must be >= 2'):
+        trajectory_features([wave(10)], 1)
+    with pytest.raises(ValueError, match=r'sequence 1: positions must have shape'):
+        trajectory_features([wave(10), np.zeros((0, N_JOINTS, 3))], 8)
+    with pytest.raises(ConfigError, match='trajectory_steps must be 0'):
+        OfflineRecognizer(trajectory_steps=1).make_featurizer()
+
+
+# --------------------------------------------------------------------------- late fusion
+
+def _samples(n: int = 12) -> list[Sample]:
+    # SYNTHETIC waves at two speeds, labelled by speed (edge-case data, not an accuracy claim)
+    out = []
+    for i in range(n):
+        speed = 1.0 if i % 2 else 2.0
+        pos = wave(36 + i, seed=i, speed=speed)
+        seq = SkeletonSequence(np.arange(len(pos)) / 15.0, pos)
+        out.append(Sample(f's{i}', f'speed{speed:g}', seq, subject=str(i % 3)))
+    return out
+
+
+def _fit(steps: int, classifier: str = 'svm') -> OfflineRecognizer:
+    return OfflineRecognizer(MHSTPConfig(), reducer='pca', n_components=5,
+                             classifier=classifier, trajectory_steps=steps,
+                             trajectory_components=4).fit(_samples())
+
+
+@pytest.mark.parametrize('classifier', ['svm', 'cosine'])
+def test_fused_scores_are_the_sum_of_both_views(classifier):
+    m = _fit(8, classifier)
+    x = m.features(_samples())
+    assert x.shape[1] == m.featurizer_.n_mhstp_features + n_trajectory_features(8)
+    s_main = m.classifier_.class_scores(m.reducer_.transform(m.mhstp_part(x)))
+    s_traj = m.trajectory_classifier_.class_scores(
+        m.trajectory_reducer_.transform(m.trajectory_part(x)))
+    np.testing.assert_allclose(m.scores_features(x), s_main + s_traj)
+    assert np.array_equal(m.predict_features(x), m.classes_[np.argmax(s_main + s_traj, 1)])
+    p = m.predict_proba_features(x)
+    np.testing.assert_allclose(p.sum(axis=1), 1.0)
+    assert np.array_equal(np.argmax(p, 1), np.argmax(s_main + s_traj, 1))
+    assert m.fusion_temperature_ > 0
+
+
+def test_the_mhstp_view_is_unchanged_by_the_trajectory_view():
+    plain, fused = _fit(0), _fit(8)
+    x_plain, x_fused = plain.features(_samples()), fused.features(_samples())
+    assert np.array_equal(fused.mhstp_part(x_fused), x_plain)
+    # reduce() (e.g. the online novelty familiarity) works in the MH-STP view only
+    np.testing.assert_allclose(fused.reduce(x_fused), plain.reduce(x_plain))
+
+
+def test_fused_model_round_trips_and_refuses_a_damaged_file(tmp_path):
+    m = _fit(8)
+    path = m.save(tmp_path / 'fused.npz')
+    back = OfflineRecognizer.load(path)
+    assert back.trajectory_steps == 8 and back.trajectory_components == 4
+    np.testing.assert_allclose(back.predict_proba(_samples()), m.predict_proba(_samples()))
+    with np.load(path, allow_pickle=False) as npz:
+        data = {k: npz[k] for k in npz.files}
+    for drop in ('fusion_temperature', 'trajreducer_components'):
+        broken = {k: v for k, v in data.items() if k != drop}
+        np.savez(tmp_path / 'broken.npz', **broken)
+        with pytest.raises(ModelError, match='broken.npz'):
+            OfflineRecognizer.load(tmp_path / 'broken.npz')
+    meta = json.loads(str(data['__meta__']))
+    meta['trajectory_steps'] = 12                          # arrays built for 8 steps
+    np.savez(tmp_path / 'steps.npz', **{**data, '__meta__': np.array(json.dumps(meta))})
+    with pytest.raises(ModelError, match='reducer expects 960 features, the view has 1440'):
+        OfflineRecognizer.load(tmp_path / 'steps.npz')
+
+
+def test_online_config_defaults_legacy_and_validation():
+    assert OnlineConfig().stage2_trajectory == 16
+    old = {k: v for k, v in OnlineConfig().__dict__.items() if not k.startswith('stage2_traj')}
+    assert OnlineConfig.from_dict(old).stage2_trajectory == 0     # files written before it
+    with pytest.raises(ConfigError, match='stage2_trajectory must be 0'):
+        OnlineConfig(stage2_trajectory=1).validate()
+    with pytest.raises(ConfigError, match='stage2_trajectory_dim must be >= 1'):
+        OnlineConfig(stage2_trajectory_dim=0).validate()
