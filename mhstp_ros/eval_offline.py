@@ -30,6 +30,7 @@ from mhstp_ros.errors import ConfigError
 from mhstp_ros.features import MHSTPFeaturizer
 from mhstp_ros.offline import OfflineRecognizer
 from mhstp_ros.skeleton import Dataset, Sample
+from mhstp_ros.trajectory import MOTION_TRIM
 
 __all__ = ['PROTOCOLS', 'THESIS_TABLE3', 'LI_ET_AL', 'STOP', 'SKELETON_FFT', 'Variant',
            'CellResult', 'evaluate', 'format_table', 'results_json', 'save_confusion_plots',
@@ -183,7 +184,7 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
              progress: bool = False, learn_sizes: bool = True,
              extra_grids: Sequence = (), augment: bool = False, split_by: str = 'class',
              trajectory_steps: int = 0, trajectory_components: int = 40,
-             on_split: Callable[[str], None] | None = None
+             trajectory_trim: float = MOTION_TRIM, on_split: Callable[[str], None] | None = None
              ) -> dict[tuple[int, int], list[CellResult]]:
     """Run ``protocol`` for every MH-STP config x variant on shared splits.
 
@@ -240,7 +241,8 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
                     feat = MHSTPFeaturizer(cfg, learn_sizes=learn_sizes,
                                            extra_grids=tuple(extra_grids),
                                            augment=augment,
-                                           trajectory_steps=trajectory_steps).fit(train)
+                                           trajectory_steps=trajectory_steps,
+                                           trajectory_trim=trajectory_trim).fit(train)
                     t0 = time.perf_counter()
                     x_te = feat.transform([samples[i] for i in split.test])
                     feat_s = (time.perf_counter() - t0) / max(len(split.test), 1)
@@ -254,7 +256,8 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
                             classifier_params=dict(rec.classifier_params),
                             learn_sizes=learn_sizes, extra_grids=tuple(extra_grids),
                             augment=augment, trajectory_steps=trajectory_steps,
-                            trajectory_components=trajectory_components)
+                            trajectory_components=trajectory_components,
+                            trajectory_trim=trajectory_trim)
                         model.featurizer_ = feat
                         model.fit_features(x_tr, y_tr)
                         t1 = time.perf_counter()

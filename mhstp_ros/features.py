@@ -16,6 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from mhstp_ros.skeleton import Sample
+from mhstp_ros.trajectory import MOTION_TRIM
 
 __all__ = ['MHSTPFeaturizer', 'sample_positions']
 
@@ -43,6 +44,8 @@ class MHSTPFeaturizer:
             :mod:`mhstp_ros.trajectory` (that many resampling steps, the main config's
             normalisation) is appended after the MH-STP blocks, unscaled; the first
             :attr:`n_mhstp_features` columns are exactly the features without it.
+        trajectory_trim: fraction of the motion left out at each end of the trajectory
+            (:func:`mhstp_ros.trajectory.motion_span`).
 
     Attributes:
         bone_lengths_: (n_bones,) reference lengths learned from the training samples, or
@@ -50,12 +53,14 @@ class MHSTPFeaturizer:
     """
 
     def __init__(self, config=None, *, learn_sizes: bool = True, extra_grids: tuple = (),
-                 augment: bool = False, trajectory_steps: int = 0):
+                 augment: bool = False, trajectory_steps: int = 0,
+                 trajectory_trim: float = MOTION_TRIM):
         self.config = config
         self.learn_sizes = learn_sizes
         self.extra_grids = extra_grids
         self.augment = augment
         self.trajectory_steps = trajectory_steps
+        self.trajectory_trim = trajectory_trim
 
     def _config(self):
         from mhstp_ros.mhstp import MHSTPConfig
@@ -110,6 +115,7 @@ class MHSTPFeaturizer:
         if self.n_trajectory_features:
             from mhstp_ros.trajectory import trajectory_features
             blocks.append(trajectory_features(positions, int(self.trajectory_steps),
+                                              trim=float(self.trajectory_trim),
                                               normalization=self._config().normalization,
                                               bone_lengths=self.bone_lengths_))
         return blocks[0] if len(blocks) == 1 else np.hstack(blocks)

@@ -27,6 +27,7 @@ from mhstp_ros.features import MHSTPFeaturizer
 from mhstp_ros.model_io import load_model, save_model
 from mhstp_ros.reduction import make_reducer, reducer_from_arrays
 from mhstp_ros.skeleton import BONES, JOINTS, Sample
+from mhstp_ros.trajectory import MOTION_TRIM
 
 __all__ = ['OfflineRecognizer', 'MODEL_KIND']
 
@@ -55,6 +56,8 @@ class OfflineRecognizer:
             ``trajectory_components`` dimensions and classified by a classifier built like
             the main one.
         trajectory_components: reduced dimension of the trajectory view.
+        trajectory_trim: fraction of the motion left out at each end of a trajectory
+            (:func:`mhstp_ros.trajectory.motion_span`; 0 = first to last frame).
 
     Attributes (after :meth:`fit`):
         featurizer_, reducer_, classifier_, classes_; with the trajectory view also
@@ -67,7 +70,8 @@ class OfflineRecognizer:
                  classifier: str = 'cosine', reducer_params: dict | None = None,
                  classifier_params: dict | None = None, learn_sizes: bool = True,
                  extra_grids: tuple = (), augment: bool = False,
-                 trajectory_steps: int = 0, trajectory_components: int = 40):
+                 trajectory_steps: int = 0, trajectory_components: int = 40,
+                 trajectory_trim: float = MOTION_TRIM):
         self.config = config
         self.reducer = reducer
         self.n_components = n_components
@@ -79,6 +83,7 @@ class OfflineRecognizer:
         self.augment = augment
         self.trajectory_steps = trajectory_steps
         self.trajectory_components = trajectory_components
+        self.trajectory_trim = trajectory_trim
 
     def make_featurizer(self) -> MHSTPFeaturizer:
         """An unfitted featurizer with this recognizer's grids and augmentation."""
@@ -90,9 +95,12 @@ class OfflineRecognizer:
         if steps and int(self.trajectory_components) < 1:
             raise ConfigError('trajectory_components must be >= 1, '
                               f'got {self.trajectory_components}')
+        if steps and not 0.0 <= float(self.trajectory_trim) < 0.5:
+            raise ConfigError(f'trajectory_trim must be in [0, 0.5), got {self.trajectory_trim}')
         return MHSTPFeaturizer(self._config(), learn_sizes=self.learn_sizes,
                                extra_grids=self.extra_grids, augment=self.augment,
-                               trajectory_steps=steps)
+                               trajectory_steps=steps,
+                               trajectory_trim=float(self.trajectory_trim))
 
     @property
     def uses_trajectory(self) -> bool:
@@ -139,6 +147,8 @@ class OfflineRecognizer:
             cv = (getattr(self.classifier_, 'cv_scores_', None),
                   getattr(self.trajectory_classifier_, 'cv_scores_', None))
             _, yi = np.unique(y, return_inverse=True)
+            # without held-out scores (a class too small for the SVM's 3 folds) the sum's
+            # temperature falls back to the sum of the two views' own temperatures
             self.fusion_temperature_ = (
                 fit_temperature(cv[0] + cv[1], yi) if cv[0] is not None and cv[1] is not None
                 else self.classifier_.temperature_ + self.trajectory_classifier_.temperature_)
@@ -222,6 +232,7 @@ class OfflineRecognizer:
             'augment': bool(self.augment),
             'trajectory_steps': int(self.trajectory_steps),
             'trajectory_components': int(self.trajectory_components),
+            'trajectory_trim': float(self.trajectory_trim),
             'classes': [str(c) for c in self.classes_],
         }
 
@@ -287,7 +298,8 @@ class OfflineRecognizer:
                       learn_sizes=meta['learn_sizes'], extra_grids=extra,
                       augment=bool(meta.get('augment', False)),
                       trajectory_steps=int(meta.get('trajectory_steps', 0)),
-                      trajectory_components=int(meta.get('trajectory_components', 40)))
+                      trajectory_components=int(meta.get('trajectory_components', 40)),
+                      trajectory_trim=float(meta.get('trajectory_trim', 0.0)))
         except (KeyError, TypeError, ValueError) as exc:  # ValueError includes ConfigError
             raise ModelError(f'{path}: incomplete offline model metadata ({exc})') from None
         red = _prefixed(arrays, 'reducer_')

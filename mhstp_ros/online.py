@@ -59,6 +59,7 @@ from mhstp_ros.streaming import (
     mhstp_builder_factory,
     superpose_windows,
 )
+from mhstp_ros.trajectory import MOTION_TRIM
 
 MODES: tuple[str, ...] = ('1', '2', '3a', '3b')
 #: Short MH-STP grid when none is given: 30^3; stage 1 on it max-pooled to 10^3 (``pool=3``),
@@ -145,7 +146,9 @@ class OnlineConfig:
       computed in batch from the run's frames with ``stage2_context`` windows each side;
       batch only, its class scores are added to those of a joint-trajectory view
       (``stage2_trajectory`` resampling steps, :mod:`mhstp_ros.trajectory`, PCA
-      ``stage2_trajectory_dim``, same classifier; 0 turns it off).
+      ``stage2_trajectory_dim``, same classifier; 0 turns it off), its instants spread
+      over the middle of the run's motion (``stage2_trajectory_trim``: the run the neutral
+      SVM cuts is shorter than the training clip, so first-to-last frame would misalign).
       The thesis superposes the short MH-STPs instead (``'superposed'``, with ``pool`` /
       ``stage2_pool``); those are normalised with a running yaw estimate, which on a
       pre-cut clip starts from its first frames: UTD-MHAD cross-subject 81.6 % superposed
@@ -199,6 +202,7 @@ class OnlineConfig:
     stage2_direction_grid: bool = True
     stage2_trajectory: int = 16
     stage2_trajectory_dim: int = 40
+    stage2_trajectory_trim: float = MOTION_TRIM
     pool: int = 3
     min_run_windows: int = 2
     confirm_windows: int = 2
@@ -231,6 +235,9 @@ class OnlineConfig:
         if int(self.stage2_trajectory) != 0 and int(self.stage2_trajectory) < 2:
             raise ConfigError('stage2_trajectory must be 0 (off) or >= 2 steps, '
                               f'got {self.stage2_trajectory}')
+        if not 0.0 <= self.stage2_trajectory_trim < 0.5:
+            raise ConfigError('stage2_trajectory_trim must be in [0, 0.5), '
+                              f'got {self.stage2_trajectory_trim}')
         if not self.stage2_svm_c > 0:
             raise ConfigError(f'stage2_svm_c must be > 0, got {self.stage2_svm_c}')
         if not 0.0 <= self.stage2_soft < 1.0:
@@ -450,7 +457,8 @@ class OnlineRecognizer:
                                   learn_sizes=False, extra_grids=extra,
                                   augment=bool(c.stage2_augment),
                                   trajectory_steps=int(c.stage2_trajectory),
-                                  trajectory_components=int(c.stage2_trajectory_dim))
+                                  trajectory_components=int(c.stage2_trajectory_dim),
+                                  trajectory_trim=float(c.stage2_trajectory_trim))
         model.featurizer_ = model.make_featurizer()
         model.featurizer_.bone_lengths_ = np.asarray(self.bone_lengths_, dtype=np.float64)
         model.featurizer_.fitted_ = True

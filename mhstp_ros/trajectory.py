@@ -9,8 +9,17 @@ both views are added (late fusion, :class:`mhstp_ros.offline.OfflineRecognizer`)
 view keeps its own reduced space. This view is not in the thesis; docs/offline.md has the
 measurements behind it and the inner folds its settings were chosen on.
 
+The instants span the part of the sequence where the motion happens, not its first to
+last frame: the frames where the cumulative joint motion reaches ``trim`` and ``1 - trim``
+of its total (:func:`motion_span`). The online stage 2 sees a run as the neutral-pose SVM
+cut it (about 70 % of the clip on UTD-MHAD, rest poses removed) while it is trained on whole
+clips; spread over first-to-last frame, the same action then lands on different instants
+(on UTD-MHAD the fused stage 2 then did worse on runs than the MH-STP alone;
+docs/results_online.md). Anchoring the instants on the motion makes clip
+and run agree.
+
 Layout of one feature vector (``2 * steps * 20 * 3`` values): positions ``(steps, 20, 3)``
-in metres, then velocities ``(steps, 20, 3)`` in metres per action duration times
+in metres, then velocities ``(steps, 20, 3)`` in metres per motion span times
 :data:`VELOCITY_WEIGHT`. Both are taken after the same normalisation as the MH-STP
 (location, yaw, size), so they are invariant to where the person stands and which way
 they face. The weight puts both halves on a similar spread: over UTD-MHAD clips the
@@ -32,11 +41,13 @@ from mhstp_ros.errors import ConfigError
 from mhstp_ros.normalization import Normalization, normalize
 from mhstp_ros.skeleton import N_JOINTS
 
-__all__ = ['VELOCITY_WEIGHT', 'fill_gaps', 'resample', 'trajectory_features',
-           'trajectory_vector', 'n_trajectory_features']
+__all__ = ['VELOCITY_WEIGHT', 'MOTION_TRIM', 'fill_gaps', 'resample', 'sample_at',
+           'motion_span', 'trajectory_features', 'trajectory_vector', 'n_trajectory_features']
 
 #: Weight of the velocity half of the vector (see the module docstring).
 VELOCITY_WEIGHT = 0.1
+#: Default fraction of the cumulative motion left out at each end (:func:`motion_span`).
+MOTION_TRIM = 0.15
 
 
 def n_trajectory_features(steps: int) -> int:
@@ -62,30 +73,58 @@ def fill_gaps(positions: np.ndarray) -> np.ndarray:
     return out
 
 
-def resample(positions: np.ndarray, steps: int) -> np.ndarray:
-    """(steps, J, 3) linear interpolation of (F, J, 3) frames at evenly spaced instants.
-
-    The first and last instants are the first and last frames; one frame is repeated.
-    """
+def sample_at(positions: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """(len(t), J, 3) linear interpolation of (F, J, 3) frames at fractional frame indices."""
     pos = np.asarray(positions, dtype=np.float64)
     n_frames = pos.shape[0]
     if n_frames == 1:
-        return np.repeat(pos, steps, axis=0)
-    t = np.linspace(0.0, n_frames - 1, int(steps))
+        return np.repeat(pos, len(t), axis=0)
+    t = np.clip(np.asarray(t, dtype=np.float64), 0.0, n_frames - 1)
     i0 = np.minimum(np.floor(t).astype(np.intp), n_frames - 2)
     w = (t - i0)[:, None, None]
     return pos[i0] * (1.0 - w) + pos[i0 + 1] * w
 
 
-def trajectory_vector(normalized: np.ndarray, steps: int) -> np.ndarray:
+def resample(positions: np.ndarray, steps: int) -> np.ndarray:
+    """(steps, J, 3) frames at evenly spaced instants from the first to the last frame."""
+    n_frames = np.asarray(positions).shape[0]
+    return sample_at(positions, np.linspace(0.0, n_frames - 1, int(steps)))
+
+
+def motion_span(normalized: np.ndarray, trim: float = MOTION_TRIM) -> tuple[float, float]:
+    """Fractional frame indices where the cumulative motion reaches ``trim`` and ``1 - trim``.
+
+    Motion of frame ``f`` = sum over joints of the distance each moved since frame
+    ``f - 1``; its running sum is interpolated linearly between frames. A sequence
+    without motion (or ``trim = 0``) spans its first to last frame.
+    """
+    pos = np.asarray(normalized, dtype=np.float64)
+    n_frames = pos.shape[0]
+    if not 0.0 <= trim < 0.5:
+        raise ConfigError(f'motion trim must be in [0, 0.5), got {trim}')
+    if n_frames < 2 or trim == 0.0:
+        return 0.0, float(max(n_frames - 1, 0))
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=2).sum(axis=1)
+    total = float(step.sum())
+    if not total > 0.0:
+        return 0.0, float(n_frames - 1)
+    cum = np.concatenate([[0.0], np.cumsum(step)]) / total
+    frames = np.arange(n_frames, dtype=np.float64)
+    return float(np.interp(trim, cum, frames)), float(np.interp(1.0 - trim, cum, frames))
+
+
+def trajectory_vector(normalized: np.ndarray, steps: int,
+                      trim: float = MOTION_TRIM) -> np.ndarray:
     """Trajectory vector of one already-normalised, gap-free (F, J, 3) sequence."""
     steps = int(steps)
-    pos = resample(normalized, steps)
-    vel = np.diff(resample(normalized, steps + 1), axis=0) * steps
+    a, b = motion_span(normalized, trim)
+    pos = sample_at(normalized, np.linspace(a, b, steps))
+    vel = np.diff(sample_at(normalized, np.linspace(a, b, steps + 1)), axis=0) * steps
     return np.concatenate([pos.ravel(), VELOCITY_WEIGHT * vel.ravel()])
 
 
 def trajectory_features(list_of_positions: Sequence[np.ndarray], steps: int = 16, *,
+                        trim: float = MOTION_TRIM,
                         normalization: Normalization | None = None,
                         bone_lengths: np.ndarray | None = None) -> np.ndarray:
     """(n, :func:`n_trajectory_features`) float32 trajectory vectors of each sequence.
@@ -95,6 +134,7 @@ def trajectory_features(list_of_positions: Sequence[np.ndarray], steps: int = 16
             ``NaN`` = missing.
         steps: resampling instants over each sequence (16 default, chosen on the inner
             folds of docs/offline.md).
+        trim: fraction of the cumulative motion left out at each end (:func:`motion_span`).
         normalization: the normalisation to apply (default: the MH-STP default).
         bone_lengths: reference lengths for ``size='learned'`` (as for the MH-STP).
     """
@@ -107,5 +147,5 @@ def trajectory_features(list_of_positions: Sequence[np.ndarray], steps: int = 16
             raise ValueError(f'sequence {i}: positions must have shape (frames >= 1, '
                              f'{N_JOINTS}, 3), got {pos.shape}')
         norm = fill_gaps(normalize(pos, normalization, bone_lengths))
-        out[i] = trajectory_vector(norm, steps)
+        out[i] = trajectory_vector(norm, steps, trim)
     return out

@@ -1,18 +1,27 @@
 """How the trajectory view's settings were chosen: inner folds of the TRAINING subjects.
 
 As ``scripts/explore_direction_grid.py``: only the odd-numbered (training) subjects of the
-usual cross-subject split are read; each is held out in turn, the offline recognizer of
-the online stage 2 (15^3x3 soft 0.6 body grid + arm grid 20^3x5 + motion-direction grid,
-PCA 70, RBF SVM C 10) is trained on the others with and without the joint-trajectory view
-(:mod:`mhstp_ros.trajectory`) of the given settings, and the mean held-out accuracy is
-printed. The test subjects (even) are never read.
+usual cross-subject split are read. Each is held out in turn; on the others the offline
+recognizer of the online stage 2 (15^3x3 soft 0.6 body grid + arm grid 20^3x5 +
+motion-direction grid, PCA 70, RBF SVM C 10) is trained with and without the
+joint-trajectory view (:mod:`mhstp_ros.trajectory`) of the given settings, and it
+classifies the held-out subject's samples twice:
 
-    python scripts/explore_trajectory.py utd-mhad:      # about 3 min
-    python scripts/explore_trajectory.py kard: none '16 steps, PCA 40 (preset)'
+* ``clips``: the whole clips (what ``mhstp eval offline`` measures);
+* ``runs``: the frames the online pipeline would hand to stage 2, i.e. each clip cut by the
+  neutral-pose SVM of an online model fitted on the same other subjects (fixed
+  segmentation ``n_edge`` 3, ``confirm_windows`` 2, ``min_run_windows`` 2, no calibration,
+  to keep this quick), plus one window of context each side.
+
+The test subjects (even) are never read.
+
+    python scripts/explore_trajectory.py utd-mhad:      # about 10 min
+    python scripts/explore_trajectory.py kard: none 'trim 0.15 (preset)'
 """
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -21,22 +30,41 @@ import numpy as np
 from mhstp_ros.datasets import load_dataset
 from mhstp_ros.mhstp import MHSTPConfig, arm_grid, direction_grid
 from mhstp_ros.offline import OfflineRecognizer
+from mhstp_ros.online import OnlineConfig, OnlineRecognizer, window_frames
 
 BODY = MHSTPConfig(cells=15, soft=0.6)
 GRIDS = (arm_grid(BODY), direction_grid(BODY))
-#: name -> (trajectory_steps, trajectory_components); 0 steps = no trajectory view
+#: name -> (trajectory_steps, trajectory_components, trajectory_trim); 0 steps = no view
 VARIANTS = {
-    'none': (0, 40),
-    '8 steps, PCA 40': (8, 40),
-    '24 steps, PCA 40': (24, 40),
-    '16 steps, PCA 25': (16, 25),
-    '16 steps, PCA 70': (16, 70),
-    '16 steps, PCA 40 (preset)': (16, 40),
+    'none': (0, 40, 0.0),
+    'trim 0 (first to last frame)': (16, 40, 0.0),
+    'trim 0.05': (16, 40, 0.05),
+    'trim 0.1': (16, 40, 0.1),
+    'trim 0.2': (16, 40, 0.2),
+    'trim 0.15, 8 steps': (8, 40, 0.15),
+    'trim 0.15, 24 steps': (24, 40, 0.15),
+    'trim 0.15, PCA 25': (16, 25, 0.15),
+    'trim 0.15, PCA 70': (16, 70, 0.15),
+    'trim 0.15 (preset)': (16, 40, 0.15),
 }
+SEGMENTATION = OnlineConfig(n_edge=3, n_edge_candidates=(), confirm_windows=2,
+                            confirm_candidates=(), min_run_windows=2, min_run_candidates=(),
+                            routing='threshold', relative_threshold=math.inf,
+                            stage2_trajectory=0)
 
 
 def subject_number(sample) -> int:
     return int(''.join(ch for ch in str(sample.subject) if ch.isdigit()))
+
+
+def run_frames(online: OnlineRecognizer, sample) -> np.ndarray:
+    """The frames of ``sample`` the online stage 2 would classify (one window of context)."""
+    wins, _, _ = online.sample_windows(sample.skeleton.times, sample.skeleton.positions)
+    vecs = np.stack([online.window_vector(w.raw) for w in wins])
+    keep = np.flatnonzero(~online.neutral_windows(vecs))
+    if keep.size == 0:
+        keep = np.arange(len(wins))
+    return window_frames(wins[max(keep[0] - 1, 0):keep[-1] + 2])
 
 
 def main(argv: list[str]) -> int:
@@ -48,19 +76,29 @@ def main(argv: list[str]) -> int:
     print(f'{ds.name}: training subjects {", ".join(held_out)} ({len(train)} samples), '
           'each held out in turn; test subjects not used')
     t0 = time.perf_counter()
+    folds = []
+    for h in held_out:
+        fit = [s for s in train if s.subject != h]
+        test = [s for s in train if s.subject == h]
+        online = OnlineRecognizer(SEGMENTATION).fit(fit)
+        folds.append((fit, [s.segment().positions for s in test],
+                      [run_frames(online, s) for s in test], np.array([s.label for s in test])))
+    print(f'runs cut for {len(folds)} folds ({time.perf_counter() - t0:.0f} s)', flush=True)
     for name in names:
-        steps, dim = VARIANTS[name]
-        acc = []
-        for h in held_out:
-            fit = [s for s in train if s.subject != h]
+        steps, dim, trim = VARIANTS[name]
+        acc = {'clips': [], 'runs': []}
+        for fit, clips, runs, y in folds:
             model = OfflineRecognizer(BODY, reducer='pca', n_components=70, classifier='rbf',
                                       classifier_params={'C': 10.0}, extra_grids=GRIDS,
-                                      trajectory_steps=steps,
-                                      trajectory_components=dim).fit(fit)
-            acc.append(model.score([s for s in train if s.subject == h]))
-        print(f'{name:28s} {100 * np.mean(acc):6.2f} %  per held-out subject '
-              f'{" ".join(f"{100 * a:.1f}" for a in acc)}  ({time.perf_counter() - t0:.0f} s)',
-              flush=True)
+                                      trajectory_steps=steps, trajectory_components=dim,
+                                      trajectory_trim=trim).fit(fit)
+            for kind, frames in (('clips', clips), ('runs', runs)):
+                x = model.featurizer_.transform_positions(frames)
+                acc[kind].append(float(np.mean(model.predict_features(x) == y)))
+        print(f'{name:30s} runs {100 * np.mean(acc["runs"]):6.2f} %  clips '
+              f'{100 * np.mean(acc["clips"]):6.2f} %  runs per held-out subject '
+              f'{" ".join(f"{100 * a:.1f}" for a in acc["runs"])}  '
+              f'({time.perf_counter() - t0:.0f} s)', flush=True)
     return 0
 
 

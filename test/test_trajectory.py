@@ -21,8 +21,10 @@ from mhstp_ros.offline import OfflineRecognizer
 from mhstp_ros.online import OnlineConfig
 from mhstp_ros.skeleton import JOINT_INDEX, N_JOINTS, Sample, SkeletonSequence
 from mhstp_ros.trajectory import (
+    MOTION_TRIM,
     VELOCITY_WEIGHT,
     fill_gaps,
+    motion_span,
     n_trajectory_features,
     resample,
     trajectory_features,
@@ -56,11 +58,43 @@ def test_velocity_half_is_the_weighted_displacement_per_action_duration():
     f = np.linspace(0.0, 1.0, 31)                                 # 1 m along x over the action
     pos = np.zeros((31, N_JOINTS, 3))
     pos[:, :, 0] = f[:, None]
-    vec = trajectory_vector(pos, 8)
+    vec = trajectory_vector(pos, 8, trim=0.0)
     assert vec.shape == (n_trajectory_features(8),)
     vel = vec[8 * N_JOINTS * 3:].reshape(8, N_JOINTS, 3)
     np.testing.assert_allclose(vel[..., 0], VELOCITY_WEIGHT * 1.0)
     np.testing.assert_allclose(vel[..., 1:], 0.0, atol=1e-12)
+    # with the motion trimmed, the span is the middle (1 - 2 trim) of the uniform motion
+    vel = trajectory_vector(pos, 8, trim=0.25)[8 * N_JOINTS * 3:].reshape(8, N_JOINTS, 3)
+    np.testing.assert_allclose(vel[..., 0], VELOCITY_WEIGHT * 0.5)
+
+
+def test_motion_span_covers_the_middle_of_the_motion_and_refuses_bad_trims():
+    pos = np.zeros((21, N_JOINTS, 3))
+    pos[5:16, 0, 0] = np.arange(11.0)          # moves one unit per frame in frames 5-15
+    pos[16:, 0, 0] = 10.0
+    assert motion_span(pos, 0.0) == (0.0, 20.0)
+    np.testing.assert_allclose(motion_span(pos, 0.1), (6.0, 14.0))
+    assert motion_span(np.zeros((9, N_JOINTS, 3)), 0.2) == (0.0, 8.0)   # no motion at all
+    for bad in (-0.1, 0.5):
+        with pytest.raises(ConfigError, match='motion trim must be in'):
+            motion_span(pos, bad)
+
+
+@settings(max_examples=20, deadline=None)
+@given(before=st.integers(0, 40), after=st.integers(0, 40), seed=st.integers(0, 1000))
+def test_rest_frames_around_the_action_do_not_move_its_instants(before, after, seed):
+    # what the online stage 2 relies on: a run cut shorter or longer than the training clip
+    # (still, rest frames at either end) gives the same trajectory
+    pos = wave(30, seed=seed)
+    padded = np.concatenate([np.repeat(pos[:1], before, 0), pos, np.repeat(pos[-1:], after, 0)])
+    fixed = Normalization(yaw='none')
+    np.testing.assert_allclose(trajectory_features([padded], normalization=fixed),
+                               trajectory_features([pos], normalization=fixed), atol=1e-6)
+    # the default yaw is a robust average over all frames, which the rest frames join: the
+    # vector turns by about a degree (first-to-last spreading moved joints by up to 0.9 m)
+    a, b = trajectory_features([padded])[0], trajectory_features([pos])[0]
+    assert np.linalg.norm(a - b) <= 0.03 * np.linalg.norm(b)
+    assert MOTION_TRIM > 0
 
 
 @settings(max_examples=25, deadline=None)
@@ -100,6 +134,8 @@ def test_bad_input_is_refused_with_what_was_wrong():
         trajectory_features([wave(10), np.zeros((0, N_JOINTS, 3))], 8)
     with pytest.raises(ConfigError, match='trajectory_steps must be 0'):
         OfflineRecognizer(trajectory_steps=1).make_featurizer()
+    with pytest.raises(ConfigError, match='trajectory_trim must be in'):
+        OfflineRecognizer(trajectory_steps=8, trajectory_trim=0.5).make_featurizer()
 
 
 # --------------------------------------------------------------------------- late fusion
@@ -150,6 +186,7 @@ def test_fused_model_round_trips_and_refuses_a_damaged_file(tmp_path):
     path = m.save(tmp_path / 'fused.npz')
     back = OfflineRecognizer.load(path)
     assert back.trajectory_steps == 8 and back.trajectory_components == 4
+    assert back.trajectory_trim == m.trajectory_trim == MOTION_TRIM
     np.testing.assert_allclose(back.predict_proba(_samples()), m.predict_proba(_samples()))
     with np.load(path, allow_pickle=False) as npz:
         data = {k: npz[k] for k in npz.files}
@@ -173,3 +210,5 @@ def test_online_config_defaults_legacy_and_validation():
         OnlineConfig(stage2_trajectory=1).validate()
     with pytest.raises(ConfigError, match='stage2_trajectory_dim must be >= 1'):
         OnlineConfig(stage2_trajectory_dim=0).validate()
+    with pytest.raises(ConfigError, match='stage2_trajectory_trim must be in'):
+        OnlineConfig(stage2_trajectory_trim=0.6).validate()

@@ -32,6 +32,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _register_offline(sub: argparse._SubParsersAction) -> None:
+    from mhstp_ros.trajectory import MOTION_TRIM
+
     o = sub.add_parser(
         'offline', help='pre-segmented samples: thesis Tests 1-3, cross-subject, LOSO',
         description='Offline evaluation: each split fits bone lengths, reducer and '
@@ -108,6 +110,9 @@ def _register_offline(sub: argparse._SubParsersAction) -> None:
                         '(default), 16 = the online stage 2 setting')
     g.add_argument('--trajectory-dim', type=int, default=40, metavar='N',
                    help='reduced dimension of --trajectory (default 40)')
+    g.add_argument('--trajectory-trim', type=float, default=MOTION_TRIM, metavar='Q',
+                   help='--trajectory spans the frames between Q and 1-Q of the cumulative '
+                        f'joint motion (default {MOTION_TRIM:g}; 0 = first to last frame)')
     g.add_argument('--augment', action='store_true',
                    help='add augmented copies of the training samples (time warp, crops, '
                         'small yaw turns; mhstp_ros.augmentation); test samples are never '
@@ -223,11 +228,15 @@ def run_offline(args: argparse.Namespace) -> int:
         'subsets': args.subsets, 'tests': args.tests, 'command': ' '.join(sys.argv),
         'exclude_labels': args.exclude_labels, 'split_by': args.split_by,
         'trajectory_steps': args.trajectory, 'trajectory_components': args.trajectory_dim,
+        'trajectory_trim': args.trajectory_trim,
     }
-    if args.trajectory and (args.trajectory < 2 or args.trajectory_dim < 1):
-        raise ConfigError('--trajectory takes 0 (off) or >= 2 steps and --trajectory-dim '
-                          f'>= 1, got {args.trajectory} and {args.trajectory_dim}')
-    traj = {'trajectory_steps': args.trajectory, 'trajectory_components': args.trajectory_dim}
+    if args.trajectory and (args.trajectory < 2 or args.trajectory_dim < 1
+                            or not 0 <= args.trajectory_trim < 0.5):
+        raise ConfigError('--trajectory takes 0 (off) or >= 2 steps, --trajectory-dim >= 1 '
+                          f'and --trajectory-trim in [0, 0.5), got {args.trajectory}, '
+                          f'{args.trajectory_dim} and {args.trajectory_trim}')
+    traj = {'trajectory_steps': args.trajectory, 'trajectory_components': args.trajectory_dim,
+            'trajectory_trim': args.trajectory_trim}
     t0 = time.perf_counter()
     if args.sweep:
         sweep = ev.parse_sweep(args.sweep)
@@ -259,8 +268,8 @@ def run_offline(args: argparse.Namespace) -> int:
           f'{len(dataset.subjects)} subjects; protocol {args.protocol}; '
           f'{variant.label()}; grid {"x".join(map(str, cfg.shape))}x{cfg.segments} '
           f'delay {cfg.delay}{_yaw_note(cfg)}{_extras_note(extra, args.augment)}'
-          + (f' + trajectory {args.trajectory} steps PCA {args.trajectory_dim}'
-             if args.trajectory else '') + '; '
+          + (f' + trajectory {args.trajectory} steps PCA {args.trajectory_dim} trim '
+             f'{args.trajectory_trim:g}' if args.trajectory else '') + '; '
           f'repeats {args.repeats}, '
           f'seed {args.seed}{split_note(args)}')
     print(ev.format_table(cells, args.protocol))

@@ -94,6 +94,10 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
                         'with STEPS resampling steps; 0 = off')
     p.add_argument('--stage2-trajectory-dim', type=int, default=d.stage2_trajectory_dim,
                    metavar='N', help='reduced dimension of the trajectory view')
+    p.add_argument('--stage2-trajectory-trim', type=float, default=d.stage2_trajectory_trim,
+                   metavar='Q', help='the trajectory spans the frames between Q and 1-Q of '
+                                     "the run's cumulative joint motion (0 = first to last "
+                                     'frame)')
     p.add_argument('--relative-threshold', type=float, default=d.relative_threshold,
                    help='3b: a best action less than this many times as likely as the second '
                         'goes to stage 2 (used as given with --routing threshold)')
@@ -153,6 +157,7 @@ def config_from_args(args: argparse.Namespace):
         stage2_direction_grid=args.stage2_direction_grid,
         stage2_trajectory=args.stage2_trajectory,
         stage2_trajectory_dim=args.stage2_trajectory_dim,
+        stage2_trajectory_trim=args.stage2_trajectory_trim,
         stage2_arm_segments=args.stage2_arm_segments, relative_threshold=args.relative_threshold,
         routing=args.routing,
         em_iter=args.em_iter, window_frames=args.window_frames, window_s=args.window_s,
