@@ -12,19 +12,18 @@ measurements behind it and the inner folds its settings were chosen on.
 The instants span the part of the sequence where the motion happens, not its first to
 last frame: the frames where the cumulative joint motion reaches ``trim`` and ``1 - trim``
 of its total (:func:`motion_span`). The online stage 2 sees a run as the neutral-pose SVM
-cut it (about 70 % of the clip on UTD-MHAD, rest poses removed) while it is trained on whole
-clips; spread over first-to-last frame, the same action then lands on different instants
-(on UTD-MHAD the fused stage 2 then did worse on runs than the MH-STP alone;
-docs/results_online.md). Anchoring the instants on the motion makes clip
+cut it (shorter, its rest poses removed) while it is trained on whole clips; spread over first-to-last frame, the same action then lands on different instants
+(on the runs of UTD-MHAD training subjects the fused stage 2 then did worse than the
+MH-STP alone; docs/offline.md). Anchoring the instants on the motion makes clip
 and run agree.
 
 Layout of one feature vector (``2 * steps * 20 * 3`` values): positions ``(steps, 20, 3)``
 in metres, then velocities ``(steps, 20, 3)`` in metres per motion span times
 :data:`VELOCITY_WEIGHT`. Both are taken after the same normalisation as the MH-STP
 (location, yaw, size), so they are invariant to where the person stands and which way
-they face. The weight puts both halves on a similar spread: over UTD-MHAD clips the
-position coordinates vary by about 0.025 m across clips (most joints hardly move) and the
-velocities by about 0.24, so positions would otherwise hardly count.
+they face. The weight puts both halves on a similar spread: across clips a position coordinate
+varies by centimetres (most joints hardly move), a velocity by tenths of a metre per span,
+so without it the positions would hardly count.
 
 Missing joints: a joint missing in some frames takes the nearest earlier (else later)
 observed position; a joint the sequence never has (a 15-joint layout) is 0 everywhere,
