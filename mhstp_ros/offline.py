@@ -177,23 +177,52 @@ class OfflineRecognizer:
         self._check_fitted()
         return self.reducer_.transform(self.mhstp_part(np.asarray(features)))
 
-    def scores_features(self, features: np.ndarray) -> np.ndarray:
-        """(n, n_classes) class scores of feature rows; both views' scores summed."""
+    def reduce_views(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Reduced MH-STP view (n, n_components) and trajectory view (``None`` if off).
+
+        Plain linear maps without scikit-learn's input validation: the online stage 2 calls
+        this once per decided run on a 70 000-wide row, where validating and converting the
+        row cost more than the projection.
+        """
         self._check_fitted()
-        features = np.asarray(features)
-        s = self.classifier_.class_scores(self.reducer_.transform(self.mhstp_part(features)))
+        x = np.asarray(features)
+        if x.ndim != 2 or x.shape[1] != self.featurizer_.n_features:
+            raise ConfigError(f'features must have shape (n, {self.featurizer_.n_features}), '
+                              f'got {x.shape}')
+
+        def linear(reducer, part):
+            return (part - reducer.mean_) @ reducer.components_.T - reducer.offset_
+
+        z = linear(self.reducer_, self.mhstp_part(x))
+        zt = linear(self.trajectory_reducer_, self.trajectory_part(x)) \
+            if self.uses_trajectory else None
+        return z, zt
+
+    def scores_reduced(self, z: np.ndarray, zt: np.ndarray | None = None) -> np.ndarray:
+        """(n, n_classes) class scores from :meth:`reduce_views`; both views' summed."""
+        self._check_fitted()
+        s = self.classifier_.class_scores(z)
         if self.uses_trajectory:
-            s = s + self.trajectory_classifier_.class_scores(
-                self.trajectory_reducer_.transform(self.trajectory_part(features)))
+            if zt is None:
+                raise ConfigError('this model has a trajectory view: pass its reduced rows')
+            s = s + self.trajectory_classifier_.class_scores(zt)
         return s
 
-    def predict_proba_features(self, features: np.ndarray) -> np.ndarray:
-        """(n, n_classes) confidences of feature rows (softmax of the class scores)."""
+    def proba_reduced(self, z: np.ndarray, zt: np.ndarray | None = None) -> np.ndarray:
+        """(n, n_classes) confidences from :meth:`reduce_views` (softmax of the scores)."""
         from scipy.special import softmax
         if not self.uses_trajectory:
             self._check_fitted()
-            return self.classifier_.predict_proba(self.reducer_.transform(features))
-        return softmax(self.scores_features(features) / self.fusion_temperature_, axis=1)
+            return self.classifier_.predict_proba(z)
+        return softmax(self.scores_reduced(z, zt) / self.fusion_temperature_, axis=1)
+
+    def scores_features(self, features: np.ndarray) -> np.ndarray:
+        """(n, n_classes) class scores of feature rows; both views' scores summed."""
+        return self.scores_reduced(*self.reduce_views(features))
+
+    def predict_proba_features(self, features: np.ndarray) -> np.ndarray:
+        """(n, n_classes) confidences of feature rows (softmax of the class scores)."""
+        return self.proba_reduced(*self.reduce_views(features))
 
     def predict(self, samples: Sequence[Sample]) -> np.ndarray:
         """Predicted label per sample."""

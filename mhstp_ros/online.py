@@ -1094,9 +1094,8 @@ class OnlineRecognizer:
                 if positions is None or len(positions) == 0:
                     raise ConfigError('the batch stage 2 needs the frames of the run')
                 m2 = self.stage2_model_
-                feat = self.stage2_batch_vector(positions)
-                z2 = _linear(m2.reducer_, m2.mhstp_part(feat))
-                proba = m2.predict_proba_features(feat)[0]
+                z2, zt = m2.reduce_views(self.stage2_batch_vector(positions))
+                proba = m2.proba_reduced(z2, zt)[0]
                 classes = m2.classes_
             else:
                 full = self.stage2_vector(raws, n_frames, extras)

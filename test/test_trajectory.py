@@ -171,6 +171,12 @@ def test_fused_scores_are_the_sum_of_both_views(classifier):
     np.testing.assert_allclose(p.sum(axis=1), 1.0)
     assert np.array_equal(np.argmax(p, 1), np.argmax(s_main + s_traj, 1))
     assert m.fusion_temperature_ > 0
+    # the validation-free path of the online stage 2 gives the same, and checks the width
+    z, zt = m.reduce_views(x)
+    np.testing.assert_allclose(z, m.reducer_.transform(m.mhstp_part(x)))
+    np.testing.assert_allclose(m.proba_reduced(z, zt), p)
+    with pytest.raises(ConfigError, match='features must have shape'):
+        m.reduce_views(x[:, :-1])
 
 
 def test_the_mhstp_view_is_unchanged_by_the_trajectory_view():
