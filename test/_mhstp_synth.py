@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mhstp_ros.skeleton import JOINT_INDEX, N_JOINTS
+from mhstp_ros.skeleton import JOINT_INDEX, N_JOINTS, Sample, SkeletonSequence
 
 # rest pose in the body frame: x forward (towards where the body faces), y left, z up,
 # origin at the hip centre
@@ -53,4 +53,15 @@ def yaw_rotate(pos: np.ndarray, angle: float, about=(0.0, 0.0)) -> np.ndarray:
     x, y = pos[..., 0] - about[0], pos[..., 1] - about[1]
     out[..., 0] = c * x - s * y + about[0]
     out[..., 1] = s * x + c * y + about[1]
+    return out
+
+
+def speed_samples(n: int = 6) -> list[Sample]:
+    """SYNTHETIC waves at two speeds, labelled by speed (edge-case data, not an accuracy claim)."""
+    out = []
+    for i in range(n):
+        speed = 1.0 if i % 2 else 2.0
+        pos = wave(36 + i, seed=i, speed=speed)
+        seq = SkeletonSequence(np.arange(len(pos)) / 15.0, pos)
+        out.append(Sample(f's{i}', f'speed{speed:g}', seq, subject=str(i % 3)))
     return out

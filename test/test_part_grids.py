@@ -6,7 +6,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from _mhstp_synth import wave
+from _mhstp_synth import speed_samples, wave
 
 from mhstp_ros.augmentation import augment_sequence, time_warp
 from mhstp_ros.errors import ConfigError, ModelError
@@ -21,7 +21,7 @@ from mhstp_ros.mhstp import (
     short_mhstps,
 )
 from mhstp_ros.normalization import Normalization, normalize
-from mhstp_ros.skeleton import JOINT_INDEX, Dataset, Sample, SkeletonSequence
+from mhstp_ros.skeleton import JOINT_INDEX, Dataset, Sample
 
 NO_NORM = Normalization(location='none', yaw='none', size='none')
 
@@ -75,14 +75,7 @@ def test_joint_subset_validation_and_roundtrip():
 
 
 def _samples(n: int = 6) -> list[Sample]:
-    # SYNTHETIC waves at two speeds, labelled by speed (edge-case data, not an accuracy claim)
-    out = []
-    for i in range(n):
-        speed = 1.0 if i % 2 else 2.0
-        pos = wave(36 + i, seed=i, speed=speed)
-        seq = SkeletonSequence(np.arange(len(pos)) / 15.0, pos)
-        out.append(Sample(f's{i}', f'speed{speed:g}', seq, subject=str(i % 3)))
-    return out
+    return speed_samples(n)
 
 
 def test_stacked_blocks_are_each_unit_norm():

@@ -10,7 +10,7 @@ import json
 
 import numpy as np
 import pytest
-from _mhstp_synth import wave, yaw_rotate
+from _mhstp_synth import speed_samples, wave, yaw_rotate
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -19,7 +19,7 @@ from mhstp_ros.mhstp import MHSTPConfig
 from mhstp_ros.normalization import Normalization
 from mhstp_ros.offline import OfflineRecognizer
 from mhstp_ros.online import OnlineConfig
-from mhstp_ros.skeleton import JOINT_INDEX, N_JOINTS, Sample, SkeletonSequence
+from mhstp_ros.skeleton import JOINT_INDEX, N_JOINTS, Sample
 from mhstp_ros.trajectory import (
     MOTION_TRIM,
     VELOCITY_WEIGHT,
@@ -141,14 +141,7 @@ def test_bad_input_is_refused_with_what_was_wrong():
 # --------------------------------------------------------------------------- late fusion
 
 def _samples(n: int = 12) -> list[Sample]:
-    # SYNTHETIC waves at two speeds, labelled by speed (edge-case data, not an accuracy claim)
-    out = []
-    for i in range(n):
-        speed = 1.0 if i % 2 else 2.0
-        pos = wave(36 + i, seed=i, speed=speed)
-        seq = SkeletonSequence(np.arange(len(pos)) / 15.0, pos)
-        out.append(Sample(f's{i}', f'speed{speed:g}', seq, subject=str(i % 3)))
-    return out
+    return speed_samples(n)
 
 
 def _fit(steps: int, classifier: str = 'svm') -> OfflineRecognizer:
