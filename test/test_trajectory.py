@@ -170,6 +170,8 @@ def test_fused_scores_are_the_sum_of_both_views(classifier):
     np.testing.assert_allclose(m.proba_reduced(z, zt), p)
     with pytest.raises(ConfigError, match='features must have shape'):
         m.reduce_views(x[:, :-1])
+    with pytest.raises(ConfigError, match='features must have shape'):
+        m.fit_features(x[:, :-1], m.predict_features(x))
 
 
 def test_the_mhstp_view_is_unchanged_by_the_trajectory_view():
