@@ -226,24 +226,33 @@ class RecognizerNode(Node):
             self._publish(decision)
 
 
-def _raise_interrupt(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
+#: Set by SIGINT / SIGTERM; the spin loop checks it every 0.25 s.
+_STOP = {'requested': False}
+
+
+def _request_stop(signum: int, frame: Any) -> None:
+    # A flag, not an exception: raised from a signal handler, KeyboardInterrupt can land
+    # inside a ``__del__`` (or any code that swallows it), get "ignored", and leave the
+    # node spinning after SIGTERM (seen once in CI: the test waited 20 s for it to exit).
+    _STOP['requested'] = True
 
 
 def main(args: list[str] | None = None) -> None:
     """Entry point of the ``recognizer_node`` executable.
 
-    Ctrl-C / SIGTERM end the spin with the ROS context still valid, so the pending action
-    of every body is decided and published (:meth:`RecognizerNode.flush`) before shutdown;
-    rclpy's own signal handlers would shut the context down first and lose them.
+    Ctrl-C / SIGTERM end the spin (within 0.25 s) with the ROS context still valid, so the
+    pending action of every body is decided and published (:meth:`RecognizerNode.flush`)
+    before shutdown; rclpy's own signal handlers would shut the context down first and lose
+    them.
     """
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGINT, _raise_interrupt)
-    signal.signal(signal.SIGTERM, _raise_interrupt)
+    _STOP['requested'] = False
+    signal.signal(signal.SIGINT, _request_stop)
+    signal.signal(signal.SIGTERM, _request_stop)
     node = None
     try:
         node = RecognizerNode()
-        while rclpy.ok():
+        while rclpy.ok() and not _STOP['requested']:
             rclpy.spin_once(node, timeout_sec=0.25)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

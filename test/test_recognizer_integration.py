@@ -135,7 +135,12 @@ def test_recognizer_publishes_actions_and_alerts_and_survives_bad_input(
         assert 0 <= int(_kv(last, 'short_runs_kept')) <= int(_kv(last, 'actions'))
     finally:
         proc.terminate()
-        out, _ = proc.communicate(timeout=20)
+        try:
+            out, _ = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()                      # never leave it subscribed for the next tests
+            out, _ = proc.communicate(timeout=20)
+            out = f'did not exit within 20 s of SIGTERM:\n{out}'
     assert proc.returncode in (0, -15), out
     assert all(a['label'] in LABELS + ('unknown',) for a in actions)
     assert {json.dumps(a, sort_keys=True) for a in alerts if a['label'] != 'unknown'} == \
