@@ -206,6 +206,10 @@ class ReplayNode(Node):
             executor.shutdown()
 
     def _check_ok(self) -> None:
+        if _STOP['signal'] is not None:
+            # the handler's KeyboardInterrupt can be swallowed (raised inside a __del__ it is
+            # only "ignored"); every spin step re-raises it, so a signal always ends the loop
+            raise KeyboardInterrupt(_STOP['signal'])
         if not self.context.ok():
             raise ExternalShutdownException()
 
@@ -309,6 +313,7 @@ def run_replay(args: Sequence[str] | None = None, *,
     rclpy.init(args=None if args is None else list(args),
                signal_handler_options=SignalHandlerOptions.NO)
     previous = {}
+    _STOP['signal'] = None
     if threading.current_thread() is threading.main_thread():  # signal.signal's condition
         previous = {sig: signal.signal(sig, _interrupt) for sig in (signal.SIGINT,
                                                                      signal.SIGTERM)}
@@ -332,8 +337,13 @@ def run_replay(args: Sequence[str] | None = None, *,
             signal.signal(sig, handler)
 
 
+#: Name of the signal that asked the replay to stop (``None`` while running).
+_STOP: dict[str, str | None] = {'signal': None}
+
+
 def _interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt(signal.Signals(signum).name)
+    _STOP['signal'] = signal.Signals(signum).name
+    raise KeyboardInterrupt(_STOP['signal'])
 
 
 def main(args: list[str] | None = None) -> int:
