@@ -25,7 +25,7 @@ from mhstp_ros.classifiers import classifier_from_arrays, make_classifier
 from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.features import MHSTPFeaturizer
 from mhstp_ros.model_io import load_model, save_model
-from mhstp_ros.reduction import make_reducer, reducer_from_arrays
+from mhstp_ros.reduction import linear_map, make_reducer, reducer_from_arrays
 from mhstp_ros.skeleton import BONES, JOINTS, Sample
 from mhstp_ros.trajectory import MOTION_TRIM
 
@@ -144,20 +144,18 @@ class OfflineRecognizer:
             zt = self.trajectory_reducer_.fit_transform(self.trajectory_part(x), y)
             self.trajectory_classifier_ = make_classifier(self.classifier,
                                                           **self.classifier_params).fit(zt, y)
-            cv = (getattr(self.classifier_, 'cv_scores_', None),
-                  getattr(self.trajectory_classifier_, 'cv_scores_', None))
+            cv, cv_t = self.classifier_.cv_scores_, self.trajectory_classifier_.cv_scores_
             _, yi = np.unique(y, return_inverse=True)
             # without held-out scores (a class too small for the SVM's 3 folds) the sum's
             # temperature falls back to the sum of the two views' own temperatures
             self.fusion_temperature_ = (
-                fit_temperature(cv[0] + cv[1], yi) if cv[0] is not None and cv[1] is not None
+                fit_temperature(cv + cv_t, yi) if cv is not None and cv_t is not None
                 else self.classifier_.temperature_ + self.trajectory_classifier_.temperature_)
         return self
 
     def mhstp_part(self, features: np.ndarray) -> np.ndarray:
         """The MH-STP columns of feature rows (all of them without the trajectory view)."""
-        return features[:, :self.featurizer_.n_mhstp_features] if self.uses_trajectory \
-            else features
+        return features[:, :self.featurizer_.n_mhstp_features]
 
     def trajectory_part(self, features: np.ndarray) -> np.ndarray:
         """The trajectory columns of feature rows (needs the trajectory view)."""
@@ -189,12 +187,8 @@ class OfflineRecognizer:
         if x.ndim != 2 or x.shape[1] != self.featurizer_.n_features:
             raise ConfigError(f'features must have shape (n, {self.featurizer_.n_features}), '
                               f'got {x.shape}')
-
-        def linear(reducer, part):
-            return (part - reducer.mean_) @ reducer.components_.T - reducer.offset_
-
-        z = linear(self.reducer_, self.mhstp_part(x))
-        zt = linear(self.trajectory_reducer_, self.trajectory_part(x)) \
+        z = linear_map(self.reducer_, self.mhstp_part(x))
+        zt = linear_map(self.trajectory_reducer_, self.trajectory_part(x)) \
             if self.uses_trajectory else None
         return z, zt
 

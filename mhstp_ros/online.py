@@ -52,6 +52,7 @@ from mhstp_ros.neutral import (
     motion_labels,
     window_speeds,
 )
+from mhstp_ros.reduction import linear_map
 from mhstp_ros.skeleton import Dataset, Sample, natural_key
 from mhstp_ros.streaming import (
     ShortWindow,
@@ -680,7 +681,7 @@ class OnlineRecognizer:
         else:
             self.graph_reducer_ = _make_reducer('ocl', c.graph_dim, len(flat_idx),
                                                 len(set(run_lab))).fit(vecs[flat_idx], win_lab)
-        z = _linear(self.graph_reducer_, vecs[flat_idx])
+        z = linear_map(self.graph_reducer_, vecs[flat_idx])
         lengths = np.array([len(ix) for ix in run_idx])
         n_poses = min(c.n_poses, len(flat_idx))
         self.graph_ = ActionGraph(n_poses, covariance_type=c.covariance_type,
@@ -706,7 +707,7 @@ class OnlineRecognizer:
             self.stage2_model_ = self._fit_stage2_batch(clips, cache)
             ref = self.stage2_model_.mhstp_part(
                 np.vstack([self._stage2_clip_rows(s, cache)[:1] for s in clips]))
-            self._fit_novelty(_linear(self.stage2_model_.reducer_, ref), run_subjects,
+            self._fit_novelty(linear_map(self.stage2_model_.reducer_, ref), run_subjects,
                               ref if cross_fit_novelty and c.stage2_reducer == 'pca' else None)
             ctx = int(c.stage2_context)
             run_spans = [(ix[0], ix[-1], lo, hi) for ix, (lo, hi) in zip(run_idx, clip_span,
@@ -724,13 +725,13 @@ class OnlineRecognizer:
             spans = [wins_all[ix[0]:ix[-1] + 1] for ix in run_idx]
             full = np.stack([self._cached_stage2(ws, cache) for ws in spans])
             self.stage2_reducer_, self.stage2_ = self._fit_stage2(full, run_lab_arr)
-            self._fit_novelty(_linear(self.stage2_reducer_, full), run_subjects)
+            self._fit_novelty(linear_map(self.stage2_reducer_, full), run_subjects)
 
             def fit2(train):
                 return self._fit_stage2(full[train], run_lab_arr[train])
 
             def predict2(model, test):
-                return model[1].predict(_linear(model[0], full[test]))
+                return model[1].predict(linear_map(model[0], full[test]))
         self.relative_threshold_ = float(c.relative_threshold)
         self.routing_cv_: dict | None = None
         if c.mode == '3b' and c.routing == 'calibrated':
@@ -958,7 +959,7 @@ class OnlineRecognizer:
                                 len(set(labels))).fit(full, labels)
         params = {'C': c.stage2_svm_c} if c.stage2_classifier == 'svm' else {}
         clf = make_classifier(c.stage2_classifier, **params).fit(
-            _linear(reducer, full), labels)
+            linear_map(reducer, full), labels)
         return reducer, clf
 
     def _calibrate_routing(self, z: np.ndarray, lengths: np.ndarray, labels: np.ndarray,
@@ -1068,7 +1069,7 @@ class OnlineRecognizer:
         self._check_fitted()
         c = self.config
         vecs = np.atleast_2d(np.asarray(vecs, dtype=np.float64))
-        z = _linear(self.graph_reducer_, vecs)
+        z = linear_map(self.graph_reducer_, vecs)
         res = self.graph_.classify_run(z)
         n = len(vecs)
         per_win = res.scores / n
@@ -1099,7 +1100,7 @@ class OnlineRecognizer:
                 classes = m2.classes_
             else:
                 full = self.stage2_vector(raws, n_frames, extras)
-                z2 = _linear(self.stage2_reducer_, full[None])
+                z2 = linear_map(self.stage2_reducer_, full[None])
                 proba = self.stage2_.predict_proba(z2)[0]
                 classes = self.stage2_.classes_
             k = int(np.argmax(proba))
@@ -1448,11 +1449,6 @@ def _make_reducer(name: str, dim: int, n_samples: int, n_classes: int):
 def _unit_rows(x: np.ndarray) -> np.ndarray:
     """Rows scaled to unit L2 norm (zero rows stay zero)."""
     return x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-12)
-
-
-def _linear(reducer, x: np.ndarray) -> np.ndarray:
-    """Apply a fitted linear reducer without sklearn's per-call validation (hot path)."""
-    return (x - reducer.mean_) @ reducer.components_.T - reducer.offset_
 
 
 def _jsonable_config(c: OnlineConfig) -> dict:

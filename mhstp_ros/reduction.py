@@ -54,7 +54,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from mhstp_ros.errors import ConfigError, ModelError
 
 __all__ = ['OrthogonalClassLearning', 'PCAReducer', 'REDUCERS', 'make_reducer',
-           'reducer_from_arrays']
+           'reducer_from_arrays', 'linear_map']
 
 #: Singular values below ``_RANK_TOL * largest`` are treated as zero (no information).
 _RANK_TOL = 1e-10
@@ -291,6 +291,15 @@ REDUCERS: dict[str, type[_LinearReducer]] = {
     'ocl': OrthogonalClassLearning,
     'pca': PCAReducer,
 }
+
+
+def linear_map(reducer: _LinearReducer, x: np.ndarray) -> np.ndarray:
+    """``reducer.transform(x)`` without scikit-learn's per-call validation (hot paths).
+
+    The same arithmetic as :meth:`_LinearReducer.transform`; the caller guarantees a fitted
+    reducer and rows of the right width.
+    """
+    return (x - reducer.mean_) @ reducer.components_.T - reducer.offset_
 
 
 def make_reducer(name: str, n_components: int, **params) -> _LinearReducer:

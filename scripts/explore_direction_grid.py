@@ -18,8 +18,8 @@ import sys
 import time
 
 import numpy as np
+from _inner_folds import training_subjects
 
-from mhstp_ros.datasets import load_dataset
 from mhstp_ros.mhstp import MHSTPConfig, arm_grid, direction_grid
 from mhstp_ros.offline import OfflineRecognizer
 
@@ -39,18 +39,10 @@ VARIANTS = {
 }
 
 
-def subject_number(sample) -> int:
-    return int(''.join(ch for ch in str(sample.subject) if ch.isdigit()))
-
-
 def main(argv: list[str]) -> int:
     spec = argv[0] if argv else 'utd-mhad:'
     names = argv[1:] or list(VARIANTS)
-    ds = load_dataset(spec)
-    train = [s for s in ds.samples if subject_number(s) % 2 == 1]
-    held_out = sorted({s.subject for s in train}, key=str)
-    print(f'{ds.name}: training subjects {", ".join(held_out)} ({len(train)} samples), '
-          'each held out in turn; test subjects not used')
+    train, held_out = training_subjects(spec)
     t0 = time.perf_counter()
     for name in names:
         acc = []

@@ -26,8 +26,8 @@ import sys
 import time
 
 import numpy as np
+from _inner_folds import training_subjects
 
-from mhstp_ros.datasets import load_dataset
 from mhstp_ros.mhstp import MHSTPConfig, arm_grid, direction_grid
 from mhstp_ros.offline import OfflineRecognizer
 from mhstp_ros.online import OnlineConfig, OnlineRecognizer, window_frames
@@ -53,10 +53,6 @@ SEGMENTATION = OnlineConfig(n_edge=3, n_edge_candidates=(), confirm_windows=2,
                             stage2_trajectory=0)
 
 
-def subject_number(sample) -> int:
-    return int(''.join(ch for ch in str(sample.subject) if ch.isdigit()))
-
-
 def run_frames(online: OnlineRecognizer, sample) -> np.ndarray:
     """The frames of ``sample`` the online stage 2 would classify (one window of context)."""
     wins, _, _ = online.sample_windows(sample.skeleton.times, sample.skeleton.positions)
@@ -70,11 +66,7 @@ def run_frames(online: OnlineRecognizer, sample) -> np.ndarray:
 def main(argv: list[str]) -> int:
     spec = argv[0] if argv else 'utd-mhad:'
     names = argv[1:] or list(VARIANTS)
-    ds = load_dataset(spec)
-    train = [s for s in ds.samples if subject_number(s) % 2 == 1]
-    held_out = sorted({s.subject for s in train}, key=str)
-    print(f'{ds.name}: training subjects {", ".join(held_out)} ({len(train)} samples), '
-          'each held out in turn; test subjects not used')
+    train, held_out = training_subjects(spec)
     t0 = time.perf_counter()
     folds = []
     for h in held_out:
