@@ -80,14 +80,20 @@ def test_synthetic_kinect_axes_and_mm_are_converted(tmp_path):
     assert np.isnan(p[J['foot_left']]).all()
 
 
-@pytest.mark.parametrize('up,depth,point,expected', [
-    ('+z', '+x', (1, 2, 3), (1, 2, 3)),
-    ('-y', '+z', (1, 2, 3), (3, -1, -2)),    # image-like frame: y down, x right
-    ('+z', '-y', (1, 2, 3), (-2, 1, 3)),     # remaining axis derived right-handed
-    ('+x', '-z', (1, 2, 3), (-3, 2, 1)),
+@pytest.mark.parametrize('up,depth,handedness,point,expected', [
+    ('+z', '+x', None, (1, 2, 3), (1, 2, 3)),
+    ('-y', '+z', None, (1, 2, 3), (3, -1, -2)),     # image-like frame: y down, x right
+    ('+z', '-y', None, (1, 2, 3), (-2, 1, 3)),      # remaining axis derived right-handed
+    ('+x', '-z', None, (1, 2, 3), (-3, 2, 1)),
+    ('+y', '+z', None, (1, 2, 3), (3, 1, 2)),       # Kinect camera space: x to sensor's left
+    ('+y', '+z', 'left', (1, 2, 3), (3, -1, 2)),    # Unity / OpenNI real-world: x to its right
+    ('-y', '-z', 'right', (1, 2, 3), (-3, 1, -2)),
+    ('-y', '-z', 'left', (1, 2, 3), (-3, -1, -2)),
 ])
-def test_synthetic_axis_conventions(tmp_path, up, depth, point, expected):
+def test_synthetic_axis_conventions(tmp_path, up, depth, handedness, point, expected):
     meta = dict(META, up_axis=up, depth_axis=depth)
+    if handedness is not None:
+        meta['handedness'] = handedness
     seq = 'time_s,head.x,head.y,head.z\n0,' + ','.join(map(str, point)) + '\n'
     ds = read_skeleton_csv(_make(tmp_path, {'s': seq}, 's,x,,,,,\n', meta))
     assert np.array_equal(ds.samples[0].skeleton.positions[0, J['head']], expected)
@@ -125,10 +131,21 @@ def test_synthetic_stream_bodies_repeats_missing_and_aliases(tmp_path):
 
 def test_synthetic_unlabelled_sequence_and_empty_interval(tmp_path):
     seq = 'time_s,head.x,head.y,head.z\n0,2,0,1.7\n1,2,0,1.7\n'
-    ds = read_skeleton_csv(_make(tmp_path, {'a': seq, 'b': seq}, 'a,wave,1,1,,5,6\n'))
+    ds = read_skeleton_csv(_make(tmp_path, {'a': seq, 'b': seq}, 'a,wave,1,1,,0.4,0.6\n'))
     assert set(ds.recordings) == {'a', 'b'}   # unlabelled recording kept
-    assert ds.samples == [] and list(ds.excluded) == ['a@5.0-6.0']
-    assert 'labels.csv:2' in ds.excluded['a@5.0-6.0']
+    assert ds.samples == [] and list(ds.excluded) == ['a@0.4-0.6']
+    assert 'labels.csv:2' in ds.excluded['a@0.4-0.6']
+
+
+@pytest.mark.parametrize('interval', ['5,6', '-3,-2', '5,', ',-1'])
+def test_synthetic_interval_outside_the_sequence_is_an_error(tmp_path, interval):
+    # Regression: an interval missing the recording entirely (e.g. start_s/end_s in ms, or
+    # another time origin) was only a warning and the sample vanished from the evaluation.
+    seq = 'time_s,head.x,head.y,head.z\n0,2,0,1.7\n1,2,0,1.7\n'
+    root = _make(tmp_path, {'a': seq}, f'a,wave,1,1,,0,1\na,wave,1,2,,{interval}\n')
+    with pytest.raises(DataError, match=r"labels\.csv:3: interval .* lies outside sequence 'a' "
+                                        r'\(its time_s spans 0\.0\.\.1\.0 s\)'):
+        load_dataset(str(root))
 
 
 # ---- bad input (synthetic) --------------------------------------------------------------------
@@ -139,7 +156,7 @@ _OK = 'time_s,head.x,head.y,head.z\n0,2,0,1.7\n'
 @pytest.mark.parametrize('text,pattern', [
     ('head.x,head.y,head.z\n2,0,1.7\n', r's\.csv:1: required column time_s missing'),
     ('time_s,head.x,head.y,head.z\n0,2,0,1.7\n0.2,2,0,1.7\n0.1,2,0,1.7\n',
-     r's\.csv:4: time_s goes backwards for body 0'),
+     r's\.csv:4: time_s goes backwards for body 0 \(0\.2 then 0\.1\)'),
     ('time_s,nose.x,nose.y,nose.z\n0,2,0,1.7\n', r"s\.csv:1: unknown joint name 'nose'"),
     ('time_s,head.x,head.y\n0,2,0\n', r"s\.csv:1: joint 'head' lacks column\(s\) head\.z"),
     ('time_s,head.x,head.y,head.z\n0,2,0,1.7\n\n0.1,2,zero,1.7\n', r's\.csv:4: not a number'),
@@ -184,6 +201,7 @@ def test_synthetic_backwards_time_is_per_body(tmp_path):
     (dict(META, units='cm'), r'"units" must be one of m, mm'),
     (dict(META, up_axis='+x', depth_axis='-x'), r'must be different axes'),
     (dict(META, up_axis='up'), r"unknown axis 'up'"),
+    (dict(META, handedness='mirrored'), r'handedness must be one of right, left'),
 ])
 def test_synthetic_bad_dataset_json(tmp_path, meta, pattern):
     with pytest.raises(DataError, match=pattern):
@@ -248,3 +266,99 @@ def test_synthetic_random_round_trip_is_exact(tmp_path_factory, data):
         assert np.array_equal(got.times, seq.times)
         assert np.array_equal(got.positions, seq.positions, equal_nan=True)
         assert np.array_equal(got.confidence, seq.confidence, equal_nan=True)
+
+
+def _facing_seq(left_y: float) -> str:
+    """Synthetic standing body 2 m in front of the sensor; ``left_y`` is the internal y of
+    its left shoulder and hip (negative: it faces the sensor)."""
+    rows = []
+    for i in range(5):
+        rows.append(f'{i / 30!r},2,{left_y},1.4,2,{-left_y},1.4,2,{left_y * 0.6},0.9,'
+                    f'2,{-left_y * 0.6},0.9')
+    return ('time_s,shoulder_left.x,shoulder_left.y,shoulder_left.z,shoulder_right.x,'
+            'shoulder_right.y,shoulder_right.z,hip_left.x,hip_left.y,hip_left.z,hip_right.x,'
+            'hip_right.y,hip_right.z\n' + '\n'.join(rows) + '\n')
+
+
+@pytest.mark.parametrize('left_y,handedness,warns', [
+    (-0.2, None, False), (0.2, None, True), (0.2, 'right', False), (0.2, 'left', False)])
+def test_synthetic_mirrored_frame_warns_unless_declared(tmp_path, caplog, left_y, handedness,
+                                                        warns):
+    # Regression: a left-handed file (up/depth alone cannot say so) was read mirrored,
+    # the person's left and right swapped, without a word.
+    meta = META if handedness is None else dict(META, handedness=handedness)
+    root = _make(tmp_path, {'s': _facing_seq(left_y)}, 's,wave,1,1,,,\n', meta)
+    with caplog.at_level('WARNING', logger='mhstp_ros.datasets'):
+        ds = load_dataset(str(root))
+    assert len(ds.samples) == 1
+    assert ('probably left-handed' in caplog.text) == warns
+    if handedness == 'left':   # declared: mirrored back, the body faces the sensor
+        p = ds.samples[0].skeleton.positions[0]
+        assert p[J['shoulder_left'], 1] == -0.2 and p[J['shoulder_right'], 1] == 0.2
+
+
+def _write_twisted(samples, root, *, frame, meta):
+    """Independent writer of contract-legal twists (not write_skeleton_csv): mm, given axes,
+    shuffled columns, extra columns, CRLF, BOM, trailing blank line, a second body at the
+    same times, exact repeats of rows, conf on two joints only, dotted/dashed ids."""
+    from mhstp_ros.skeleton import JOINTS
+    rng = np.random.default_rng(3)
+    (root / 'sequences').mkdir(parents=True)
+    (root / 'dataset.json').write_text(json.dumps(meta))
+    cols = ['time_s', 'body', 'vendor.tag', 'frame_no']
+    for j in JOINTS:
+        cols += [f'{j}.x', f'{j}.y', f'{j}.z'] + ([f'{j}.conf'] if j in ('head', 'hand_right')
+                                                  else [])
+    order = rng.permutation(len(cols))
+    labels = [LABELS_HEADER.strip()]
+    for s in samples:
+        sid = s.sequence_id.replace('_', '.', 1).replace('_', '-')
+        labels.append(f'{sid},{s.label} ✓,{s.subject},,,,')
+        rows = []
+        for body, shift in ((0, 0.0), (1, 1.0)):
+            p = (s.skeleton.positions + [0, shift, 0]) @ frame.T * 1000.0
+            for f in range(len(s.skeleton)):
+                cell = {'time_s': repr(float(s.skeleton.times[f])), 'body': str(body),
+                        'vendor.tag': 'x', 'frame_no': str(f)}
+                for k, j in enumerate(JOINTS):
+                    for a, v in zip('xyz', p[f, k], strict=True):
+                        cell[f'{j}.{a}'] = '' if v != v else repr(float(v))
+                    cell[f'{j}.conf'] = '1'
+                line = ','.join(cell[cols[i]] for i in order)
+                rows.append((f, body, line))
+                if body == 0 and f % 7 == 3:
+                    rows.append((f, body, line))     # exact repeat: must be dropped
+        rows.sort(key=lambda r: (r[0], r[1]))
+        text = '\r\n'.join([','.join(cols[i] for i in order)] + [r[2] for r in rows])
+        (root / 'sequences' / f'{sid}.csv').write_bytes(
+            b'\xef\xbb\xbf' + (text + '\r\n\r\n').encode('utf-8'))
+    (root / 'labels.csv').write_bytes(('\r\n'.join(labels) + '\r\n').encode('utf-8'))
+
+
+@pytest.mark.dataset
+@pytest.mark.parametrize('up,depth,handedness,frame', [
+    # rows: file axes in internal coordinates (file = internal @ frame.T)
+    ('-y', '-z', None, np.array([[0, 1, 0], [0, 0, -1], [-1, 0, 0]])),      # right-handed
+    ('+y', '+z', 'left', np.array([[0, -1, 0], [0, 0, 1], [1, 0, 0]])),     # left-handed
+])
+def test_twisted_real_slice_reads_as_native(datasets, tmp_path, up, depth, handedness, frame):
+    """A real UTD-MHAD slice written with every legal twist reads back as the native loader
+    gives it (to the mm text precision): axes, handedness, units, bodies, repeats."""
+    native = load_dataset('utd-mhad:')
+    keep = [s for s in native.samples if s.subject in ('1', '2')
+            and s.label in ('swipe_left', 'swipe_right') and s.instance == '1']
+    meta = dict(META, units='mm', up_axis=up, depth_axis=depth)
+    if handedness:
+        meta['handedness'] = handedness
+    _write_twisted(keep, tmp_path, frame=frame.astype(float), meta=meta)
+    ds = load_dataset(str(tmp_path))
+    assert len(ds.samples) == len(keep) == 4 and not ds.excluded
+    for got, ref in zip(ds.samples, keep, strict=True):
+        assert got.label == ref.label + ' ✓' and got.subject == ref.subject
+        assert got.skeleton.body == 0 and sorted(ds.recordings[got.sequence_id]) == [0, 1]
+        assert np.array_equal(got.skeleton.times, ref.skeleton.times)
+        assert np.allclose(got.skeleton.positions, ref.skeleton.positions, atol=1e-9)
+        other = ds.recordings[got.sequence_id][1].positions
+        assert np.allclose(other - got.skeleton.positions, [0, 1, 0])  # 1 m to the left
+        c = got.skeleton.confidence
+        assert set(np.flatnonzero(np.isfinite(c).any(axis=0))) == {J['head'], J['hand_right']}

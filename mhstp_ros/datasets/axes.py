@@ -3,9 +3,9 @@
 The internal frame (see :mod:`mhstp_ros.skeleton`) is right-handed, in metres:
 ``x`` forward (away from the sensor), ``y`` left, ``z`` up. A source frame is described by
 which of its signed axes points up and which points away from the sensor (depth); the third
-axis follows from assuming the source frame is right-handed too (internal ``y = z x x``).
-A mirrored (left-handed) source, like the KARD release, is handled by the loader flipping its
-lateral axis before this conversion.
+axis follows from the source frame's handedness: right-handed by default (internal
+``y = z x x``, i.e. ``left = up x depth``), or left-handed (``left = depth x up``), the frame
+of a mirrored source such as the KARD release or OpenNI real-world coordinates.
 """
 
 from __future__ import annotations
@@ -35,17 +35,26 @@ def axis_vector(name: str) -> np.ndarray:
             from None
 
 
-def source_to_internal(up_axis: str, depth_axis: str) -> np.ndarray:
-    """Rotation (3, 3) ``R`` with ``internal = source @ R.T`` for a right-handed source frame.
+HANDEDNESS = ('right', 'left')
+
+
+def source_to_internal(up_axis: str, depth_axis: str, handedness: str = 'right') -> np.ndarray:
+    """Matrix (3, 3) ``R`` with ``internal = source @ R.T``.
 
     Rows of ``R`` are the source-frame directions of internal x (depth), y (left), z (up).
+    For a right-handed source ``R`` is a rotation; for a left-handed one (``handedness
+    'left'``) it also mirrors, so that the person's own left stays on their left.
     """
     up = axis_vector(up_axis)
     depth = axis_vector(depth_axis)
     if abs(float(up @ depth)) > 0.5:
         raise ValueError(f'up_axis {up_axis!r} and depth_axis {depth_axis!r} must be different '
                          'axes')
-    return np.stack([depth, np.cross(up, depth), up])
+    if handedness not in HANDEDNESS:
+        raise ValueError(f'handedness must be one of {", ".join(HANDEDNESS)}, got '
+                         f'{handedness!r}')
+    left = np.cross(up, depth)
+    return np.stack([depth, left if handedness == 'right' else -left, up])
 
 
 #: Kinect camera space (x to the sensor's left, y up, z depth; right-handed, as the Kinect SDK

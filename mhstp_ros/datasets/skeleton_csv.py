@@ -7,7 +7,11 @@ The contract is ``/work/shared/docs/skeleton-csv.md`` (summarised in ``docs/data
     <root>/sequences/<sequence_id>.csv  time_s[,body],<joint>.x,<joint>.y,<joint>.z[,.conf]
 
 Reading: the file axes named by ``up_axis``/``depth_axis`` become internal z/x; the third
-axis is derived assuming the file's frame is right-handed (internal ``y = z x x``). Units
+axis is derived assuming the file's frame is right-handed (internal ``y = z x x``), unless
+the extension key ``"handedness": "left"`` says it is mirrored (OpenNI real-world, Unity).
+The contract cannot say which from up and depth alone, so when the key is absent and most
+bodies face away from the sensor (what a left-handed file read as right-handed looks like:
+the person's left and right swapped) a warning says so; nothing is flipped silently. Units
 ``mm`` are scaled to metres. Empty cells or ``nan`` are missing joints. Rows exactly repeating
 the previous row of the same body are dropped, as are rows without a single valid joint;
 time going backwards within a body is an error. OpenNI/NiTE joint names (``neck``,
@@ -78,16 +82,18 @@ def _read_meta(root: Path) -> dict:
     units = meta.get('units', 'm')
     if units not in UNIT_SCALE:
         raise DataError(f'"units" must be one of {", ".join(UNIT_SCALE)}, got {units!r}', path)
+    handedness = meta.get('handedness')
     try:
         rotation = source_to_internal(str(meta.get('up_axis', '+z')),
-                                      str(meta.get('depth_axis', '+x')))
+                                      str(meta.get('depth_axis', '+x')),
+                                      'right' if handedness is None else handedness)
     except ValueError as exc:
         raise DataError(str(exc), path) from None
     fps = meta.get('nominal_fps', 30.0)
     if not isinstance(fps, (int, float)) or isinstance(fps, bool) or not fps > 0:
         raise DataError(f'"nominal_fps" must be a positive number, got {fps!r}', path)
     return {'name': str(meta.get('name') or root.name), 'scale': UNIT_SCALE[units],
-            'rotation': rotation, 'fps': float(fps)}
+            'rotation': rotation, 'fps': float(fps), 'handedness_given': handedness is not None}
 
 
 # ---- sequences/<id>.csv -----------------------------------------------------------------------
@@ -237,8 +243,8 @@ def read_sequence_csv(path: str | Path, *, rotation: np.ndarray | None = None,
         back = np.flatnonzero(np.diff(t) < 0)
         if back.size:
             i = back[0] + 1
-            raise DataError(f'time_s goes backwards for body {int(body)} ({t[i - 1]!r} then '
-                            f'{t[i]!r})', path, int(lineno[rows[i]]))
+            raise DataError(f'time_s goes backwards for body {int(body)} ({float(t[i - 1])!r} '
+                            f'then {float(t[i])!r})', path, int(lineno[rows[i]]))
         block = table[rows]
         same = np.ones(len(rows), dtype=bool)
         same[0] = False
@@ -332,6 +338,47 @@ def _acting_body(bodies: dict[int, SkeletonSequence], start: float | None,
     return best, best_n
 
 
+def _check_interval(bodies: dict[int, SkeletonSequence], start: float | None,
+                    end: float | None, seq_id: str, path: Path, lineno: int) -> None:
+    """Reject an interval that misses the recording's time span entirely.
+
+    That is a labelling error (wrong time origin or unit), not missing tracking.
+    """
+    spans = [(float(s.times[0]), float(s.times[-1])) for s in bodies.values() if len(s)]
+    if not spans:
+        return   # an empty recording: excluded below like any interval without frames
+    lo, hi = min(a for a, _ in spans), max(b for _, b in spans)
+    if (start is not None and start > hi) or (end is not None and end < lo):
+        raise DataError(f'interval {start!r}..{end!r} s lies outside sequence {seq_id!r} '
+                        f'(its time_s spans {lo!r}..{hi!r} s)', path, lineno)
+
+
+#: A body faces the sensor when its left shoulder/hip is on the sensor's right (internal -y).
+_LR_PAIRS = np.array([[JOINT_INDEX['shoulder_left'], JOINT_INDEX['shoulder_right']],
+                      [JOINT_INDEX['hip_left'], JOINT_INDEX['hip_right']]])
+
+
+def _facing_away_fraction(samples: list[Sample]) -> tuple[float, int]:
+    """Fraction of the samples whose body faces away from the sensor in most frames.
+
+    Facing is read from the person's own left-right axis (left minus right shoulder, else
+    hip): a person facing the sensor (internal ``-x``) has it along internal ``-y``. Returns
+    ``(fraction, n_samples_judged)``.
+    """
+    away = judged = 0
+    for s in samples:
+        p = s.skeleton.positions
+        lr = p[:, _LR_PAIRS[:, 0]] - p[:, _LR_PAIRS[:, 1]]          # (F, 2, 3)
+        lr = np.where(np.isfinite(lr[:, :1]).all(axis=2, keepdims=True), lr[:, :1], lr[:, 1:])
+        lat = lr[:, 0, 1]
+        ok = np.isfinite(lat) & (np.hypot(lr[:, 0, 0], lat) > 0.05)
+        if ok.sum() < 3:
+            continue
+        judged += 1
+        away += int(np.count_nonzero(lat[ok] > 0) * 2 > ok.sum())
+    return (away / judged if judged else 0.0), judged
+
+
 def read_skeleton_csv(root: str | Path, *, progress: bool = False) -> Dataset:
     """Read a skeleton-csv v1 dataset folder into a :class:`Dataset`.
 
@@ -365,6 +412,7 @@ def read_skeleton_csv(root: str | Path, *, progress: bool = False) -> Dataset:
     excluded: dict[str, str] = {}
     for lineno, rec in labels:
         seq_id, start, end = rec['sequence'], rec['start_s'], rec['end_s']
+        _check_interval(recordings[seq_id], start, end, seq_id, labels_path, lineno)
         body, n = _acting_body(recordings[seq_id], start, end)
         if body is None:
             key = seq_id if start is None and end is None else f'{seq_id}@{start}-{end}'
@@ -376,6 +424,14 @@ def read_skeleton_csv(root: str | Path, *, progress: bool = False) -> Dataset:
                               skeleton=recordings[seq_id][body],
                               subject=rec.get('subject', ''), instance=rec.get('instance', ''),
                               view=rec.get('view', ''), start_s=start, end_s=end))
+    if not meta['handedness_given']:
+        away, judged = _facing_away_fraction(samples)
+        if judged and away > 0.5:
+            log.warning('%s: the bodies face away from the sensor in %.0f %% of %d samples: '
+                        'the file frame is probably left-handed (mirrored), so left and right '
+                        'are swapped; add "handedness": "left" to %s (or "handedness": '
+                        '"right" if they really face away)', meta['name'], 100 * away, judged,
+                        root / 'dataset.json')
     return Dataset(name=meta['name'], samples=samples, recordings=recordings,
                    nominal_fps=meta['fps'], excluded=excluded)
 
