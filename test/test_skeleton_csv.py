@@ -362,3 +362,89 @@ def test_twisted_real_slice_reads_as_native(datasets, tmp_path, up, depth, hande
         assert np.allclose(other - got.skeleton.positions, [0, 1, 0])  # 1 m to the left
         c = got.skeleton.confidence
         assert set(np.flatnonzero(np.isfinite(c).any(axis=0))) == {J['head'], J['hand_right']}
+
+
+def _still_and_moving(n_moving: int = 6) -> str:
+    """Synthetic: body 0 stands still (1 mm jitter) in 10 frames, body 1 waves its hand
+    but is tracked in only ``n_moving`` of them."""
+    rows = []
+    for i in range(10):
+        jit = 0.001 * ((-1) ** i)
+        rows.append(f'{i / 10!r},0,2,1,1.7,2,{1.2 + jit},1.0')
+        if i < n_moving:
+            rows.append(f'{i / 10!r},1,2,0,1.7,2,0.2,{1.0 + 0.08 * i}')
+    return 'time_s,body,head.x,head.y,head.z,hand_left.x,hand_left.y,hand_left.z\n' + \
+        '\n'.join(rows) + '\n'
+
+
+def test_synthetic_acting_body_is_the_moving_one(tmp_path):
+    # Regression: the body with most valid frames was taken, so a bystander tracked in every
+    # frame replaced the actor whose tracking dropped frames (real UTD-MHAD slice with such a
+    # bystander: offline cross-subject 10.42 % instead of 83.33 %).
+    ds = load_dataset(str(_make(tmp_path / 'a', {'s': _still_and_moving()},
+                                's,wave,1,1,,,\n')))
+    assert ds.samples[0].skeleton.body == 1
+    # tracked in fewer than half of the best-tracked body's frames: not a candidate
+    ds = load_dataset(str(_make(tmp_path / 'b', {'s': _still_and_moving(4)},
+                                's,wave,1,1,,,\n')))
+    assert ds.samples[0].skeleton.body == 0
+
+
+def test_synthetic_labels_body_column(tmp_path):
+    seq = _still_and_moving()
+    root = _make(tmp_path, {'s': seq}, '')
+    (root / 'labels.csv').write_text('sequence,label,subject,body\ns,stand,1,0\ns,wave,1,\n')
+    ds = load_dataset(str(root))
+    assert [s.skeleton.body for s in ds.samples] == [0, 1]
+    (root / 'labels.csv').write_text('sequence,label,subject,body\ns,stand,1,0\ns,wave,1,3\n')
+    with pytest.raises(DataError, match=r"labels\.csv:3: body 3 is not in sequence 's' "
+                                        r'\(it has 0, 1\)'):
+        load_dataset(str(root))
+    (root / 'labels.csv').write_text('sequence,label,subject,body\ns,stand,1,first\n')
+    with pytest.raises(DataError, match=r'labels\.csv:2: body must be an integer id or empty'):
+        load_dataset(str(root))
+
+
+def test_synthetic_header_case_separator_and_decimal_comma(tmp_path):
+    # Regression: 'Head.X' columns were taken for extension columns and silently ignored.
+    seq = 'time_s,Head.X,Head.Y,Head.Z\n0,2,0,1.7\n'
+    ds = load_dataset(str(_make(tmp_path / 'a', {'s': seq}, 's,wave,1,1,,,\n')))
+    assert np.array_equal(ds.samples[0].skeleton.positions[0, J['head']], [2, 0, 1.7])
+    root = _make(tmp_path / 'b', {'s': 'time_s\thead.x\thead.y\thead.z\n0\t2\t0\t1.7\n'},
+                 's,wave,1,1,,,\n')
+    with pytest.raises(DataError, match=r's\.csv:1: the header has a single column'):
+        load_dataset(str(root))
+    root = _make(tmp_path / 'c', {'s': 'time_s,head.x,head.y,head.z\n0,"2,5",0,1.7\n'},
+                 's,wave,1,1,,,\n')
+    with pytest.raises(DataError, match=r"s\.csv:2: not a number: '2,5' \(the decimal point"):
+        load_dataset(str(root))
+
+
+@pytest.mark.dataset
+def test_real_slice_with_still_bystander_keeps_the_actor(datasets, tmp_path):
+    """Real UTD-MHAD clips: the actor (body 1) lost every 5th frame, a bystander (body 0)
+    holds the actor's first pose 1 m aside in every frame; the actor is the sample."""
+    from mhstp_ros.skeleton import JOINTS
+    native = load_dataset('utd-mhad:')
+    keep = [s for s in native.samples if s.subject == '1' and s.instance == '1'][:3]
+    cols = ['time_s', 'body'] + [f'{j}.{a}' for j in JOINTS for a in 'xyz']
+    labels = []
+    for s in keep:
+        p, t = s.skeleton.positions, s.skeleton.times
+        still = np.repeat(p[:1], len(t), axis=0) + [0.5, 1.0, 0.0]
+        rows = []
+        for f in range(len(t)):
+            rows.append(','.join([repr(float(t[f])), '0', *map(repr, still[f].ravel().tolist())]))
+            if f % 5:
+                rows.append(','.join([repr(float(t[f])), '1', *map(repr, p[f].ravel().tolist())]))
+        (tmp_path / 'sequences').mkdir(exist_ok=True)
+        (tmp_path / 'sequences' / f'{s.sequence_id}.csv').write_text(
+            ','.join(cols) + '\n' + '\n'.join(rows) + '\n')
+        labels.append(f'{s.sequence_id},{s.label},1,1,,,\n')
+    (tmp_path / 'dataset.json').write_text(json.dumps(META))
+    (tmp_path / 'labels.csv').write_text(LABELS_HEADER + ''.join(labels))
+    ds = load_dataset(str(tmp_path))
+    for got, ref in zip(ds.samples, keep, strict=True):
+        assert got.skeleton.body == 1
+        kept = np.arange(len(ref.skeleton)) % 5 != 0
+        assert np.array_equal(got.skeleton.positions, ref.skeleton.positions[kept])

@@ -30,6 +30,7 @@ import json
 import logging
 import math
 import re
+import warnings
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -122,6 +123,7 @@ def _parse_header(header: list[str], path: Path) -> tuple[int, int | None, dict,
             body_col = i
             continue
         stem, dot, comp = col.rpartition('.')
+        comp = comp.lower()   # 'Head.X' exports: a joint column, never a silent extension
         if not dot or comp not in ('x', 'y', 'z', 'conf'):
             continue  # an extension column, not ours to interpret
         joint = _joint_name(stem)
@@ -177,6 +179,9 @@ def read_sequence_csv(path: str | Path, *, rotation: np.ndarray | None = None,
     if not raw_lines or not raw_lines[0].strip():
         raise DataError('empty file: a header row is required', path, 1)
     header = next(csv.reader([raw_lines[0]]))
+    if len(header) == 1 and any(sep in header[0] for sep in ('\t', ';')):
+        raise DataError('the header has a single column: cells must be separated by commas '
+                        '(found tabs or semicolons)', path, 1)
     time_col, body_col, xyz, conf = _parse_header(header, path)
     n_cols = len(header)
     linenos = [i for i, ln in enumerate(raw_lines[1:], start=2) if ln.strip()]
@@ -193,6 +198,11 @@ def read_sequence_csv(path: str | Path, *, rotation: np.ndarray | None = None,
             if len(row) != n_cols:
                 raise DataError(f'expected {n_cols} fields as in the header, found '
                                 f'{len(row)}', path, n)
+        for row, n in zip(rows, linenos, strict=True):
+            bad = [row[i] for i in used if ',' in row[i]]
+            if bad:
+                raise DataError(f"not a number: {bad[0][:40]!r} (the decimal point is '.')",
+                                path, n)
         lines = [','.join(row[i] for i in used) for row in rows]
         col = {c: k for k, c in enumerate(used)}
         n_cols, used = len(used), list(range(len(used)))
@@ -317,14 +327,47 @@ def _read_labels(root: Path) -> list[tuple[int, dict]]:
         if start is not None and end is not None and end < start:
             raise DataError(f'end_s {end!r} is before start_s {start!r}', path, lineno)
         rec['start_s'], rec['end_s'] = start, end
+        body = rec.get('body', '')
+        try:
+            rec['body'] = int(body) if body else None
+        except ValueError:
+            raise DataError(f'body must be an integer id or empty, got {body!r}', path,
+                            lineno) from None
         out.append((lineno, rec))
     return out
 
 
+#: Bodies tracked in at least this share of the best-tracked body's frames compete for a row.
+_TRACKED_SHARE = 0.5
+#: Bodies moving at least this share of the most-moving candidate's motion count as tied.
+_MOTION_TIE = 0.9
+
+
+def _body_motion(positions: np.ndarray) -> float:
+    """How much a body moves (m).
+
+    The largest, over joints, 90th percentile distance of a joint from its median position:
+    sensor jitter gives about 1 cm, an arm action tens of cm.
+    """
+    with np.errstate(all='ignore'), warnings.catch_warnings():
+        warnings.simplefilter('ignore', RuntimeWarning)   # all-NaN joints
+        med = np.nanmedian(positions, axis=0)
+        dist = np.linalg.norm(positions - med, axis=2)     # (F, 20), NaN where missing
+        ext = np.nanpercentile(dist, 90, axis=0)
+    ext = ext[np.isfinite(ext)]
+    return float(ext.max()) if ext.size else 0.0
+
+
 def _acting_body(bodies: dict[int, SkeletonSequence], start: float | None,
                  end: float | None) -> tuple[int | None, int]:
-    """Body with most frames holding a valid joint inside [start, end] (ties: lowest id)."""
-    best, best_n = None, 0
+    """The body performing the action in [start, end] and its number of valid frames there.
+
+    Among the bodies tracked in at least half as many frames as the best-tracked one, the one
+    that moves most (:func:`_body_motion`); bodies within 10 % of that motion tie, and ties
+    go to the most frames, then the lowest id. A bystander standing still in every frame
+    therefore does not win over the actor whose tracking dropped some frames.
+    """
+    stats = []
     for body in sorted(bodies):
         seq = bodies[body]
         inside = np.ones(len(seq), dtype=bool)
@@ -332,10 +375,20 @@ def _acting_body(bodies: dict[int, SkeletonSequence], start: float | None,
             inside &= seq.times >= start
         if end is not None:
             inside &= seq.times <= end
-        n = int(np.count_nonzero(inside & np.isfinite(seq.positions).all(axis=2).any(axis=1)))
-        if n > best_n:
-            best, best_n = body, n
-    return best, best_n
+        rows = inside & np.isfinite(seq.positions).all(axis=2).any(axis=1)
+        n = int(np.count_nonzero(rows))
+        if n:
+            stats.append((body, n, seq.positions[rows]))
+    if not stats:
+        return None, 0
+    if len(stats) == 1:
+        return stats[0][0], stats[0][1]
+    best_n = max(n for _, n, _ in stats)
+    cands = [(b, n, _body_motion(p)) for b, n, p in stats if n >= _TRACKED_SHARE * best_n]
+    top = max(m for _, _, m in cands)
+    tied = [(b, n) for b, n, m in cands if m >= _MOTION_TIE * top]
+    body, n = min(tied, key=lambda bn: (-bn[1], bn[0]))
+    return body, n
 
 
 def _check_interval(bodies: dict[int, SkeletonSequence], start: float | None,
@@ -383,8 +436,9 @@ def read_skeleton_csv(root: str | Path, *, progress: bool = False) -> Dataset:
     """Read a skeleton-csv v1 dataset folder into a :class:`Dataset`.
 
     ``recordings`` holds every file in ``sequences/`` (labelled or not); each labels.csv row
-    becomes one :class:`Sample` whose skeleton is the acting body's whole sequence (the body
-    with most valid frames in the interval) and whose ``start_s``/``end_s`` are the row's
+    becomes one :class:`Sample` whose skeleton is the acting body's whole sequence (the
+    row's ``body`` cell if labels.csv has that extension column, else :func:`_acting_body`)
+    and whose ``start_s``/``end_s`` are the row's
     interval (``None`` for a pre-segmented sequence). A row whose interval holds no valid
     frame of any body is left out and listed in ``Dataset.excluded`` under
     ``'<sequence>@<start_s>-<end_s>'`` (or the sequence id) with the reason.
@@ -413,7 +467,15 @@ def read_skeleton_csv(root: str | Path, *, progress: bool = False) -> Dataset:
     for lineno, rec in labels:
         seq_id, start, end = rec['sequence'], rec['start_s'], rec['end_s']
         _check_interval(recordings[seq_id], start, end, seq_id, labels_path, lineno)
-        body, n = _acting_body(recordings[seq_id], start, end)
+        bodies = recordings[seq_id]
+        if rec['body'] is None:
+            body, n = _acting_body(bodies, start, end)
+        else:   # the labels row names the acting body (extension column)
+            if rec['body'] not in bodies:
+                raise DataError(f'body {rec["body"]} is not in sequence {seq_id!r} (it has '
+                                f'{", ".join(map(str, sorted(bodies))) or "no rows"})',
+                                labels_path, lineno)
+            body, n = _acting_body({rec['body']: bodies[rec['body']]}, start, end)
         if body is None:
             key = seq_id if start is None and end is None else f'{seq_id}@{start}-{end}'
             reason = f'labels.csv:{lineno}: no frame with a valid joint in the interval'
