@@ -144,7 +144,11 @@ class OnlineConfig:
       :func:`mhstp_ros.mhstp.direction_grid`; UTD-MHAD cross-subject 90.3 % with it,
       86.7 % without, docs/results_online.md), PCA 70-D and
       an RBF SVM (``stage2_classifier='rbf'``, C 10), trained on the training clips and
-      computed in batch from the run's frames with ``stage2_context`` windows each side;
+      computed in batch from the run's frames with ``stage2_context`` (2) windows before
+      and up to as many after (the confirming neutral windows, so no added latency):
+      the neutral SVM cuts runs at window granularity and tight (UTD-MHAD training
+      subjects' inner folds: 90.3 % with 1 window, 92.1 % with 2; KARD 95.9 / 96.7 %,
+      ``scripts/explore_trajectory.py --context``);
       batch only, its class scores are added to those of a joint-trajectory view
       (``stage2_trajectory`` resampling steps, :mod:`mhstp_ros.trajectory`, PCA
       ``stage2_trajectory_dim``, same classifier; 0 turns it off), its instants spread
@@ -189,7 +193,7 @@ class OnlineConfig:
     routing_folds: int = 3
     stage2_features: str = 'batch'
     stage2_cells: int = 15
-    stage2_context: int = 1
+    stage2_context: int = 2
     stage2_augment: bool = False
     stage2_dim: int = 70
     stage2_segments: int = 3
@@ -1146,8 +1150,10 @@ class OnlineRecognizer:
         span = wins[keep[0]:keep[-1] + 1]
         positions = None
         if self.config.stage2_features == 'batch':
+            # as a live session: context before, after at most the confirming windows
             ctx = int(self.config.stage2_context)
-            positions = window_frames(wins[max(keep[0] - ctx, 0):keep[-1] + ctx + 1])
+            after = min(ctx, int(getattr(self, 'confirm_windows_', self.config.confirm_windows)))
+            positions = window_frames(wins[max(keep[0] - ctx, 0):keep[-1] + after + 1])
         return self.decide(vecs[keep], [w.raw for w in span], [w.n_frames for w in span],
                            extras=[w.extra for w in span], positions=positions,
                            t_start=wins[keep[0]].t_start, t_end=wins[keep[-1]].t_end,

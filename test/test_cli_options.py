@@ -54,7 +54,7 @@ def test_online_stage2_options():
     p = argparse.ArgumentParser()
     add_model_arguments(p)
     cfg, _ = config_from_args(p.parse_args([]))
-    assert (cfg.stage2_features, cfg.stage2_cells, cfg.stage2_context) == ('batch', 15, 1)
+    assert (cfg.stage2_features, cfg.stage2_cells, cfg.stage2_context) == ('batch', 15, 2)
     assert (cfg.stage2_classifier, cfg.stage2_svm_c, cfg.stage2_arm_grid) == ('rbf', 10.0, True)
     assert not cfg.stage2_augment and cfg.stage2_direction_grid
     assert not config_from_args(p.parse_args(['--no-stage2-direction-grid']))[0] \

@@ -525,7 +525,7 @@ def test_run_windows_are_kept_compactly_and_losslessly():
 
 def test_batch_stage2_is_the_offline_recognizer_on_the_run_frames(recognizer, samples):
     c = recognizer.config
-    assert c.stage2_features == 'batch' and c.stage2_context == 1
+    assert c.stage2_features == 'batch' and c.stage2_context == 2
     m2 = recognizer.stage2_model_
     assert [str(x) for x in m2.classes_] == recognizer.classes_
     # the offline representation of the run: 15^3 x 3 body grid, the 20^3 x 5 arm grid and
@@ -536,7 +536,10 @@ def test_batch_stage2_is_the_offline_recognizer_on_the_run_frames(recognizer, sa
     assert m2.trajectory_reducer_.components_.shape[1] == 2 * 16 * 20 * 3
     assert [g.directions for g in m2.featurizer_.grids] == [0, 0, 6]
     assert m2.classifier == 'rbf'
-    s = samples[3]
+
+
+def _segmented_stage2_frames(recognizer, s):
+    """(decision, frames stage 2 saw, windows, non-neutral window indices) of sample s."""
     wins, _, _ = recognizer.sample_windows(s.skeleton.times, s.skeleton.positions)
     vecs = np.stack([recognizer.window_vector(w.raw) for w in wins])
     keep = np.flatnonzero(~recognizer.neutral_windows(vecs))
@@ -554,13 +557,29 @@ def test_batch_stage2_is_the_offline_recognizer_on_the_run_frames(recognizer, sa
     finally:
         del recognizer.stage2_batch_vector
         recognizer.relative_threshold_ = saved
+    return d, seen['positions'], wins, keep
+
+
+@pytest.mark.parametrize('context, confirm', [(None, None), (3, 2), (1, 3)])
+def test_segmented_stage2_gets_the_run_with_the_live_context(recognizer, samples, monkeypatch,
+                                                             context, confirm):
+    if context is not None:
+        monkeypatch.setattr(recognizer, 'config',
+                            dataclasses.replace(recognizer.config, stage2_context=context))
+        monkeypatch.setattr(recognizer, 'confirm_windows_', confirm)
+    s = samples[3]
+    d, frames, wins, keep = _segmented_stage2_frames(recognizer, s)
     assert d.stage == 2 and d.label == s.label
-    # the run's frames plus one window of context each side, exactly as recorded
-    a, b = max(keep[0] - 1, 0), min(keep[-1] + 1, len(wins) - 1)
-    i0 = int(np.searchsorted(s.skeleton.times, wins[a].t_start))
-    i1 = int(np.searchsorted(s.skeleton.times, wins[b].t_end, side='right'))
-    np.testing.assert_array_equal(seen['positions'], s.skeleton.positions[i0:i1])
+    # the run's frames, stage2_context windows before it and, as a live session has when
+    # it decides, at most the confirming windows after it, exactly as recorded
+    ctx = recognizer.config.stage2_context
+    after = min(ctx, recognizer.confirm_windows_)
+    assert keep[0] - ctx >= 0 and keep[-1] + after < len(wins)     # the clip has room
+    i0 = int(np.searchsorted(s.skeleton.times, wins[keep[0] - ctx].t_start))
+    i1 = int(np.searchsorted(s.skeleton.times, wins[keep[-1] + after].t_end, side='right'))
+    np.testing.assert_array_equal(frames, s.skeleton.positions[i0:i1])
     # and the label is what the offline recognizer says of those frames
+    m2 = recognizer.stage2_model_
     assert d.label == m2.predict_features(m2.featurizer_.transform_positions(
         [s.skeleton.positions[i0:i1]]))[0]
 
@@ -579,10 +598,13 @@ def test_live_batch_stage2_gets_the_run_with_context(recognizer, monkeypatch):
     out = _run(recognizer.new_session(), pos, times)
     assert [d.label for d in out] == [lab for lab, _, _ in truth]
     assert all(d.stage == 2 for d in out)
+    ctx = recognizer.config.stage2_context
+    after = min(ctx, recognizer.confirm_windows_)
     for d, frames in zip(out, seen, strict=True):
-        # frames from one window before the run to the first confirming window after it
-        i0 = int(round(d.t_start * FPS)) - 5
-        i1 = int(round(d.t_end * FPS)) + 1 + 5
+        # frames from stage2_context windows before the run to the confirming windows after
+        # it (at most stage2_context of them), 5 frames per window
+        i0 = int(round(d.t_start * FPS)) - 5 * ctx
+        i1 = int(round(d.t_end * FPS)) + 1 + 5 * after
         np.testing.assert_array_equal(frames, pos[i0:i1])
 
 
