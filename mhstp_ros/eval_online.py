@@ -646,14 +646,19 @@ def neutral_report(dataset: Dataset, protocol: str, config: OnlineConfig, *,
             p = rec.neutral_windows(vecs)
             preds.append(p)
             per_label.setdefault(s.label, []).append(p)
-            refs['auto'].append(auto_labels([len(wins)], [s.label], n_edge=rec.n_edge_))
+            gt = None
+            if s.start_s is not None or s.end_s is not None:
+                gt = ground_truth_labels(
+                    [w.t_start for w in wins], [w.t_end for w in wins],
+                    [(-np.inf if s.start_s is None else s.start_s,
+                      np.inf if s.end_s is None else s.end_s)])
+            # auto as in training: edges, and what lies outside a stream sample's interval
+            refs['auto'].append(auto_labels([len(wins)], [s.label], n_edge=rec.n_edge_,
+                                            outside=[gt]))
             refs['motion'].append(motion_labels(
                 [window_speeds(seq.times, seq.positions, bounds)], [s.label]))
             if has_gt:
-                refs['ground-truth'].append(ground_truth_labels(
-                    [w.t_start for w in wins], [w.t_end for w in wins],
-                    [(-np.inf if s.start_s is None else s.start_s,
-                      np.inf if s.end_s is None else s.end_s)]))
+                refs['ground-truth'].append(gt)
         allp = np.concatenate(preds)
         agreement = {m: 100.0 * float(np.mean(allp == np.concatenate(r)))
                      for m, r in refs.items()}

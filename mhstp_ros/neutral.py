@@ -8,7 +8,8 @@ chosen by a grid search with cross-validation on the training windows only.
 Training labels (one bool per window, ``True`` = neutral), selectable:
 
 * :func:`auto_labels` (thesis 6.2.1): the first and last ``n_edge`` windows of every sample
-  and all windows of designated neutral classes are neutral, the rest non-neutral;
+  and all windows of designated neutral classes are neutral, the rest non-neutral (a
+  sample cut from an annotated stream: also its windows outside the interval);
 * :func:`motion_labels` (beyond the thesis, which found motion cues too noisy): a window is
   neutral when its joint speed is low, see the function for the exact rule;
 * :func:`ground_truth_labels`: windows whose midpoint lies outside every annotated action
@@ -35,7 +36,8 @@ LABEL_METHODS: tuple[str, ...] = ('auto', 'motion', 'ground-truth')
 
 # ---------------------------------------------------------------------------- labelling
 def auto_labels(n_windows: Sequence[int], labels: Sequence[str], *, n_edge: int = 3,
-                neutral_classes: Sequence[str] = ()) -> np.ndarray:
+                neutral_classes: Sequence[str] = (),
+                outside: Sequence[np.ndarray | None] | None = None) -> np.ndarray:
     """Thesis automatic labels: first/last ``n_edge`` windows of each sample are neutral.
 
     Args:
@@ -43,6 +45,11 @@ def auto_labels(n_windows: Sequence[int], labels: Sequence[str], *, n_edge: int 
         labels: action label per sample.
         n_edge: windows at each end of a sample labelled neutral.
         neutral_classes: classes whose every window is neutral (e.g. stand still).
+        outside: per sample, ``None`` or a (n_windows,) bool mask of windows known to lie
+            outside the action, which are neutral too. A sample cut from a continuous
+            stream (skeleton-csv ``start_s``/``end_s``) is trained with up to 1 s of the
+            stream around its interval; the contract says that time is neutral, and with
+            the edge rule alone most of it would be trained as action.
 
     Returns:
         (sum(n_windows),) bool, concatenated in sample order.
@@ -50,10 +57,17 @@ def auto_labels(n_windows: Sequence[int], labels: Sequence[str], *, n_edge: int 
     if n_edge < 0:
         raise ConfigError(f'n_edge must be >= 0, got {n_edge}')
     neutral_set = set(neutral_classes)
+    if outside is None:
+        outside = [None] * len(n_windows)
     out = []
-    for n, lab in zip(n_windows, labels, strict=True):
+    for n, lab, known in zip(n_windows, labels, outside, strict=True):
         idx = np.arange(int(n))
         m = (idx < n_edge) | (idx >= n - n_edge) | (lab in neutral_set)
+        if known is not None:
+            known = np.asarray(known, dtype=bool)
+            if known.shape != m.shape:
+                raise ConfigError(f'outside mask has {known.size} windows, sample has {n}')
+            m |= known
         out.append(m)
     return np.concatenate(out) if out else np.zeros(0, dtype=bool)
 

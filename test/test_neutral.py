@@ -26,6 +26,19 @@ def test_auto_labels_edges_and_neutral_classes():
         auto_labels([3], ['a'], n_edge=-1)
 
 
+def test_auto_labels_of_a_stream_sample_keep_its_known_neutral_context_neutral():
+    # synthetic: a sample cut from an annotated stream, 10 windows of which the first 3 and
+    # the last 2 lie outside its interval; edges alone (n_edge 1) would train 3 of them
+    # as action
+    outside = np.array([1, 1, 1, 0, 0, 0, 0, 0, 1, 1], dtype=bool)
+    m = auto_labels([10, 4], ['wave', 'wave'], n_edge=1, outside=[outside, None])
+    assert m[:10].tolist() == outside.tolist()
+    assert m[10:].tolist() == [True, False, False, True]     # a clip: edges only
+    assert auto_labels([10], ['wave'], n_edge=1, outside=[~outside])[[0, 9]].all()
+    with pytest.raises(ConfigError, match='outside mask'):
+        auto_labels([4], ['wave'], outside=[outside])
+
+
 def test_window_speeds_and_motion_labels():
     # synthetic: 30 frames at 30 fps, still for 10, moving 1 m/s for 10, still for 10
     t = np.arange(30) / 30.0
