@@ -627,7 +627,10 @@ class MHSTPStream:
       person who turns; ``'first'``: the first frame's yaw; ``'none'``.
 
     The joint layout (20-joint Kinect or 15-joint NiTE) is fixed by the first frame with any
-    joint. Frames more than ``max_gap`` seconds apart are not interpolated between.
+    joint. Frames more than ``max_gap`` seconds apart are not interpolated between. A joint
+    missing in a frame keeps its last tracked position for up to ``normalization.bridge``
+    frames (the causal counterpart of the batch path's
+    :func:`~mhstp_ros.normalization.bridge_gaps`).
     """
 
     def __init__(self, config: MHSTPConfig | None = None, window: int = 5,
@@ -659,6 +662,21 @@ class MHSTPStream:
         self._centre_count = 0
         self._yaw_hist = np.zeros((YAW_BINS, 3))
         self._yaw_first: float | None = None
+        self._held = np.full((N_JOINTS, 3), np.nan)       # last tracked position per joint
+        self._held_age = np.full(N_JOINTS, np.iinfo(np.int64).max // 2)  # frames since then
+
+    def _hold(self, pos: np.ndarray, max_frames: int) -> np.ndarray:
+        """``pos`` with each missing joint at its last position if tracked <= max_frames ago."""
+        seen = np.isfinite(pos).all(axis=1)
+        self._held_age += 1
+        self._held[seen] = pos[seen]
+        self._held_age[seen] = 0
+        use = ~seen & (self._held_age <= max_frames)
+        if not use.any():
+            return pos
+        pos = pos.copy()
+        pos[use] = self._held[use]
+        return pos
 
     def _init_layout(self, pos: np.ndarray) -> None:
         finite = np.isfinite(pos).all(axis=1)
@@ -715,6 +733,9 @@ class MHSTPStream:
         pos = np.asarray(positions, dtype=np.float64)
         if pos.shape != (N_JOINTS, 3):
             raise ValueError(f'positions must have shape ({N_JOINTS}, 3), got {pos.shape}')
+        bridge = self.config.normalization.bridge
+        if bridge:
+            pos = self._hold(pos, bridge)
         if self._layout is None:
             if not np.isfinite(pos).any():
                 return self._advance(t)

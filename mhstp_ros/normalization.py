@@ -4,6 +4,15 @@ All functions take joint positions of shape (F, 20, 3) in the internal frame (x 
 from the sensor, y left, z up, metres, ``NaN`` = missing joint; see :mod:`mhstp_ros.skeleton`)
 and return a new array of the same shape. Missing joints stay ``NaN``: nothing is zero-filled.
 
+* Gaps (first, :func:`bridge_gaps`): a joint missing for at most ``bridge`` consecutive
+  frames (15 by default, 0.5 s at 30 fps) between two frames where it is tracked is
+  interpolated linearly between them. Trackers drop single joints for a few frames all the
+  time (occlusion, a leg behind furniture); without this each dropout removes the joint and
+  the bones below it from the size-normalised skeleton for those frames, and the motion
+  history sees points vanish and reappear: with the knees and feet missing in 40 % of random
+  frames, a real UTD-MHAD slice fell from 93.8 to 70.8 % offline (docs/datasets.md); bridged,
+  it is back at 93.8. Longer gaps and joints never tracked stay missing.
+
 * Location: subtract the hip centre, i.e. the ``hip_center`` joint or, where it is missing
   (OpenNI/NiTE 15-joint data), the midpoint of ``hip_left``/``hip_right``. Per-frame centring is
   the default; ``'first_frame'`` and ``'mean'`` centre on one point for the whole sequence.
@@ -61,6 +70,9 @@ BONE_OF_CHILD = np.full(N_JOINTS, -1, dtype=np.intp)
 for _i, (_a, _b) in enumerate(BONES):
     BONE_OF_CHILD[JOINT_INDEX[_b]] = _i
 
+#: Default longest run of frames over which a missing joint is interpolated.
+BRIDGE_FRAMES = 15
+
 LOCATION_MODES = ('per_frame', 'first_frame', 'mean', 'none')
 YAW_MODES = ('robust', 'first', 'none')
 SIZE_MODES = ('learned', 'thesis', 'none')
@@ -77,12 +89,16 @@ class Normalization:
         facing_method: 1, 2 or 3 (thesis 5.2.4.1, see :func:`facing_vectors`).
         size: ``'learned'`` (needs ``bone_lengths``; falls back to the thesis lengths when
             none are given) | ``'thesis'`` | ``'none'``.
+        bridge: longest run of frames a missing joint is interpolated over
+            (:func:`bridge_gaps`; 0 = off). The streaming MH-STP holds the joint's last
+            position for as many frames instead (it cannot see the frame after the gap).
     """
 
     location: str = 'per_frame'
     yaw: str = 'robust'
     facing_method: int = 1
     size: str = 'learned'
+    bridge: int = BRIDGE_FRAMES
 
     def validate(self) -> None:
         """Raise :class:`ConfigError` naming the first invalid field."""
@@ -91,6 +107,9 @@ class Normalization:
             if getattr(self, name) not in allowed:
                 raise ConfigError(
                     f'normalization {name}={getattr(self, name)!r} is not one of {allowed}')
+        if isinstance(self.bridge, bool) or not isinstance(self.bridge, (int, np.integer)) \
+                or self.bridge < 0:
+            raise ConfigError(f'normalization bridge={self.bridge!r} must be an integer >= 0')
 
 
 def _check_positions(positions: np.ndarray) -> np.ndarray:
@@ -464,12 +483,42 @@ def reference_lengths(norm: Normalization, bone_lengths: np.ndarray | None) -> n
     return ref
 
 
+def bridge_gaps(positions: np.ndarray, max_frames: int = BRIDGE_FRAMES) -> np.ndarray:
+    """(F, J, 3) copy with each joint's short gaps interpolated linearly (by frame index).
+
+    A joint missing (any ``NaN`` coordinate) in at most ``max_frames`` consecutive frames,
+    tracked in the frame before and the frame after, gets positions on the straight line
+    between those two. Longer gaps, gaps at the start or end and joints never tracked stay
+    ``NaN``. ``max_frames`` 0 returns an unchanged copy.
+    """
+    pos = np.array(positions, dtype=np.float64)
+    if max_frames < 1 or pos.shape[0] < 3:
+        return pos
+    ok = np.isfinite(pos).all(axis=2)                          # (F, J)
+    holes = ~ok & ok.any(axis=0)
+    if not holes.any():
+        return pos
+    for j in np.flatnonzero(holes.any(axis=0)):
+        seen = np.flatnonzero(ok[:, j])
+        miss = np.flatnonzero(~ok[:, j])
+        miss = miss[(miss > seen[0]) & (miss < seen[-1])]      # interior gaps only
+        if miss.size == 0:
+            continue
+        k = np.searchsorted(seen, miss)
+        fill = miss[seen[k] - seen[k - 1] - 1 <= max_frames]
+        for d in range(3):
+            pos[fill, j, d] = np.interp(fill, seen, pos[seen, j, d])
+    return pos
+
+
 def normalize(positions: np.ndarray, norm: Normalization | None = None,
               bone_lengths: np.ndarray | None = None) -> np.ndarray:
-    """Apply size, then location, then rotation normalisation as configured by ``norm``."""
+    """Bridge short joint gaps, then apply size, location and rotation normalisation."""
     norm = norm or Normalization()
     norm.validate()
     pos = _check_positions(positions)
+    if norm.bridge:
+        pos = bridge_gaps(pos, norm.bridge)
     ref = reference_lengths(norm, bone_lengths)
     if ref is not None:
         pos = normalize_size(pos, ref)

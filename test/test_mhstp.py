@@ -362,3 +362,22 @@ def test_real_kard_15_joint_layout(datasets):
     st = MHSTPStream(MHSTPConfig(), 5, bones)
     outs = [o for o in (st.push(i / 30, p) for i, p in enumerate(seqs[0])) if o is not None]
     assert len(outs) == len(seqs[0]) // 5 and all((o.raw > 0).sum() > 20 for o in outs)
+
+
+def test_stream_holds_a_flickering_joint():
+    # synthetic: the standing leg's joints drop out in single frames; the stream holds their
+    # last position for up to normalization.bridge frames, so (the leg standing still) the
+    # short MH-STPs are those of the stream without dropouts; bridge=0 loses the points
+    pos = wave(40)
+    legs = [JOINTS.index(n) for n in ('knee_right', 'ankle_right', 'foot_right')]
+    pos[:, legs] = pos[:, legs].mean(axis=0)          # the leg stands still (no noise)
+    holed = pos.copy()
+    holed[1::3, legs] = np.nan
+    cfg = MHSTPConfig(segments=1, normalization=Normalization(yaw='first'))
+    ref = np.stack([o.raw for o in _stream(pos, cfg, 5)[0]])
+    held = np.stack([o.raw for o in _stream(holed, cfg, 5)[0]])
+    np.testing.assert_array_equal(held, ref)
+    off = MHSTPConfig(segments=1, normalization=Normalization(yaw='first', bridge=0))
+    assert not np.array_equal(np.stack([o.raw for o in _stream(holed, off, 5)[0]]), ref)
+    # and a batch MH-STP of the same frames bridges them too
+    np.testing.assert_array_equal(raw_mhstp(holed, cfg), raw_mhstp(pos, cfg))

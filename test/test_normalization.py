@@ -198,3 +198,47 @@ def test_learned_lengths_on_mixed_layouts_keep_real_parent_measurements():
     hl = JOINT_INDEX['hand_left']
     hand_bone = [i for i, (a, b) in enumerate(BONE_INDEX) if b == hl][0]
     assert mixed[hand_bone] == pytest.approx(learned_full[hand_bone], abs=1e-9)
+
+
+# ------------------------------------------------------------------------------ joint gaps
+def test_bridge_gaps_interpolates_short_interior_gaps_only():
+    from mhstp_ros.normalization import bridge_gaps
+    # synthetic: every joint moves on a straight line, so interpolation is exact
+    f = np.arange(30, dtype=float)
+    pos = np.zeros((30, 20, 3)) + f[:, None, None] * 0.01 + np.arange(20)[None, :, None]
+    holed = pos.copy()
+    holed[[3, 4, 5], 2] = np.nan          # 3-frame gap: bridged
+    holed[10:27, 7] = np.nan              # 17 frames: longer than 15, stays missing
+    holed[:2, 9] = np.nan                 # at the start: nothing before it, stays missing
+    holed[:, 15] = np.nan                 # never tracked
+    holed[12, 4, 1] = np.nan              # one coordinate missing = the joint is missing
+    out = bridge_gaps(holed, 15)
+    np.testing.assert_allclose(out[3:6, 2], pos[3:6, 2])
+    np.testing.assert_allclose(out[12, 4], pos[12, 4])
+    assert np.isnan(out[10:27, 7]).all() and np.isnan(out[:2, 9]).all()
+    assert np.isnan(out[:, 15]).all()
+    ok = np.isfinite(holed).all(axis=2)
+    np.testing.assert_array_equal(out[ok], holed[ok])          # tracked frames untouched
+    np.testing.assert_allclose(bridge_gaps(holed, 17)[10:27, 7], pos[10:27, 7])
+    np.testing.assert_array_equal(bridge_gaps(holed, 0), holed)
+    with pytest.raises(ConfigError, match='bridge'):
+        Normalization(bridge=-1).validate()
+
+
+def test_normalize_sees_through_joint_flicker():
+    # synthetic wave with the knees, ankles and feet dropped in a third of the frames: the
+    # normalised skeleton is the one without dropouts wherever a dropout is bridgeable
+    pos = wave(40)
+    legs = [JOINT_INDEX[n] for n in ('knee_left', 'ankle_left', 'foot_left', 'foot_right')]
+    pos[:, legs] = pos[:, legs].mean(axis=0)          # the legs stand still (no noise)
+    holed = pos.copy()
+    rng = np.random.default_rng(3)
+    drop = rng.random(40) < 0.33
+    drop[[0, -1]] = False
+    holed[np.ix_(drop, legs)] = np.nan
+    flat = normalize(pos, Normalization(bridge=0))
+    bridged = normalize(holed)
+    assert np.isfinite(bridged).all()
+    # the legs stand still: bridging restores them exactly
+    np.testing.assert_allclose(bridged, flat, atol=1e-9)
+    assert np.isnan(normalize(holed, Normalization(bridge=0))).any()
