@@ -17,6 +17,12 @@ The test subjects (even) are never read.
 
     python scripts/explore_trajectory.py utd-mhad:      # about 10 min
     python scripts/explore_trajectory.py kard: none 'trim 0.15 (preset)'
+
+``--context N [N ...]`` instead scores the preset on the runs cut with ``N`` windows of
+context before the run and ``min(N, confirm_windows)`` after it (what a live session has
+when it decides), i.e. how ``OnlineConfig.stage2_context`` was chosen:
+
+    python scripts/explore_trajectory.py utd-mhad: --context 1 2 3 4
 """
 
 from __future__ import annotations
@@ -53,18 +59,55 @@ SEGMENTATION = OnlineConfig(n_edge=3, n_edge_candidates=(), confirm_windows=2,
                             stage2_trajectory=0)
 
 
-def run_frames(online: OnlineRecognizer, sample) -> np.ndarray:
-    """The frames of ``sample`` the online stage 2 would classify (one window of context)."""
+def run_frames(online: OnlineRecognizer, sample, context: int = 1) -> np.ndarray:
+    """The frames of ``sample`` the online stage 2 would classify with ``context`` windows.
+
+    ``context`` windows before the run, ``min(context, confirm_windows)`` after it.
+    """
     wins, _, _ = online.sample_windows(sample.skeleton.times, sample.skeleton.positions)
     vecs = np.stack([online.window_vector(w.raw) for w in wins])
     keep = np.flatnonzero(~online.neutral_windows(vecs))
     if keep.size == 0:
         keep = np.arange(len(wins))
-    return window_frames(wins[max(keep[0] - 1, 0):keep[-1] + 2])
+    after = min(context, SEGMENTATION.confirm_windows)
+    return window_frames(wins[max(keep[0] - context, 0):keep[-1] + after + 1])
+
+
+def preset_model(fit) -> OfflineRecognizer:
+    """The stage-2 recognizer with the given trajectory settings (preset by default)."""
+    return OfflineRecognizer(BODY, reducer='pca', n_components=70, classifier='rbf',
+                             classifier_params={'C': 10.0}, extra_grids=GRIDS,
+                             trajectory_steps=16, trajectory_components=40,
+                             trajectory_trim=0.15).fit(fit)
+
+
+def main_context(spec: str, contexts: list[int]) -> int:
+    """Score the preset on runs cut with each context (see the module docstring)."""
+    train, held_out = training_subjects(spec)
+    t0 = time.perf_counter()
+    acc: dict[int, list[float]] = {c: [] for c in contexts}
+    for h in held_out:
+        fit = [s for s in train if s.subject != h]
+        test = [s for s in train if s.subject == h]
+        online = OnlineRecognizer(SEGMENTATION).fit(fit)
+        model = preset_model(fit)
+        y = np.array([s.label for s in test])
+        for c in contexts:
+            x = model.featurizer_.transform_positions([run_frames(online, s, c) for s in test])
+            acc[c].append(float(np.mean(model.predict_features(x) == y)))
+        print(f'held out {h}: ' + '  '.join(f'context {c} {100 * acc[c][-1]:.1f}'
+                                            for c in contexts)
+              + f'  ({time.perf_counter() - t0:.0f} s)', flush=True)
+    for c in contexts:
+        print(f'context {c}: runs {100 * np.mean(acc[c]):6.2f} %', flush=True)
+    return 0
 
 
 def main(argv: list[str]) -> int:
     spec = argv[0] if argv else 'utd-mhad:'
+    if '--context' in argv:
+        k = argv.index('--context')
+        return main_context(spec, [int(v) for v in argv[k + 1:]] or [1, 2, 3])
     names = argv[1:] or list(VARIANTS)
     train, held_out = training_subjects(spec)
     t0 = time.perf_counter()
