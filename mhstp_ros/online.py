@@ -640,8 +640,11 @@ class OnlineRecognizer:
         labels = [s.label for s, *_ in per_sample]
         counts = [len(w) for _, _, w, _, _ in per_sample]
         if c.labels == 'auto':
+            outside = [None if iv is None else ground_truth_labels(
+                [w.t_start for w in wins], [w.t_end for w in wins], [iv])
+                for _, _, wins, _, iv in per_sample]
             neutral = auto_labels(counts, labels, n_edge=n_edge,
-                                  neutral_classes=c.neutral_classes)
+                                  neutral_classes=c.neutral_classes, outside=outside)
         elif c.labels == 'motion':
             speeds = [window_speeds(q.times, q.positions, b) for _, q, _, b, _ in per_sample]
             neutral = motion_labels(speeds, labels, neutral_classes=c.neutral_classes)
@@ -670,10 +673,16 @@ class OnlineRecognizer:
             run_src.append(k)
             clip_span.append((offset, offset + n - 1))
             offset += n
-        if len({*run_lab}) < 1 or not run_idx:
-            raise ConfigError('no non-neutral windows to train the action graph on')
+        flat_idx = np.concatenate(run_idx) if run_idx else np.zeros(0, dtype=np.intp)
+        if flat_idx.size < 2:
+            # e.g. long time windows (--window-s) on short clips: the n_edge windows at
+            # each end cover whole clips
+            raise ConfigError(
+                f'only {flat_idx.size} of {len(neutral)} training windows are non-neutral '
+                f'({len(run_idx)} of {len(per_sample)} samples have any) with labels '
+                f'{c.labels!r} and n_edge {n_edge}: nothing to learn the actions from; use '
+                'shorter windows, a smaller --n-edge, or --labels motion / ground-truth')
         wins_all = [w for _, _, ws, _, _ in per_sample for w in ws]
-        flat_idx = np.concatenate(run_idx)
         win_lab = np.concatenate([[lab] * len(ix) for ix, lab in
                                   zip(run_idx, run_lab, strict=True)])
         if c.graph_reducer == 'pca':

@@ -456,6 +456,24 @@ def test_errors(samples):
         OnlineRecognizer(_config()).fit([])
 
 
+def test_labels_that_leave_no_action_windows_are_a_clear_error():
+    # synthetic clips of exactly 12 windows (one of 13), n_edge 6: the edge rule calls every
+    # window neutral but one, too little for the action graph (was a GaussianMixture
+    # traceback, e.g. with long --window-s windows on short clips)
+    rng = np.random.default_rng(5)
+    clips = []
+    for i in range(8):
+        side = ('right', 'left')[i % 2]
+        pos = np.concatenate([_rest(15, rng), _raise(side, 35 if i == 0 else 30, rng),
+                              _rest(15, rng)])
+        seq = SkeletonSequence(np.arange(len(pos)) / FPS, _to_sensor(pos))
+        clips.append(Sample(f'{side}{i}', LABELS[side], seq, subject=str(i % 4 + 1)))
+    cfg = _config(n_edge=6, n_edge_candidates=(), confirm_candidates=(),
+                  min_run_candidates=(), routing='threshold')
+    with pytest.raises(ConfigError, match=r'only 1 of 97 training windows are non-neutral'):
+        OnlineRecognizer(cfg).fit(clips)
+
+
 def test_match_decisions_and_stream_building(samples):
     from mhstp_ros.eval_online import StreamResult, concatenate_samples, match_decisions
 
