@@ -73,12 +73,12 @@ def run_frames(online: OnlineRecognizer, sample, context: int = 1) -> np.ndarray
     return window_frames(wins[max(keep[0] - context, 0):keep[-1] + after + 1])
 
 
-def preset_model(fit) -> OfflineRecognizer:
-    """The stage-2 recognizer with the given trajectory settings (preset by default)."""
+def stage2_model(fit, steps: int = 16, dim: int = 40, trim: float = 0.15) -> OfflineRecognizer:
+    """The stage-2 recognizer fitted on ``fit`` with these trajectory settings (preset)."""
     return OfflineRecognizer(BODY, reducer='pca', n_components=70, classifier='rbf',
                              classifier_params={'C': 10.0}, extra_grids=GRIDS,
-                             trajectory_steps=16, trajectory_components=40,
-                             trajectory_trim=0.15).fit(fit)
+                             trajectory_steps=steps, trajectory_components=dim,
+                             trajectory_trim=trim).fit(fit)
 
 
 def main_context(spec: str, contexts: list[int]) -> int:
@@ -90,7 +90,7 @@ def main_context(spec: str, contexts: list[int]) -> int:
         fit = [s for s in train if s.subject != h]
         test = [s for s in train if s.subject == h]
         online = OnlineRecognizer(SEGMENTATION).fit(fit)
-        model = preset_model(fit)
+        model = stage2_model(fit)
         y = np.array([s.label for s in test])
         for c in contexts:
             x = model.featurizer_.transform_positions([run_frames(online, s, c) for s in test])
@@ -123,10 +123,7 @@ def main(argv: list[str]) -> int:
         steps, dim, trim = VARIANTS[name]
         acc = {'clips': [], 'runs': []}
         for fit, clips, runs, y in folds:
-            model = OfflineRecognizer(BODY, reducer='pca', n_components=70, classifier='rbf',
-                                      classifier_params={'C': 10.0}, extra_grids=GRIDS,
-                                      trajectory_steps=steps, trajectory_components=dim,
-                                      trajectory_trim=trim).fit(fit)
+            model = stage2_model(fit, steps, dim, trim)
             for kind, frames in (('clips', clips), ('runs', runs)):
                 x = model.featurizer_.transform_positions(frames)
                 acc[kind].append(float(np.mean(model.predict_features(x) == y)))
