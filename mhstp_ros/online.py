@@ -655,9 +655,6 @@ class OnlineRecognizer:
                 for s, _, wins, _, iv in per_sample])
         vecs = np.stack([self._cached_vector(w, cache) for _, _, ws, _, _ in per_sample
                          for w in ws])
-        self.neutral_ = NeutralPoseClassifier(
-            c.neutral_dim, max_samples=c.neutral_max_samples,
-            random_state=c.random_state).fit(vecs, neutral)
         # non-neutral runs of the action classes
         run_idx, run_lab, run_subjects, run_src, offset = [], [], [], [], 0
         clip_span = []                   # first and last window index of each run's clip
@@ -682,6 +679,9 @@ class OnlineRecognizer:
                 f'({len(run_idx)} of {len(per_sample)} samples have any) with labels '
                 f'{c.labels!r} and n_edge {n_edge}: nothing to learn the actions from; use '
                 'shorter windows, a smaller --n-edge, or --labels motion / ground-truth')
+        self.neutral_ = NeutralPoseClassifier(
+            c.neutral_dim, max_samples=c.neutral_max_samples,
+            random_state=c.random_state).fit(vecs, neutral)
         wins_all = [w for _, _, ws, _, _ in per_sample for w in ws]
         win_lab = np.concatenate([[lab] * len(ix) for ix, lab in
                                   zip(run_idx, run_lab, strict=True)])
