@@ -662,16 +662,33 @@ class MHSTPStream:
         self._centre_count = 0
         self._yaw_hist = np.zeros((YAW_BINS, 3))
         self._yaw_first: float | None = None
-        self._held = np.full((N_JOINTS, 3), np.nan)       # last tracked position per joint
-        self._held_age = np.full(N_JOINTS, np.iinfo(np.int64).max // 2)  # frames since then
+        # joint-dropout hold (_hold): frames pushed, the last frame with every joint, and
+        # for joints seen in frames with dropouts their last position and frame number
+        self._frames_in = 0
+        self._full: np.ndarray | None = None
+        self._full_at = -1
+        self._held = np.full((N_JOINTS, 3), np.nan)
+        self._held_at = np.full(N_JOINTS, -1, dtype=np.int64)
 
     def _hold(self, pos: np.ndarray, max_frames: int) -> np.ndarray:
-        """``pos`` with each missing joint at its last position if tracked <= max_frames ago."""
+        """``pos`` with each missing joint at its last position if tracked <= max_frames ago.
+
+        A frame with every joint only records itself (one check: the common case costs
+        about 2 us); per-joint bookkeeping happens in frames with dropouts.
+        """
+        self._frames_in += 1
+        n = self._frames_in
+        if np.isfinite(pos).all():
+            self._full, self._full_at = pos.copy(), n
+            return pos
+        if self._full is not None:          # joints last seen in the last complete frame
+            older = self._held_at < self._full_at
+            self._held[older] = self._full[older]
+            self._held_at[older] = self._full_at
         seen = np.isfinite(pos).all(axis=1)
-        self._held_age += 1
         self._held[seen] = pos[seen]
-        self._held_age[seen] = 0
-        use = ~seen & (self._held_age <= max_frames)
+        self._held_at[seen] = n
+        use = ~seen & (self._held_at >= 0) & (n - self._held_at <= max_frames)
         if not use.any():
             return pos
         pos = pos.copy()
