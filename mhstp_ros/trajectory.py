@@ -25,9 +25,10 @@ they face. The weight puts both halves on a similar spread: across clips a posit
 varies by centimetres (most joints hardly move), a velocity by tenths of a metre per span,
 so without it the positions would hardly count.
 
-Missing joints: a joint missing in some frames takes the nearest earlier (else later)
-observed position; a joint the sequence never has (a 15-joint layout) is 0 everywhere,
-the same constant for every sequence of that layout.
+Missing joints: the normalisation first interpolates gaps of up to
+``Normalization.bridge`` frames; a joint still missing in some frames takes the nearest
+earlier (else later) observed position; a joint the sequence never has (a 15-joint
+layout) is 0 everywhere, the same constant for every sequence of that layout.
 """
 
 from __future__ import annotations
