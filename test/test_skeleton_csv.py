@@ -448,3 +448,19 @@ def test_real_slice_with_still_bystander_keeps_the_actor(datasets, tmp_path):
         assert got.skeleton.body == 1
         kept = np.arange(len(ref.skeleton)) % 5 != 0
         assert np.array_equal(got.skeleton.positions, ref.skeleton.positions[kept])
+
+
+def test_synthetic_empty_subject_cells_are_named_in_a_warning(tmp_path, caplog):
+    # synthetic: 'subject' may be empty (contract), but a mix of empty and filled cells means
+    # cross-subject splits treat the empty ones as one person; the reader says so
+    seqs = {'a': _facing_seq(-0.2), 'b': _facing_seq(-0.2), 'c': _facing_seq(-0.2)}
+    root = _make(tmp_path, seqs, 'a,wave,1,1,,,\nb,wave,,1,,,\nc,wave,2,1,,,\n', META)
+    with caplog.at_level('WARNING', logger='mhstp_ros.datasets'):
+        ds = load_dataset(str(root))
+    assert [s.subject for s in ds.samples] == ['1', '', '2']
+    assert '1 of 3 samples have an empty subject cell' in caplog.text
+    caplog.clear()
+    root2 = _make(tmp_path / 'all', seqs, 'a,wave,,1,,,\nb,wave,,1,,,\nc,wave,,1,,,\n', META)
+    with caplog.at_level('WARNING', logger='mhstp_ros.datasets'):
+        load_dataset(str(root2))
+    assert 'empty subject cell' not in caplog.text          # none given: nothing to flag

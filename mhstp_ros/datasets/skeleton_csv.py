@@ -486,6 +486,12 @@ def read_skeleton_csv(root: str | Path, *, progress: bool = False) -> Dataset:
                               skeleton=recordings[seq_id][body],
                               subject=rec.get('subject', ''), instance=rec.get('instance', ''),
                               view=rec.get('view', ''), start_s=start, end_s=end))
+    no_subject = sum(1 for s in samples if not s.subject)
+    if 0 < no_subject < len(samples):
+        # cross-subject splits group them as one subject '': say so, it is rarely meant
+        log.warning('%s: %d of %d samples have an empty subject cell in labels.csv; '
+                    'cross-subject splits treat them all as one subject', meta['name'],
+                    no_subject, len(samples))
     if not meta['handedness_given']:
         away, judged = _facing_away_fraction(samples)
         if judged and away > 0.5:
