@@ -406,29 +406,26 @@ def _check_interval(bodies: dict[int, SkeletonSequence], start: float | None,
                         f'(its time_s spans {lo!r}..{hi!r} s)', path, lineno)
 
 
-#: A body faces the sensor when its left shoulder/hip is on the sensor's right (internal -y).
-_LR_PAIRS = np.array([[JOINT_INDEX['shoulder_left'], JOINT_INDEX['shoulder_right']],
-                      [JOINT_INDEX['hip_left'], JOINT_INDEX['hip_right']]])
-
-
 def _facing_away_fraction(samples: list[Sample]) -> tuple[float, int]:
     """Fraction of the samples whose body faces away from the sensor in most frames.
 
-    Facing is read from the person's own left-right axis (left minus right shoulder, else
-    hip): a person facing the sensor (internal ``-x``) has it along internal ``-y``. Returns
-    ``(fraction, n_samples_judged)``.
+    Facing is :func:`mhstp_ros.normalization.facing_vectors` method 2 (normal of lower back
+    and shoulders, towards the person's front; it works for the 15-joint layout too): facing
+    the sensor is internal ``-x``. Frames more side-on than 60 degrees are not counted.
+    Returns ``(fraction, n_samples_judged)``.
     """
+    from mhstp_ros.normalization import facing_vectors
+
     away = judged = 0
     for s in samples:
-        p = s.skeleton.positions
-        lr = p[:, _LR_PAIRS[:, 0]] - p[:, _LR_PAIRS[:, 1]]          # (F, 2, 3)
-        lr = np.where(np.isfinite(lr[:, :1]).all(axis=2, keepdims=True), lr[:, :1], lr[:, 1:])
-        lat = lr[:, 0, 1]
-        ok = np.isfinite(lat) & (np.hypot(lr[:, 0, 0], lat) > 0.05)
+        f = facing_vectors(s.skeleton.positions, 2)
+        with np.errstate(invalid='ignore'):
+            fx = f[:, 0] / np.linalg.norm(f, axis=1)
+        ok = np.abs(fx) > 0.5                     # NaN (unknown facing) compares False
         if ok.sum() < 3:
             continue
         judged += 1
-        away += int(np.count_nonzero(lat[ok] > 0) * 2 > ok.sum())
+        away += int(np.count_nonzero(fx[ok] > 0) * 2 > ok.sum())
     return (away / judged if judged else 0.0), judged
 
 

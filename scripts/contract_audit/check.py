@@ -17,7 +17,8 @@ import numpy as np
 from roots import Root
 
 from mhstp_ros.datasets import load_dataset
-from mhstp_ros.skeleton import JOINT_INDEX, Dataset
+from mhstp_ros.normalization import facing_vectors
+from mhstp_ros.skeleton import Dataset
 
 #: Largest allowed |read - native| in metres: the coarsest twist writes 3 decimals of mm
 #: or 6 decimals of m (rounding error <= 5e-7 m).
@@ -52,13 +53,11 @@ class _Capture(logging.Handler):
 
 
 def facing_x(positions: np.ndarray) -> float:
-    """Median x component of the body's facing direction (left x up).
+    """Median x component of the body's unit facing direction (``facing_vectors`` method 2).
 
     Below 0 = facing the sensor, as every native sample does.
     """
-    left = positions[:, JOINT_INDEX['shoulder_left']] - positions[:, JOINT_INDEX['shoulder_right']]
-    up = positions[:, JOINT_INDEX['head']] - positions[:, JOINT_INDEX['spine']]
-    f = np.cross(left, up)
+    f = facing_vectors(positions, 2)
     return float(np.nanmedian(f[:, 0] / np.linalg.norm(f, axis=1)))
 
 
