@@ -639,20 +639,19 @@ class OnlineRecognizer:
         cache = {} if cache is None else cache
         labels = [s.label for s, *_ in per_sample]
         counts = [len(w) for _, _, w, _, _ in per_sample]
+        # windows outside an annotated interval (samples cut from a stream), None for clips
+        outside = [None if iv is None else ground_truth_labels(
+            [w.t_start for w in wins], [w.t_end for w in wins], [iv])
+            for _, _, wins, _, iv in per_sample]
         if c.labels == 'auto':
-            outside = [None if iv is None else ground_truth_labels(
-                [w.t_start for w in wins], [w.t_end for w in wins], [iv])
-                for _, _, wins, _, iv in per_sample]
             neutral = auto_labels(counts, labels, n_edge=n_edge,
                                   neutral_classes=c.neutral_classes, outside=outside)
         elif c.labels == 'motion':
             speeds = [window_speeds(q.times, q.positions, b) for _, q, _, b, _ in per_sample]
             neutral = motion_labels(speeds, labels, neutral_classes=c.neutral_classes)
-        else:
-            neutral = np.concatenate([
-                ground_truth_labels([w.t_start for w in wins], [w.t_end for w in wins],
-                                    [iv]) | (s.label in c.neutral_classes)
-                for s, _, wins, _, iv in per_sample])
+        else:                    # ground truth: every sample has an interval (checked on fit)
+            neutral = np.concatenate([out | (lab in c.neutral_classes)
+                                      for out, lab in zip(outside, labels, strict=True)])
         vecs = np.stack([self._cached_vector(w, cache) for _, _, ws, _, _ in per_sample
                          for w in ws])
         # non-neutral runs of the action classes
