@@ -10,9 +10,10 @@ and return a new array of the same shape. Missing joints stay ``NaN``: nothing i
   time (occlusion, a leg behind furniture); without this each dropout removes the joint and
   the bones below it from the size-normalised skeleton for those frames, and the motion
   history sees points vanish and reappear: with the knees and feet missing in 40 % of random
-  frames, a real UTD-MHAD slice fell from 93.75 to 68.75 % offline cross-subject; bridged, it
-  is back at 93.75 (docs/datasets.md, "Contract audit"). Longer gaps and joints never
-  tracked stay missing.
+  frames, a real UTD-MHAD slice fell from 93.75 to 68.75 % offline cross-subject in the
+  first audit run; bridged, ``scripts/contract_audit/run.py`` prints 93.75, as without
+  dropouts (docs/datasets.md, "Contract audit"). Longer gaps and joints never tracked stay
+  missing.
 
 * Location: subtract the hip centre, i.e. the ``hip_center`` joint or, where it is missing
   (OpenNI/NiTE 15-joint data), the midpoint of ``hip_left``/``hip_right``. Per-frame centring is
