@@ -313,11 +313,24 @@ def test_stage2_arm_grid_streams_and_round_trips(samples, tmp_path):
     assert _run(rec2.new_session(), pos, times) == out
 
 
-def test_segmentation_calibration_needs_enough_subjects(samples):
+def test_segmentation_calibration_with_few_subjects(samples):
+    # two training people: two subject folds (was: no calibration, the defaults)
     two = [dataclasses.replace(s, subject=str(i % 2)) for i, s in enumerate(samples)]
     rec = OnlineRecognizer(_config(routing='threshold')).fit(two)
-    assert (rec.n_edge_, rec.confirm_windows_, rec.min_run_windows_) == (3, 2, 2)
-    assert 'subject(s) < 3 folds' in rec.segmentation_cv_['note']
+    cv = rec.segmentation_cv_
+    assert (cv['by'], cv['folds']) == ('subject', 2)
+    assert len(cv['stream_f1']) == 3 * 2 * 3            # n_edge x confirm x min_run
+    assert (rec.n_edge_, rec.confirm_windows_, rec.min_run_windows_) == \
+        tuple(cv['chosen'][k] for k in ('n_edge', 'confirm_windows', 'min_run_windows'))
+    # one person: folds over the clips
+    one = [dataclasses.replace(s, subject='p') for s in samples]
+    cv1 = OnlineRecognizer(_config(routing='threshold')).fit(one).segmentation_cv_
+    assert (cv1['by'], cv1['folds']) == ('sample', 3)
+    # too few clips of one person to fold: the configured values, and the model says why
+    few = one[:3] + one[-2:]
+    rec5 = OnlineRecognizer(_config(routing='threshold', n_edge=2)).fit(few)
+    assert rec5.n_edge_ == 2 and rec5.segmentation_cv_['by'] == 'none'
+    assert "5 clip(s) of one subject" in rec5.segmentation_cv_['note']
 
 
 def test_fitted_threshold_survives_save_load(recognizer, tmp_path, monkeypatch):
