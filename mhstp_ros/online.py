@@ -863,8 +863,8 @@ class OnlineRecognizer:
         close to the motion), and how long a neutral pose must last to end an action, or an
         action to count at all, depends on the people and the sensor; the thesis fixed
         them (3 edge windows, one confirming window). Here they are fitted: the training
-        subjects are split into ``routing_folds`` folds (as many as there are subjects when
-        fewer; a single subject's clips are folded by clip); for each ``n_edge`` candidate the
+        subjects are split into ``routing_folds`` folds (one per subject when there are fewer;
+        with a single subject the configured values are used); for each ``n_edge`` candidate the
         whole model (neutral SVM, graph, stage 2, routing) is refitted on the other folds;
         the held-out subjects' clips are joined into one continuous stream per subject (1 s
         of neutral hold between clips, :func:`mhstp_ros.eval_online.concatenate_samples`)
@@ -886,23 +886,14 @@ class OnlineRecognizer:
         edges, confirms, min_runs = self._segmentation_candidates()
         default = (int(c.n_edge), int(c.confirm_windows), int(c.min_run_windows))
         subjects = sorted({str(s.subject) for s, *_ in per_sample}, key=natural_key)
-        if len(subjects) >= 2:
-            # as many subject folds as there are subjects, up to routing_folds: two
-            # training people still say how long the rest at a clip's ends is
-            k = min(int(c.routing_folds), len(subjects))
-            fold_of = {g: i % k for i, g in enumerate(subjects)}
-            folds = np.array([fold_of[str(s.subject)] for s, *_ in per_sample])
-            by = 'subject'
-        else:
-            # one person: folds over the clips (the held-out stream is the same person,
-            # so its F1 is optimistic, but the edge length is a property of the clips)
-            k = int(c.routing_folds)
-            if len(per_sample) < 2 * k:
-                return default, {'by': 'none',
-                                 'note': f'{len(per_sample)} clip(s) of one subject < '
-                                         f'{2 * k}: configured values used'}
-            folds = np.arange(len(per_sample)) % k
-            by = 'sample'
+        if len(subjects) < 2:
+            return default, {'by': 'none', 'note': 'one training subject: no held-out '
+                                                   'person to fit the segmentation on'}
+        # one fold per subject when there are fewer than routing_folds: two training people
+        # still say how much rest a clip has at its ends on this sensor
+        k = min(int(c.routing_folds), len(subjects))
+        fold_of = {g: i % k for i, g in enumerate(subjects)}
+        folds = np.array([fold_of[str(s.subject)] for s, *_ in per_sample])
         # a smaller neutral-SVM sample keeps the refits affordable (RBF fit ~ n^2)
         inner_cfg = {'n_edge_candidates': (), 'confirm_candidates': (),
                      'min_run_candidates': (),
@@ -968,7 +959,7 @@ class OnlineRecognizer:
         best = max(f1.values())
         chosen = next(key for key in f1 if f1[key] >= best - 1e-12)   # insertion order
         return chosen, {
-            'by': by, 'folds': k, 'objective': 'stream_f1',
+            'by': 'subject', 'folds': k, 'objective': 'stream_f1',
             'stream_f1': {'/'.join(map(str, key)): round(v, 4) for key, v in f1.items()},
             'key': 'n_edge/confirm_windows/min_run_windows',
             'clip_accuracy': {str(e): round(a, 4) for e, a in accuracy.items()},

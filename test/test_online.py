@@ -322,15 +322,12 @@ def test_segmentation_calibration_with_few_subjects(samples):
     assert len(cv['stream_f1']) == 3 * 2 * 3            # n_edge x confirm x min_run
     assert (rec.n_edge_, rec.confirm_windows_, rec.min_run_windows_) == \
         tuple(cv['chosen'][k] for k in ('n_edge', 'confirm_windows', 'min_run_windows'))
-    # one person: folds over the clips
+    # one person: no held-out person, the configured values, and the model says why
     one = [dataclasses.replace(s, subject='p') for s in samples]
-    cv1 = OnlineRecognizer(_config(routing='threshold')).fit(one).segmentation_cv_
-    assert (cv1['by'], cv1['folds']) == ('sample', 3)
-    # too few clips of one person to fold: the configured values, and the model says why
-    few = one[:3] + one[-2:]
-    rec5 = OnlineRecognizer(_config(routing='threshold', n_edge=2)).fit(few)
-    assert rec5.n_edge_ == 2 and rec5.segmentation_cv_['by'] == 'none'
-    assert "5 clip(s) of one subject" in rec5.segmentation_cv_['note']
+    rec1 = OnlineRecognizer(_config(routing='threshold', n_edge=2)).fit(one)
+    assert (rec1.n_edge_, rec1.confirm_windows_, rec1.min_run_windows_) == (2, 2, 2)
+    assert rec1.segmentation_cv_['by'] == 'none'
+    assert 'one training subject' in rec1.segmentation_cv_['note']
 
 
 def test_fitted_threshold_survives_save_load(recognizer, tmp_path, monkeypatch):

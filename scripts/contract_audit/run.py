@@ -98,6 +98,11 @@ def main(argv: list[str] | None = None) -> int:
         expect.append(('joint-flicker fix: v_nan_legs online segmented within 5 points of '
                        f'plain ({on["v_nan_legs"][0]:.2f} vs {on["plain"][0]:.2f})',
                        on['v_nan_legs'][0] >= on['plain'][0] - 5))
+    for name in ('v_drop', 'v_drop_only', 'nite15'):
+        d, p = on.get(name, (None, None))[1], on.get('plain', (None, None))[1]
+        if d is not None and p is not None:
+            expect.append((f'frame-drop fix: {name} stream F1 within 0.1 of plain '
+                           f'({d:.3f} vs {p:.3f})', d >= p - 0.1))
     for s in ('stream', 'tiny_stream'):
         a, g = on.get(s, (None, None))[1], on.get(f'{s} gt', (None, None))[1]
         if a is not None and g is not None:
