@@ -46,6 +46,8 @@ class MHSTPFeaturizer:
             :attr:`n_mhstp_features` columns are exactly the features without it.
         trajectory_trim: fraction of the motion left out at each end of the trajectory
             (:func:`mhstp_ros.trajectory.motion_span`).
+        kinematics: append the arm-kinematics vector of :mod:`mhstp_ros.kinematics` after
+            the trajectory part, unscaled.
 
     Attributes:
         bone_lengths_: (n_bones,) reference lengths learned from the training samples, or
@@ -54,13 +56,14 @@ class MHSTPFeaturizer:
 
     def __init__(self, config=None, *, learn_sizes: bool = True, extra_grids: tuple = (),
                  augment: bool = False, trajectory_steps: int = 0,
-                 trajectory_trim: float = MOTION_TRIM):
+                 trajectory_trim: float = MOTION_TRIM, kinematics: bool = False):
         self.config = config
         self.learn_sizes = learn_sizes
         self.extra_grids = extra_grids
         self.augment = augment
         self.trajectory_steps = trajectory_steps
         self.trajectory_trim = trajectory_trim
+        self.kinematics = kinematics
 
     def _config(self):
         from mhstp_ros.mhstp import MHSTPConfig
@@ -84,9 +87,15 @@ class MHSTPFeaturizer:
         return n_trajectory_features(steps) if steps > 0 else 0
 
     @property
+    def n_kinematics_features(self) -> int:
+        """Length of the kinematics part (0 without ``kinematics``)."""
+        from mhstp_ros.kinematics import N_KINEMATICS_FEATURES
+        return N_KINEMATICS_FEATURES if self.kinematics else 0
+
+    @property
     def n_features(self) -> int:
         """Length of one feature vector."""
-        return self.n_mhstp_features + self.n_trajectory_features
+        return self.n_mhstp_features + self.n_trajectory_features + self.n_kinematics_features
 
     def fit(self, samples: Sequence[Sample]) -> MHSTPFeaturizer:
         """Learn the reference bone lengths from the training ``samples``."""
@@ -116,6 +125,11 @@ class MHSTPFeaturizer:
             from mhstp_ros.trajectory import trajectory_features
             blocks.append(trajectory_features(positions, int(self.trajectory_steps),
                                               trim=float(self.trajectory_trim),
+                                              normalization=self._config().normalization,
+                                              bone_lengths=self.bone_lengths_))
+        if self.kinematics:
+            from mhstp_ros.kinematics import kinematics_features
+            blocks.append(kinematics_features(positions,
                                               normalization=self._config().normalization,
                                               bone_lengths=self.bone_lengths_))
         return blocks[0] if len(blocks) == 1 else np.hstack(blocks)

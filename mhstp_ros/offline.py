@@ -10,7 +10,10 @@ training samples), a reducer (:mod:`mhstp_ros.reduction`, OCL by default) and a 
 With ``trajectory_steps`` a second view, the joint trajectories of
 :mod:`mhstp_ros.trajectory`, gets its own PCA and a classifier of the same kind; a sample's
 class scores are the sum of both views' scores (late fusion: each view keeps its own
-reduced space, so neither drowns the other's variance in a shared PCA).
+reduced space, so neither drowns the other's variance in a shared PCA). With
+``kinematics`` a third view, the arm kinematics of :mod:`mhstp_ros.kinematics` (velocity
+covariances and rotation sense of the arm joints), is added the same way, reduced by a PCA
+of its standardised columns (:func:`mhstp_ros.reduction.standardized_pca`, full rank).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from mhstp_ros.classifiers import classifier_from_arrays, make_classifier
 from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.features import MHSTPFeaturizer
 from mhstp_ros.model_io import load_model, save_model
-from mhstp_ros.reduction import linear_map, make_reducer, reducer_from_arrays
+from mhstp_ros.reduction import linear_map, make_reducer, reducer_from_arrays, standardized_pca
 from mhstp_ros.skeleton import BONES, JOINTS, Sample
 from mhstp_ros.trajectory import MOTION_TRIM
 
@@ -58,12 +61,15 @@ class OfflineRecognizer:
         trajectory_components: reduced dimension of the trajectory view.
         trajectory_trim: fraction of the motion left out at each end of a trajectory
             (:func:`mhstp_ros.trajectory.motion_span`; 0 = first to last frame).
+        kinematics: add the arm-kinematics view (:mod:`mhstp_ros.kinematics`), classified
+            by a classifier built like the main one on its standardised PCA.
 
     Attributes (after :meth:`fit`):
         featurizer_, reducer_, classifier_, classes_; with the trajectory view also
-        trajectory_reducer_, trajectory_classifier_ and fusion_temperature_ (softmax
-        temperature of the summed scores, fitted on the two classifiers' cross-validated
-        training scores).
+        trajectory_reducer_, trajectory_classifier_; with the kinematics view
+        kinematics_reducer_, kinematics_classifier_; with either, fusion_temperature_
+        (softmax temperature of the summed scores, fitted on the classifiers'
+        cross-validated training scores).
     """
 
     def __init__(self, config=None, *, reducer: str = 'ocl', n_components: int = 40,
@@ -71,7 +77,7 @@ class OfflineRecognizer:
                  classifier_params: dict | None = None, learn_sizes: bool = True,
                  extra_grids: tuple = (), augment: bool = False,
                  trajectory_steps: int = 0, trajectory_components: int = 40,
-                 trajectory_trim: float = MOTION_TRIM):
+                 trajectory_trim: float = MOTION_TRIM, kinematics: bool = False):
         self.config = config
         self.reducer = reducer
         self.n_components = n_components
@@ -84,6 +90,7 @@ class OfflineRecognizer:
         self.trajectory_steps = trajectory_steps
         self.trajectory_components = trajectory_components
         self.trajectory_trim = trajectory_trim
+        self.kinematics = kinematics
 
     def make_featurizer(self) -> MHSTPFeaturizer:
         """An unfitted featurizer with this recognizer's grids and augmentation."""
@@ -100,12 +107,23 @@ class OfflineRecognizer:
         return MHSTPFeaturizer(self._config(), learn_sizes=self.learn_sizes,
                                extra_grids=self.extra_grids, augment=self.augment,
                                trajectory_steps=steps,
-                               trajectory_trim=float(self.trajectory_trim))
+                               trajectory_trim=float(self.trajectory_trim),
+                               kinematics=bool(self.kinematics))
 
     @property
     def uses_trajectory(self) -> bool:
         """Whether the trajectory view is on."""
         return int(self.trajectory_steps) > 0
+
+    @property
+    def uses_kinematics(self) -> bool:
+        """Whether the kinematics view is on."""
+        return bool(self.kinematics)
+
+    @property
+    def uses_fusion(self) -> bool:
+        """Whether class scores are summed over more than the MH-STP view."""
+        return self.uses_trajectory or self.uses_kinematics
 
     def _config(self):
         from mhstp_ros.mhstp import MHSTPConfig
@@ -138,19 +156,30 @@ class OfflineRecognizer:
         self.classifier_ = make_classifier(self.classifier, **self.classifier_params)
         self.classifier_.fit(z, y)
         self.classes_ = self.classifier_.classes_
+        views = [self.classifier_]
         if self.uses_trajectory:
             self.trajectory_reducer_ = make_reducer(
                 'pca', min(int(self.trajectory_components), len(x) - 1))
             zt = self.trajectory_reducer_.fit_transform(self.trajectory_part(x), y)
             self.trajectory_classifier_ = make_classifier(self.classifier,
                                                           **self.classifier_params).fit(zt, y)
-            cv, cv_t = self.classifier_.cv_scores_, self.trajectory_classifier_.cv_scores_
+            views.append(self.trajectory_classifier_)
+        if self.uses_kinematics:
+            xk = self.kinematics_part(x)
+            self.kinematics_reducer_ = standardized_pca(
+                xk, max(min(xk.shape[1], len(x) - 1), 1))
+            zk = linear_map(self.kinematics_reducer_, xk.astype(np.float64))
+            self.kinematics_classifier_ = make_classifier(self.classifier,
+                                                          **self.classifier_params).fit(zk, y)
+            views.append(self.kinematics_classifier_)
+        if len(views) > 1:
+            cvs = [v.cv_scores_ for v in views]
             _, yi = np.unique(y, return_inverse=True)
             # without held-out scores (a class too small for the SVM's 3 folds) the sum's
-            # temperature falls back to the sum of the two views' own temperatures
+            # temperature falls back to the sum of the views' own temperatures
             self.fusion_temperature_ = (
-                fit_temperature(cv + cv_t, yi) if cv is not None and cv_t is not None
-                else self.classifier_.temperature_ + self.trajectory_classifier_.temperature_)
+                fit_temperature(np.sum(cvs, axis=0), yi) if all(c is not None for c in cvs)
+                else float(sum(v.temperature_ for v in views)))
         return self
 
     def mhstp_part(self, features: np.ndarray) -> np.ndarray:
@@ -159,7 +188,13 @@ class OfflineRecognizer:
 
     def trajectory_part(self, features: np.ndarray) -> np.ndarray:
         """The trajectory columns of feature rows (needs the trajectory view)."""
-        return features[:, self.featurizer_.n_mhstp_features:]
+        a = self.featurizer_.n_mhstp_features
+        return features[:, a:a + self.featurizer_.n_trajectory_features]
+
+    def kinematics_part(self, features: np.ndarray) -> np.ndarray:
+        """The kinematics columns of feature rows (needs the kinematics view)."""
+        f = self.featurizer_
+        return features[:, f.n_mhstp_features + f.n_trajectory_features:]
 
     def _check_fitted(self) -> None:
         if not hasattr(self, 'classifier_'):
@@ -175,8 +210,9 @@ class OfflineRecognizer:
         self._check_fitted()
         return self.reducer_.transform(self.mhstp_part(np.asarray(features)))
 
-    def reduce_views(self, features: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """Reduced MH-STP view (n, n_components) and trajectory view (``None`` if off).
+    def reduce_views(self, features: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Reduced MH-STP, trajectory and kinematics views (``None`` for a view that is off).
 
         Plain linear maps without scikit-learn's input validation: the online stage 2 calls
         this once per decided run on a 70 000-wide row, where validating and converting the
@@ -190,25 +226,33 @@ class OfflineRecognizer:
         z = linear_map(self.reducer_, self.mhstp_part(x))
         zt = linear_map(self.trajectory_reducer_, self.trajectory_part(x)) \
             if self.uses_trajectory else None
-        return z, zt
+        zk = linear_map(self.kinematics_reducer_, self.kinematics_part(x)) \
+            if self.uses_kinematics else None
+        return z, zt, zk
 
-    def scores_reduced(self, z: np.ndarray, zt: np.ndarray | None = None) -> np.ndarray:
-        """(n, n_classes) class scores from :meth:`reduce_views`; both views' summed."""
+    def scores_reduced(self, z: np.ndarray, zt: np.ndarray | None = None,
+                       zk: np.ndarray | None = None) -> np.ndarray:
+        """(n, n_classes) class scores from :meth:`reduce_views`; every view's summed."""
         self._check_fitted()
         s = self.classifier_.class_scores(z)
         if self.uses_trajectory:
             if zt is None:
                 raise ConfigError('this model has a trajectory view: pass its reduced rows')
             s = s + self.trajectory_classifier_.class_scores(zt)
+        if self.uses_kinematics:
+            if zk is None:
+                raise ConfigError('this model has a kinematics view: pass its reduced rows')
+            s = s + self.kinematics_classifier_.class_scores(zk)
         return s
 
-    def proba_reduced(self, z: np.ndarray, zt: np.ndarray | None = None) -> np.ndarray:
+    def proba_reduced(self, z: np.ndarray, zt: np.ndarray | None = None,
+                      zk: np.ndarray | None = None) -> np.ndarray:
         """(n, n_classes) confidences from :meth:`reduce_views` (softmax of the scores)."""
         from scipy.special import softmax
-        if not self.uses_trajectory:
+        if not self.uses_fusion:
             self._check_fitted()
             return self.classifier_.predict_proba(z)
-        return softmax(self.scores_reduced(z, zt) / self.fusion_temperature_, axis=1)
+        return softmax(self.scores_reduced(z, zt, zk) / self.fusion_temperature_, axis=1)
 
     def scores_features(self, features: np.ndarray) -> np.ndarray:
         """(n, n_classes) class scores of feature rows; both views' scores summed."""
@@ -256,6 +300,7 @@ class OfflineRecognizer:
             'trajectory_steps': int(self.trajectory_steps),
             'trajectory_components': int(self.trajectory_components),
             'trajectory_trim': float(self.trajectory_trim),
+            'kinematics': bool(self.kinematics),
             'classes': [str(c) for c in self.classes_],
         }
 
@@ -276,6 +321,12 @@ class OfflineRecognizer:
                 arrays[f'trajreducer_{k}'] = v
             for k, v in self.trajectory_classifier_.to_arrays().items():
                 arrays[f'trajclassifier_{k}'] = v
+        if self.uses_kinematics:
+            for k, v in self.kinematics_reducer_.to_arrays().items():
+                arrays[f'kinreducer_{k}'] = v
+            for k, v in self.kinematics_classifier_.to_arrays().items():
+                arrays[f'kinclassifier_{k}'] = v
+        if self.uses_fusion:
             arrays['fusion_temperature'] = np.array(self.fusion_temperature_, np.float64)
         if self.featurizer_.bone_lengths_ is not None:
             arrays['bone_lengths'] = np.asarray(self.featurizer_.bone_lengths_, np.float64)
@@ -322,7 +373,8 @@ class OfflineRecognizer:
                       augment=bool(meta.get('augment', False)),
                       trajectory_steps=int(meta.get('trajectory_steps', 0)),
                       trajectory_components=int(meta.get('trajectory_components', 40)),
-                      trajectory_trim=float(meta.get('trajectory_trim', 0.0)))
+                      trajectory_trim=float(meta.get('trajectory_trim', 0.0)),
+                      kinematics=bool(meta.get('kinematics', False)))
         except (KeyError, TypeError, ValueError) as exc:  # ValueError includes ConfigError
             raise ModelError(f'{path}: incomplete offline model metadata ({exc})') from None
         red = _prefixed(arrays, 'reducer_')
@@ -339,8 +391,15 @@ class OfflineRecognizer:
                 obj.trajectory_classifier_ = classifier_from_arrays(
                     obj.classifier, _prefixed(arrays, 'trajclassifier_'),
                     obj.classifier_params)
+            if obj.uses_kinematics:
+                obj.kinematics_reducer_ = reducer_from_arrays(
+                    'pca', _prefixed(arrays, 'kinreducer_'))
+                obj.kinematics_classifier_ = classifier_from_arrays(
+                    obj.classifier, _prefixed(arrays, 'kinclassifier_'),
+                    obj.classifier_params)
+            if obj.uses_fusion:
                 if 'fusion_temperature' not in arrays:
-                    raise ModelError('no fusion_temperature for the trajectory view')
+                    raise ModelError('no fusion_temperature for the fused views')
                 obj.fusion_temperature_ = float(arrays['fusion_temperature'])
         except ModelError as exc:
             raise ModelError(f'{path}: {exc}') from None
@@ -365,6 +424,17 @@ class OfflineRecognizer:
                                  'disagree')
             if list(tc.classes_) != list(obj.classifier_.classes_):
                 raise ModelError(f'{path}: the two views disagree on the class list')
+        if obj.uses_kinematics:
+            n_kin = obj.featurizer_.n_kinematics_features
+            kr, kc = obj.kinematics_reducer_, obj.kinematics_classifier_
+            if kr.components_.shape[1] != n_kin:
+                raise ModelError(f'{path}: kinematics reducer expects '
+                                 f'{kr.components_.shape[1]} features, the view has {n_kin}')
+            if kc.n_features_in_ != kr.components_.shape[0]:
+                raise ModelError(f'{path}: kinematics classifier and reducer dimensions '
+                                 'disagree')
+            if list(kc.classes_) != list(obj.classifier_.classes_):
+                raise ModelError(f'{path}: the kinematics view disagrees on the class list')
         bones = arrays.get('bone_lengths')
         if bones is not None and (bones.shape != (len(BONES),) or bones.dtype.kind != 'f'):
             raise ModelError(f'{path}: bone_lengths must be {len(BONES)} floats, got shape '

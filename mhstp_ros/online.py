@@ -81,7 +81,7 @@ LEGACY_CONFIG: dict = {
     'stage2_pool': 1, 'stage2_arm_grid': False, 'n_edge_candidates': (),
     'confirm_candidates': (), 'min_run_candidates': (), 'stage2_features': 'superposed',
     'stage2_cells': 15, 'stage2_augment': False, 'stage2_context': 0,
-    'stage2_direction_grid': False, 'stage2_trajectory': 0,
+    'stage2_direction_grid': False, 'stage2_trajectory': 0, 'stage2_kinematics': False,
 }
 
 
@@ -153,7 +153,11 @@ class OnlineConfig:
       (``stage2_trajectory`` resampling steps, :mod:`mhstp_ros.trajectory`, PCA
       ``stage2_trajectory_dim``, same classifier; 0 turns it off), its instants spread
       over the middle of the run's motion (``stage2_trajectory_trim``: the run the neutral
-      SVM cuts is shorter than the training clip, so first-to-last frame would misalign).
+      SVM cuts is shorter than the training clip, so first-to-last frame would misalign),
+      and to those of an arm-kinematics view (``stage2_kinematics``,
+      :mod:`mhstp_ros.kinematics`: velocity covariances and rotation sense of the arm
+      joints; runs of the training subjects' inner folds 90.3 -> 94.0 % on UTD-MHAD,
+      95.9 -> 97.4 % on KARD, ``scripts/explore_kinematics.py``).
       The thesis superposes the short MH-STPs instead (``'superposed'``, with ``pool`` /
       ``stage2_pool``); those are normalised with a running yaw estimate, which on a
       pre-cut clip starts from its first frames: UTD-MHAD cross-subject 81.6 % superposed
@@ -208,6 +212,7 @@ class OnlineConfig:
     stage2_trajectory: int = 16
     stage2_trajectory_dim: int = 40
     stage2_trajectory_trim: float = MOTION_TRIM
+    stage2_kinematics: bool = True
     pool: int = 3
     min_run_windows: int = 2
     confirm_windows: int = 2
@@ -463,7 +468,8 @@ class OnlineRecognizer:
                                   augment=bool(c.stage2_augment),
                                   trajectory_steps=int(c.stage2_trajectory),
                                   trajectory_components=int(c.stage2_trajectory_dim),
-                                  trajectory_trim=float(c.stage2_trajectory_trim))
+                                  trajectory_trim=float(c.stage2_trajectory_trim),
+                                  kinematics=bool(c.stage2_kinematics))
         model.featurizer_ = model.make_featurizer()
         model.featurizer_.bone_lengths_ = np.asarray(self.bone_lengths_, dtype=np.float64)
         model.featurizer_.fitted_ = True
@@ -1111,8 +1117,8 @@ class OnlineRecognizer:
                 if positions is None or len(positions) == 0:
                     raise ConfigError('the batch stage 2 needs the frames of the run')
                 m2 = self.stage2_model_
-                z2, zt = m2.reduce_views(self.stage2_batch_vector(positions))
-                proba = m2.proba_reduced(z2, zt)[0]
+                z2, *views = m2.reduce_views(self.stage2_batch_vector(positions))
+                proba = m2.proba_reduced(z2, *views)[0]
                 classes = m2.classes_
             else:
                 full = self.stage2_vector(raws, n_frames, extras)

@@ -54,7 +54,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from mhstp_ros.errors import ConfigError, ModelError
 
 __all__ = ['OrthogonalClassLearning', 'PCAReducer', 'REDUCERS', 'make_reducer',
-           'reducer_from_arrays', 'linear_map']
+           'reducer_from_arrays', 'linear_map', 'standardized_pca']
 
 #: Singular values below ``_RANK_TOL * largest`` are treated as zero (no information).
 _RANK_TOL = 1e-10
@@ -291,6 +291,24 @@ REDUCERS: dict[str, type[_LinearReducer]] = {
     'ocl': OrthogonalClassLearning,
     'pca': PCAReducer,
 }
+
+
+def standardized_pca(x: np.ndarray, n_components: int) -> PCAReducer:
+    """PCA of the standardised columns of ``x``, as one fitted :class:`PCAReducer`.
+
+    For views whose columns have unrelated units (covariance ratios, log energies,
+    distances in metres: :mod:`mhstp_ros.kinematics`): every column is scaled to unit
+    variance over the training rows (a constant column keeps scale 1), then PCA. The scaling
+    is folded into the reducer (``components_ / scale``), so it maps, saves and loads like any
+    other PCA reducer: ``(x - mean_) @ components_.T = ((x - mean_) / scale) @ vt.T``.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    scale = x.std(axis=0)
+    scale[~(scale > 1e-12)] = 1.0
+    red = PCAReducer(n_components).fit(x / scale)
+    red.mean_ = red.mean_ * scale
+    red.components_ = red.components_ / scale
+    return red
 
 
 def linear_map(reducer: _LinearReducer, x: np.ndarray) -> np.ndarray:

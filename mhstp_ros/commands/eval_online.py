@@ -92,6 +92,10 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
                    metavar='STEPS',
                    help='batch stage 2 adds the joint-trajectory view (mhstp_ros.trajectory) '
                         'with STEPS resampling steps; 0 = off')
+    p.add_argument('--stage2-kinematics', action=argparse.BooleanOptionalAction,
+                   default=d.stage2_kinematics,
+                   help='batch stage 2 adds the arm-kinematics view (mhstp_ros.kinematics: '
+                        'velocity covariances and rotation sense of the arm joints)')
     p.add_argument('--stage2-trajectory-dim', type=int, default=d.stage2_trajectory_dim,
                    metavar='N', help='reduced dimension of the trajectory view')
     p.add_argument('--stage2-trajectory-trim', type=float, default=d.stage2_trajectory_trim,
@@ -158,6 +162,7 @@ def config_from_args(args: argparse.Namespace):
         stage2_trajectory=args.stage2_trajectory,
         stage2_trajectory_dim=args.stage2_trajectory_dim,
         stage2_trajectory_trim=args.stage2_trajectory_trim,
+        stage2_kinematics=args.stage2_kinematics,
         stage2_arm_segments=args.stage2_arm_segments, relative_threshold=args.relative_threshold,
         routing=args.routing,
         em_iter=args.em_iter, window_frames=args.window_frames, window_s=args.window_s,
