@@ -184,7 +184,8 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
              progress: bool = False, learn_sizes: bool = True,
              extra_grids: Sequence = (), augment: bool = False, split_by: str = 'class',
              trajectory_steps: int = 0, trajectory_components: int = 40,
-             trajectory_trim: float = MOTION_TRIM, on_split: Callable[[str], None] | None = None
+             trajectory_trim: float = MOTION_TRIM, kinematics: bool = False,
+             on_split: Callable[[str], None] | None = None
              ) -> dict[tuple[int, int], list[CellResult]]:
     """Run ``protocol`` for every MH-STP config x variant on shared splits.
 
@@ -193,8 +194,8 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
     ``extra_grids`` are stacked beside every config's MH-STP and ``augment`` adds augmented
     training copies (see :class:`~mhstp_ros.offline.OfflineRecognizer`); test samples are
     never augmented. ``split_by`` is the thesis Tests 1-2 split (:func:`splits_for`).
-    ``trajectory_steps`` > 0 adds the joint-trajectory view (late fusion, see
-    :class:`~mhstp_ros.offline.OfflineRecognizer`).
+    ``trajectory_steps`` > 0 adds the joint-trajectory view and ``kinematics`` the
+    arm-kinematics view (late fusion, see :class:`~mhstp_ros.offline.OfflineRecognizer`).
 
     Returns:
         ``{(config index, variant index): [CellResult per (subset, test)]}``; MSR thesis /
@@ -242,7 +243,8 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
                                            extra_grids=tuple(extra_grids),
                                            augment=augment,
                                            trajectory_steps=trajectory_steps,
-                                           trajectory_trim=trajectory_trim).fit(train)
+                                           trajectory_trim=trajectory_trim,
+                                           kinematics=kinematics).fit(train)
                     t0 = time.perf_counter()
                     x_te = feat.transform([samples[i] for i in split.test])
                     feat_s = (time.perf_counter() - t0) / max(len(split.test), 1)
@@ -257,7 +259,7 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
                             learn_sizes=learn_sizes, extra_grids=tuple(extra_grids),
                             augment=augment, trajectory_steps=trajectory_steps,
                             trajectory_components=trajectory_components,
-                            trajectory_trim=trajectory_trim)
+                            trajectory_trim=trajectory_trim, kinematics=kinematics)
                         model.featurizer_ = feat
                         model.fit_features(x_tr, y_tr)
                         t1 = time.perf_counter()

@@ -56,7 +56,8 @@ def test_online_stage2_options():
     cfg, _ = config_from_args(p.parse_args([]))
     assert (cfg.stage2_features, cfg.stage2_cells, cfg.stage2_context) == ('batch', 15, 2)
     assert (cfg.stage2_classifier, cfg.stage2_svm_c, cfg.stage2_arm_grid) == ('rbf', 10.0, True)
-    assert not cfg.stage2_augment and cfg.stage2_direction_grid
+    assert not cfg.stage2_augment and cfg.stage2_direction_grid and cfg.stage2_kinematics
+    assert not config_from_args(p.parse_args(['--no-stage2-kinematics']))[0].stage2_kinematics
     assert not config_from_args(p.parse_args(['--no-stage2-direction-grid']))[0] \
         .stage2_direction_grid
     cfg, _ = config_from_args(p.parse_args([
@@ -77,6 +78,8 @@ def test_offline_yaw_option():
     args = p.parse_args(['offline', '--dataset', 'x', '--yaw', 'first', '--cells', '15'])
     cfg = _config(args)
     assert cfg.normalization.yaw == 'first' and cfg.shape == (15, 15, 15)
+    assert not args.kinematics
+    assert p.parse_args(['offline', '--dataset', 'x', '--kinematics']).kinematics
 
 
 def test_offline_direction_grid_options():

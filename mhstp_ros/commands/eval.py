@@ -113,6 +113,11 @@ def _register_offline(sub: argparse._SubParsersAction) -> None:
     g.add_argument('--trajectory-trim', type=float, default=MOTION_TRIM, metavar='Q',
                    help='--trajectory spans the frames between Q and 1-Q of the cumulative '
                         f'joint motion (default {MOTION_TRIM:g}; 0 = first to last frame)')
+    g.add_argument('--kinematics', action='store_true',
+                   help='add the arm-kinematics view (mhstp_ros.kinematics: velocity '
+                        'covariances, rotation sense and hand distance of the arm joints, '
+                        'standardised PCA and its own classifier, class scores added); on in '
+                        'the online stage 2')
     g.add_argument('--augment', action='store_true',
                    help='add augmented copies of the training samples (time warp, crops, '
                         'small yaw turns; mhstp_ros.augmentation); test samples are never '
@@ -228,7 +233,7 @@ def run_offline(args: argparse.Namespace) -> int:
         'subsets': args.subsets, 'tests': args.tests, 'command': ' '.join(sys.argv),
         'exclude_labels': args.exclude_labels, 'split_by': args.split_by,
         'trajectory_steps': args.trajectory, 'trajectory_components': args.trajectory_dim,
-        'trajectory_trim': args.trajectory_trim,
+        'trajectory_trim': args.trajectory_trim, 'kinematics': args.kinematics,
     }
     if args.trajectory and (args.trajectory < 2 or args.trajectory_dim < 1
                             or not 0 <= args.trajectory_trim < 0.5):
@@ -236,7 +241,7 @@ def run_offline(args: argparse.Namespace) -> int:
                           f'and --trajectory-trim in [0, 0.5), got {args.trajectory}, '
                           f'{args.trajectory_dim} and {args.trajectory_trim}')
     traj = {'trajectory_steps': args.trajectory, 'trajectory_components': args.trajectory_dim,
-            'trajectory_trim': args.trajectory_trim}
+            'trajectory_trim': args.trajectory_trim, 'kinematics': args.kinematics}
     t0 = time.perf_counter()
     if args.sweep:
         sweep = ev.parse_sweep(args.sweep)
@@ -269,7 +274,8 @@ def run_offline(args: argparse.Namespace) -> int:
           f'{variant.label()}; grid {"x".join(map(str, cfg.shape))}x{cfg.segments} '
           f'delay {cfg.delay}{_yaw_note(cfg)}{_extras_note(extra, args.augment)}'
           + (f' + trajectory {args.trajectory} steps PCA {args.trajectory_dim} trim '
-             f'{args.trajectory_trim:g}' if args.trajectory else '') + '; '
+             f'{args.trajectory_trim:g}' if args.trajectory else '')
+          + (' + kinematics' if args.kinematics else '') + '; '
           f'repeats {args.repeats}, '
           f'seed {args.seed}{split_note(args)}')
     print(ev.format_table(cells, args.protocol))
