@@ -39,9 +39,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mhstp_ros.normalization import Normalization, normalize
-from mhstp_ros.skeleton import JOINTS, N_JOINTS
-from mhstp_ros.trajectory import fill_gaps, motion_span, sample_at
+from mhstp_ros.normalization import Normalization
+from mhstp_ros.skeleton import JOINTS
+from mhstp_ros.trajectory import motion_span, normalized_sequences, sample_at
 
 __all__ = ['ARM_JOINTS', 'KINEMATICS_TRIM', 'N_KINEMATICS_FEATURES', 'STEPS',
            'kinematics_features', 'kinematics_vector']
@@ -93,11 +93,7 @@ def kinematics_features(list_of_positions: Sequence[np.ndarray], *,
         bone_lengths: reference lengths for ``size='learned'`` (as for the MH-STP).
     """
     out = np.zeros((len(list_of_positions), N_KINEMATICS_FEATURES), dtype=np.float32)
-    for i, positions in enumerate(list_of_positions):
-        pos = np.asarray(positions, dtype=np.float64)
-        if pos.ndim != 3 or pos.shape[0] == 0 or pos.shape[1:] != (N_JOINTS, 3):
-            raise ValueError(f'sequence {i}: positions must have shape (frames >= 1, '
-                             f'{N_JOINTS}, 3), got {pos.shape}')
-        out[i] = kinematics_vector(fill_gaps(normalize(pos, normalization, bone_lengths)),
-                                   trim)
+    for i, norm in enumerate(normalized_sequences(list_of_positions, normalization,
+                                                  bone_lengths)):
+        out[i] = kinematics_vector(norm, trim)
     return out

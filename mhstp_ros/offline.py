@@ -414,27 +414,13 @@ class OfflineRecognizer:
         if obj.classifier_.n_features_in_ != obj.reducer_.components_.shape[0]:
             raise ModelError(f'{path}: classifier and reducer dimensions disagree')
         if obj.uses_trajectory:
-            n_traj = obj.featurizer_.n_trajectory_features
-            tr, tc = obj.trajectory_reducer_, obj.trajectory_classifier_
-            if tr.components_.shape[1] != n_traj:
-                raise ModelError(f'{path}: trajectory reducer expects '
-                                 f'{tr.components_.shape[1]} features, the view has {n_traj}')
-            if tc.n_features_in_ != tr.components_.shape[0]:
-                raise ModelError(f'{path}: trajectory classifier and reducer dimensions '
-                                 'disagree')
-            if list(tc.classes_) != list(obj.classifier_.classes_):
-                raise ModelError(f'{path}: the two views disagree on the class list')
+            _check_view(path, 'trajectory', obj.trajectory_reducer_,
+                        obj.trajectory_classifier_, obj.featurizer_.n_trajectory_features,
+                        obj.classifier_.classes_)
         if obj.uses_kinematics:
-            n_kin = obj.featurizer_.n_kinematics_features
-            kr, kc = obj.kinematics_reducer_, obj.kinematics_classifier_
-            if kr.components_.shape[1] != n_kin:
-                raise ModelError(f'{path}: kinematics reducer expects '
-                                 f'{kr.components_.shape[1]} features, the view has {n_kin}')
-            if kc.n_features_in_ != kr.components_.shape[0]:
-                raise ModelError(f'{path}: kinematics classifier and reducer dimensions '
-                                 'disagree')
-            if list(kc.classes_) != list(obj.classifier_.classes_):
-                raise ModelError(f'{path}: the kinematics view disagrees on the class list')
+            _check_view(path, 'kinematics', obj.kinematics_reducer_,
+                        obj.kinematics_classifier_, obj.featurizer_.n_kinematics_features,
+                        obj.classifier_.classes_)
         bones = arrays.get('bone_lengths')
         if bones is not None and (bones.shape != (len(BONES),) or bones.dtype.kind != 'f'):
             raise ModelError(f'{path}: bone_lengths must be {len(BONES)} floats, got shape '
@@ -445,6 +431,18 @@ class OfflineRecognizer:
         if [str(c) for c in obj.classes_] != meta.get('classes'):
             raise ModelError(f'{path}: class list in metadata does not match the arrays')
         return obj
+
+
+def _check_view(path: str, name: str, reducer, classifier, n_features: int,
+                classes) -> None:
+    """Refuse a loaded extra view whose arrays do not fit its features or the class list."""
+    if reducer.components_.shape[1] != n_features:
+        raise ModelError(f'{path}: {name} reducer expects {reducer.components_.shape[1]} '
+                         f'features, the view has {n_features}')
+    if classifier.n_features_in_ != reducer.components_.shape[0]:
+        raise ModelError(f'{path}: {name} classifier and reducer dimensions disagree')
+    if list(classifier.classes_) != list(classes):
+        raise ModelError(f'{path}: the {name} view disagrees on the class list')
 
 
 def _prefixed(arrays: dict[str, np.ndarray], prefix: str) -> dict[str, np.ndarray]:

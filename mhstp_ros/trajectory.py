@@ -42,7 +42,8 @@ from mhstp_ros.normalization import Normalization, normalize
 from mhstp_ros.skeleton import N_JOINTS
 
 __all__ = ['VELOCITY_WEIGHT', 'MOTION_TRIM', 'fill_gaps', 'resample', 'sample_at',
-           'motion_span', 'trajectory_features', 'trajectory_vector', 'n_trajectory_features']
+           'motion_span', 'trajectory_features', 'trajectory_vector', 'n_trajectory_features',
+           'normalized_sequences']
 
 #: Weight of the velocity half of the vector (see the module docstring).
 VELOCITY_WEIGHT = 0.1
@@ -141,11 +142,23 @@ def trajectory_features(list_of_positions: Sequence[np.ndarray], steps: int = 16
     if int(steps) < 2:
         raise ConfigError(f'trajectory steps must be >= 2, got {steps}')
     out = np.zeros((len(list_of_positions), n_trajectory_features(steps)), dtype=np.float32)
+    for i, norm in enumerate(normalized_sequences(list_of_positions, normalization,
+                                                  bone_lengths)):
+        out[i] = trajectory_vector(norm, steps, trim)
+    return out
+
+
+def normalized_sequences(list_of_positions: Sequence[np.ndarray],
+                         normalization: Normalization | None = None,
+                         bone_lengths: np.ndarray | None = None):
+    """Each (F, 20, 3) sequence normalised as the MH-STP and gap-filled (:func:`fill_gaps`).
+
+    Raises:
+        ValueError: a sequence of the wrong shape or without frames, naming its index.
+    """
     for i, positions in enumerate(list_of_positions):
         pos = np.asarray(positions, dtype=np.float64)
         if pos.ndim != 3 or pos.shape[0] == 0 or pos.shape[1:] != (N_JOINTS, 3):
             raise ValueError(f'sequence {i}: positions must have shape (frames >= 1, '
                              f'{N_JOINTS}, 3), got {pos.shape}')
-        norm = fill_gaps(normalize(pos, normalization, bone_lengths))
-        out[i] = trajectory_vector(norm, steps, trim)
-    return out
+        yield fill_gaps(normalize(pos, normalization, bone_lengths))
