@@ -156,8 +156,8 @@ class OnlineConfig:
       SVM cuts is shorter than the training clip, so first-to-last frame would misalign),
       and to those of an arm-kinematics view (``stage2_kinematics``,
       :mod:`mhstp_ros.kinematics`: velocity covariances and rotation sense of the arm
-      joints; runs of the training subjects' inner folds 90.3 -> 94.0 % on UTD-MHAD,
-      95.9 -> 97.4 % on KARD, ``scripts/explore_kinematics.py``).
+      joints; runs of the training subjects' inner folds 92.1 -> 94.2 % on UTD-MHAD,
+      96.7 -> 97.8 % on KARD, ``scripts/explore_kinematics.py``).
       The thesis superposes the short MH-STPs instead (``'superposed'``, with ``pool`` /
       ``stage2_pool``); those are normalised with a running yaw estimate, which on a
       pre-cut clip starts from its first frames: UTD-MHAD cross-subject 81.6 % superposed
