@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mhstp_ros.errors import ConfigError
 from mhstp_ros.skeleton import Sample
 from mhstp_ros.trajectory import MOTION_TRIM
 
@@ -121,17 +122,23 @@ class MHSTPFeaturizer:
         if len(blocks) > 1:
             for b in blocks:
                 b /= np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
-        if self.n_trajectory_features:
-            from mhstp_ros.trajectory import trajectory_features
-            blocks.append(trajectory_features(positions, int(self.trajectory_steps),
-                                              trim=float(self.trajectory_trim),
-                                              normalization=self._config().normalization,
-                                              bone_lengths=self.bone_lengths_))
-        if self.kinematics:
-            from mhstp_ros.kinematics import kinematics_features
-            blocks.append(kinematics_features(positions,
-                                              normalization=self._config().normalization,
-                                              bone_lengths=self.bone_lengths_))
+        n_traj, n_kin = self.n_trajectory_features, self.n_kinematics_features
+        if n_traj or n_kin:
+            # both views start from the same normalised, gap-filled joints: normalise once
+            from mhstp_ros.kinematics import kinematics_vector
+            from mhstp_ros.trajectory import normalized_sequences, trajectory_vector
+            steps = int(self.trajectory_steps)
+            if n_traj and steps < 2:
+                raise ConfigError(f'trajectory steps must be >= 2, got {steps}')
+            norms = list(normalized_sequences(positions, self._config().normalization,
+                                              self.bone_lengths_))
+            if n_traj:
+                trim = float(self.trajectory_trim)
+                blocks.append(np.array([trajectory_vector(n, steps, trim) for n in norms],
+                                       dtype=np.float32).reshape(len(norms), n_traj))
+            if n_kin:
+                blocks.append(np.array([kinematics_vector(n) for n in norms],
+                                       dtype=np.float32).reshape(len(norms), n_kin))
         return blocks[0] if len(blocks) == 1 else np.hstack(blocks)
 
     def fit_transform(self, samples: Sequence[Sample]) -> np.ndarray:
