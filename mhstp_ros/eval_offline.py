@@ -185,6 +185,7 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
              extra_grids: Sequence = (), augment: bool = False, split_by: str = 'class',
              trajectory_steps: int = 0, trajectory_components: int = 40,
              trajectory_trim: float = MOTION_TRIM, kinematics: bool = False,
+             frame_steps: int = 0, frame_weight: float | None = None,
              on_split: Callable[[str], None] | None = None
              ) -> dict[tuple[int, int], list[CellResult]]:
     """Run ``protocol`` for every MH-STP config x variant on shared splits.
@@ -195,7 +196,9 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
     training copies (see :class:`~mhstp_ros.offline.OfflineRecognizer`); test samples are
     never augmented. ``split_by`` is the thesis Tests 1-2 split (:func:`splits_for`).
     ``trajectory_steps`` > 0 adds the joint-trajectory view and ``kinematics`` the
-    arm-kinematics view (late fusion, see :class:`~mhstp_ros.offline.OfflineRecognizer`).
+    arm-kinematics view, ``frame_steps`` > 0 the frame-matching view with ``frame_weight``
+    (default :data:`mhstp_ros.offline.FRAME_WEIGHT`) (late fusion, see
+    :class:`~mhstp_ros.offline.OfflineRecognizer`).
 
     Returns:
         ``{(config index, variant index): [CellResult per (subset, test)]}``; MSR thesis /
@@ -221,6 +224,7 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
             plan.append((subset, test, samples, split_list))
     if not plan:
         raise ConfigError('nothing to evaluate (check --subsets/--tests)')
+    weight = {} if frame_weight is None else {'frame_weight': float(frame_weight)}
     total = sum(len(p[3]) for p in plan) * len(configs)
     bar = None
     if progress:
@@ -244,7 +248,8 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
                                            augment=augment,
                                            trajectory_steps=trajectory_steps,
                                            trajectory_trim=trajectory_trim,
-                                           kinematics=kinematics).fit(train)
+                                           kinematics=kinematics,
+                                           frame_steps=frame_steps).fit(train)
                     t0 = time.perf_counter()
                     x_te = feat.transform([samples[i] for i in split.test])
                     feat_s = (time.perf_counter() - t0) / max(len(split.test), 1)
@@ -259,9 +264,10 @@ def evaluate(dataset: Dataset, protocol: str, *, configs: Sequence | None = None
                             learn_sizes=learn_sizes, extra_grids=tuple(extra_grids),
                             augment=augment, trajectory_steps=trajectory_steps,
                             trajectory_components=trajectory_components,
-                            trajectory_trim=trajectory_trim, kinematics=kinematics)
+                            trajectory_trim=trajectory_trim, kinematics=kinematics,
+                            frame_steps=frame_steps, **weight)
                         model.featurizer_ = feat
-                        model.fit_features(x_tr, y_tr)
+                        model.fit_features(x_tr, y_tr, groups=source)
                         t1 = time.perf_counter()
                         pred = model.predict_features(x_te)
                         cls_s = (time.perf_counter() - t1) / max(len(y_te), 1)

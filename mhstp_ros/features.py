@@ -49,6 +49,8 @@ class MHSTPFeaturizer:
             (:func:`mhstp_ros.trajectory.motion_span`).
         kinematics: append the arm-kinematics vector of :mod:`mhstp_ros.kinematics` after
             the trajectory part, unscaled.
+        frame_steps: when > 0, append the frame-view row of :mod:`mhstp_ros.frame_matching`
+            (the normalised joints at that many instants) after the kinematics part.
 
     Attributes:
         bone_lengths_: (n_bones,) reference lengths learned from the training samples, or
@@ -57,7 +59,8 @@ class MHSTPFeaturizer:
 
     def __init__(self, config=None, *, learn_sizes: bool = True, extra_grids: tuple = (),
                  augment: bool = False, trajectory_steps: int = 0,
-                 trajectory_trim: float = MOTION_TRIM, kinematics: bool = False):
+                 trajectory_trim: float = MOTION_TRIM, kinematics: bool = False,
+                 frame_steps: int = 0):
         self.config = config
         self.learn_sizes = learn_sizes
         self.extra_grids = extra_grids
@@ -65,6 +68,7 @@ class MHSTPFeaturizer:
         self.trajectory_steps = trajectory_steps
         self.trajectory_trim = trajectory_trim
         self.kinematics = kinematics
+        self.frame_steps = frame_steps
 
     def _config(self):
         from mhstp_ros.mhstp import MHSTPConfig
@@ -94,9 +98,17 @@ class MHSTPFeaturizer:
         return N_KINEMATICS_FEATURES if self.kinematics else 0
 
     @property
+    def n_frame_features(self) -> int:
+        """Length of the frame-view part (0 without ``frame_steps``)."""
+        from mhstp_ros.frame_matching import n_frame_features
+        steps = int(self.frame_steps)
+        return n_frame_features(steps) if steps > 0 else 0
+
+    @property
     def n_features(self) -> int:
         """Length of one feature vector."""
-        return self.n_mhstp_features + self.n_trajectory_features + self.n_kinematics_features
+        return (self.n_mhstp_features + self.n_trajectory_features
+                + self.n_kinematics_features + self.n_frame_features)
 
     def fit(self, samples: Sequence[Sample]) -> MHSTPFeaturizer:
         """Learn the reference bone lengths from the training ``samples``."""
@@ -123,13 +135,17 @@ class MHSTPFeaturizer:
             for b in blocks:
                 b /= np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
         n_traj, n_kin = self.n_trajectory_features, self.n_kinematics_features
-        if n_traj or n_kin:
-            # both views start from the same normalised, gap-filled joints: normalise once
+        n_frames = self.n_frame_features
+        if n_traj or n_kin or n_frames:
+            # these views start from the same normalised, gap-filled joints: normalise once
+            from mhstp_ros.frame_matching import frame_vector
             from mhstp_ros.kinematics import kinematics_vector
             from mhstp_ros.trajectory import normalized_sequences, trajectory_vector
             steps = int(self.trajectory_steps)
             if n_traj and steps < 2:
                 raise ConfigError(f'trajectory steps must be >= 2, got {steps}')
+            if n_frames and int(self.frame_steps) < 2:
+                raise ConfigError(f'frame steps must be >= 2, got {self.frame_steps}')
             norms = list(normalized_sequences(positions, self._config().normalization,
                                               self.bone_lengths_))
             if n_traj:
@@ -139,6 +155,10 @@ class MHSTPFeaturizer:
             if n_kin:
                 blocks.append(np.array([kinematics_vector(n) for n in norms],
                                        dtype=np.float32).reshape(len(norms), n_kin))
+            if n_frames:
+                fs = int(self.frame_steps)
+                blocks.append(np.array([frame_vector(n, fs) for n in norms],
+                                       dtype=np.float32).reshape(len(norms), n_frames))
         return blocks[0] if len(blocks) == 1 else np.hstack(blocks)
 
     def fit_transform(self, samples: Sequence[Sample]) -> np.ndarray:

@@ -14,6 +14,9 @@ reduced space, so neither drowns the other's variance in a shared PCA). With
 ``kinematics`` a third view, the arm kinematics of :mod:`mhstp_ros.kinematics` (velocity
 covariances and rotation sense of the arm joints), is added the same way, reduced by a PCA
 of its standardised columns (:func:`mhstp_ros.reduction.standardized_pca`, full rank).
+With ``frame_steps`` a fourth view, :mod:`mhstp_ros.frame_matching` (every pose of the
+action matched to each class's nearest training pose), adds ``frame_weight`` times its
+standardised scores.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import numpy as np
 from mhstp_ros.classifiers import classifier_from_arrays, make_classifier
 from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.features import MHSTPFeaturizer
+from mhstp_ros.frame_matching import LAG, FrameNBNNClassifier
 from mhstp_ros.model_io import load_model, save_model
 from mhstp_ros.reduction import linear_map, make_reducer, reducer_from_arrays, standardized_pca
 from mhstp_ros.skeleton import BONES, JOINTS, Sample
@@ -36,6 +40,8 @@ __all__ = ['OfflineRecognizer', 'MODEL_KIND']
 
 #: ``kind`` of offline model files.
 MODEL_KIND = 'mhstp-offline'
+#: Default weight of the frame-matching view's standardised scores in the fused sum.
+FRAME_WEIGHT = 3.0
 
 
 class OfflineRecognizer:
@@ -63,11 +69,17 @@ class OfflineRecognizer:
             (:func:`mhstp_ros.trajectory.motion_span`; 0 = first to last frame).
         kinematics: add the arm-kinematics view (:mod:`mhstp_ros.kinematics`), classified
             by a classifier built like the main one on its standardised PCA.
+        frame_steps: 0 (off) or the instants of the frame-matching view
+            (:mod:`mhstp_ros.frame_matching`, 48 in docs/offline.md), classified by its own
+            :class:`~mhstp_ros.frame_matching.FrameNBNNClassifier` whatever ``classifier`` is.
+        frame_weight: weight of the frame-matching view's scores (standardised per sample,
+            so about 1 per class rank) in the sum.
 
     Attributes (after :meth:`fit`):
         featurizer_, reducer_, classifier_, classes_; with the trajectory view also
         trajectory_reducer_, trajectory_classifier_; with the kinematics view
-        kinematics_reducer_, kinematics_classifier_; with either, fusion_temperature_
+        kinematics_reducer_, kinematics_classifier_; with the frame-matching view
+        frame_classifier_; with any of them, fusion_temperature_
         (softmax temperature of the summed scores, fitted on the classifiers'
         cross-validated training scores).
     """
@@ -77,7 +89,8 @@ class OfflineRecognizer:
                  classifier_params: dict | None = None, learn_sizes: bool = True,
                  extra_grids: tuple = (), augment: bool = False,
                  trajectory_steps: int = 0, trajectory_components: int = 40,
-                 trajectory_trim: float = MOTION_TRIM, kinematics: bool = False):
+                 trajectory_trim: float = MOTION_TRIM, kinematics: bool = False,
+                 frame_steps: int = 0, frame_weight: float = FRAME_WEIGHT):
         self.config = config
         self.reducer = reducer
         self.n_components = n_components
@@ -91,6 +104,8 @@ class OfflineRecognizer:
         self.trajectory_components = trajectory_components
         self.trajectory_trim = trajectory_trim
         self.kinematics = kinematics
+        self.frame_steps = frame_steps
+        self.frame_weight = frame_weight
 
     def make_featurizer(self) -> MHSTPFeaturizer:
         """An unfitted featurizer with this recognizer's grids and augmentation."""
@@ -104,11 +119,17 @@ class OfflineRecognizer:
                               f'got {self.trajectory_components}')
         if steps and not 0.0 <= float(self.trajectory_trim) < 0.5:
             raise ConfigError(f'trajectory_trim must be in [0, 0.5), got {self.trajectory_trim}')
+        fsteps = int(self.frame_steps)
+        if fsteps != 0 and fsteps <= LAG:
+            raise ConfigError(f'frame_steps must be 0 (off) or > {LAG}, got {fsteps}')
+        if fsteps and not (np.isfinite(float(self.frame_weight))
+                           and float(self.frame_weight) > 0):
+            raise ConfigError(f'frame_weight must be > 0, got {self.frame_weight}')
         return MHSTPFeaturizer(self._config(), learn_sizes=self.learn_sizes,
                                extra_grids=self.extra_grids, augment=self.augment,
                                trajectory_steps=steps,
                                trajectory_trim=float(self.trajectory_trim),
-                               kinematics=bool(self.kinematics))
+                               kinematics=bool(self.kinematics), frame_steps=fsteps)
 
     @property
     def uses_trajectory(self) -> bool:
@@ -121,9 +142,14 @@ class OfflineRecognizer:
         return bool(self.kinematics)
 
     @property
+    def uses_frames(self) -> bool:
+        """Whether the frame-matching view is on."""
+        return int(self.frame_steps) > 0
+
+    @property
     def uses_fusion(self) -> bool:
         """Whether class scores are summed over more than the MH-STP view."""
-        return self.uses_trajectory or self.uses_kinematics
+        return self.uses_trajectory or self.uses_kinematics or self.uses_frames
 
     def _config(self):
         from mhstp_ros.mhstp import MHSTPConfig
@@ -139,10 +165,16 @@ class OfflineRecognizer:
         self.featurizer_ = self.make_featurizer().fit(samples)
         x, source = self.featurizer_.transform_train(samples)
         y = np.array([s.label for s in samples])[source]
-        return self.fit_features(x, y)
+        return self.fit_features(x, y, groups=source)
 
-    def fit_features(self, x: np.ndarray, y: np.ndarray) -> OfflineRecognizer:
-        """Fit reducer and classifier on precomputed features (needs ``featurizer_``)."""
+    def fit_features(self, x: np.ndarray, y: np.ndarray,
+                     groups: np.ndarray | None = None) -> OfflineRecognizer:
+        """Fit reducer and classifier on precomputed features (needs ``featurizer_``).
+
+        ``groups`` (one per row, e.g. the ``source`` of
+        :meth:`~mhstp_ros.features.MHSTPFeaturizer.transform_train`) keeps a sample's
+        augmented copies out of its own held-out scores in the frame-matching view.
+        """
         if not hasattr(self, 'featurizer_'):
             raise ConfigError('fit_features needs a fitted featurizer_; call fit()')
         from mhstp_ros.classifiers import fit_temperature
@@ -172,8 +204,13 @@ class OfflineRecognizer:
             self.kinematics_classifier_ = make_classifier(self.classifier,
                                                           **self.classifier_params).fit(zk, y)
             views.append(self.kinematics_classifier_)
+        cvs = [v.cv_scores_ for v in views]
+        if self.uses_frames:
+            self.frame_classifier_ = FrameNBNNClassifier(int(self.frame_steps)).fit(
+                self.frame_part(x), y, groups=groups)
+            views.append(self.frame_classifier_)
+            cvs.append(float(self.frame_weight) * self.frame_classifier_.cv_scores_)
         if len(views) > 1:
-            cvs = [v.cv_scores_ for v in views]
             _, yi = np.unique(y, return_inverse=True)
             # without held-out scores (a class too small for the SVM's 3 folds) the sum's
             # temperature falls back to the sum of the views' own temperatures
@@ -194,7 +231,13 @@ class OfflineRecognizer:
     def kinematics_part(self, features: np.ndarray) -> np.ndarray:
         """The kinematics columns of feature rows (needs the kinematics view)."""
         f = self.featurizer_
-        return features[:, f.n_mhstp_features + f.n_trajectory_features:]
+        a = f.n_mhstp_features + f.n_trajectory_features
+        return features[:, a:a + f.n_kinematics_features]
+
+    def frame_part(self, features: np.ndarray) -> np.ndarray:
+        """The frame-matching columns of feature rows (needs the frame-matching view)."""
+        f = self.featurizer_
+        return features[:, f.n_features - f.n_frame_features:]
 
     def _check_fitted(self) -> None:
         if not hasattr(self, 'classifier_'):
@@ -210,9 +253,11 @@ class OfflineRecognizer:
         self._check_fitted()
         return self.reducer_.transform(self.mhstp_part(np.asarray(features)))
 
-    def reduce_views(self, features: np.ndarray
-                     ) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """Reduced MH-STP, trajectory and kinematics views (``None`` for a view that is off).
+    def reduce_views(self, features: np.ndarray) -> tuple[np.ndarray | None, ...]:
+        """Reduced MH-STP, trajectory and kinematics views and the frame-matching rows.
+
+        ``None`` for a view that is off; the frame-matching view is passed on as its raw
+        columns (its classifier projects every instant itself).
 
         Plain linear maps without scikit-learn's input validation: the online stage 2 calls
         this once per decided run on a 70 000-wide row, where validating and converting the
@@ -228,10 +273,12 @@ class OfflineRecognizer:
             if self.uses_trajectory else None
         zk = linear_map(self.kinematics_reducer_, self.kinematics_part(x)) \
             if self.uses_kinematics else None
-        return z, zt, zk
+        zf = self.frame_part(x) if self.uses_frames else None
+        return z, zt, zk, zf
 
     def scores_reduced(self, z: np.ndarray, zt: np.ndarray | None = None,
-                       zk: np.ndarray | None = None) -> np.ndarray:
+                       zk: np.ndarray | None = None,
+                       zf: np.ndarray | None = None) -> np.ndarray:
         """(n, n_classes) class scores from :meth:`reduce_views`; every view's summed."""
         self._check_fitted()
         s = self.classifier_.class_scores(z)
@@ -243,16 +290,22 @@ class OfflineRecognizer:
             if zk is None:
                 raise ConfigError('this model has a kinematics view: pass its reduced rows')
             s = s + self.kinematics_classifier_.class_scores(zk)
+        if self.uses_frames:
+            if zf is None:
+                raise ConfigError('this model has a frame-matching view: pass its rows')
+            s = s + float(self.frame_weight) * self.frame_classifier_.class_scores(zf)
         return s
 
     def proba_reduced(self, z: np.ndarray, zt: np.ndarray | None = None,
-                      zk: np.ndarray | None = None) -> np.ndarray:
+                      zk: np.ndarray | None = None,
+                      zf: np.ndarray | None = None) -> np.ndarray:
         """(n, n_classes) confidences from :meth:`reduce_views` (softmax of the scores)."""
         from scipy.special import softmax
         if not self.uses_fusion:
             self._check_fitted()
             return self.classifier_.predict_proba(z)
-        return softmax(self.scores_reduced(z, zt, zk) / self.fusion_temperature_, axis=1)
+        return softmax(self.scores_reduced(z, zt, zk, zf) / self.fusion_temperature_,
+                       axis=1)
 
     def scores_features(self, features: np.ndarray) -> np.ndarray:
         """(n, n_classes) class scores of feature rows; both views' scores summed."""
@@ -301,6 +354,8 @@ class OfflineRecognizer:
             'trajectory_components': int(self.trajectory_components),
             'trajectory_trim': float(self.trajectory_trim),
             'kinematics': bool(self.kinematics),
+            'frame_steps': int(self.frame_steps),
+            'frame_weight': float(self.frame_weight),
             'classes': [str(c) for c in self.classes_],
         }
 
@@ -326,6 +381,9 @@ class OfflineRecognizer:
                 arrays[f'kinreducer_{k}'] = v
             for k, v in self.kinematics_classifier_.to_arrays().items():
                 arrays[f'kinclassifier_{k}'] = v
+        if self.uses_frames:
+            for k, v in self.frame_classifier_.to_arrays().items():
+                arrays[f'frameclassifier_{k}'] = v
         if self.uses_fusion:
             arrays['fusion_temperature'] = np.array(self.fusion_temperature_, np.float64)
         if self.featurizer_.bone_lengths_ is not None:
@@ -374,7 +432,9 @@ class OfflineRecognizer:
                       trajectory_steps=int(meta.get('trajectory_steps', 0)),
                       trajectory_components=int(meta.get('trajectory_components', 40)),
                       trajectory_trim=float(meta.get('trajectory_trim', 0.0)),
-                      kinematics=bool(meta.get('kinematics', False)))
+                      kinematics=bool(meta.get('kinematics', False)),
+                      frame_steps=int(meta.get('frame_steps', 0)),
+                      frame_weight=float(meta.get('frame_weight', FRAME_WEIGHT)))
         except (KeyError, TypeError, ValueError) as exc:  # ValueError includes ConfigError
             raise ModelError(f'{path}: incomplete offline model metadata ({exc})') from None
         red = _prefixed(arrays, 'reducer_')
@@ -397,6 +457,9 @@ class OfflineRecognizer:
                 obj.kinematics_classifier_ = classifier_from_arrays(
                     obj.classifier, _prefixed(arrays, 'kinclassifier_'),
                     obj.classifier_params)
+            if obj.uses_frames:
+                obj.frame_classifier_ = FrameNBNNClassifier.from_arrays(
+                    _prefixed(arrays, 'frameclassifier_'), {'steps': int(obj.frame_steps)})
             if obj.uses_fusion:
                 if 'fusion_temperature' not in arrays:
                     raise ModelError('no fusion_temperature for the fused views')
@@ -421,6 +484,9 @@ class OfflineRecognizer:
             _check_view(path, 'kinematics', obj.kinematics_reducer_,
                         obj.kinematics_classifier_, obj.featurizer_.n_kinematics_features,
                         obj.classifier_.classes_)
+        if obj.uses_frames and list(obj.frame_classifier_.classes_) != list(
+                obj.classifier_.classes_):
+            raise ModelError(f'{path}: the frame-matching view disagrees on the class list')
         bones = arrays.get('bone_lengths')
         if bones is not None and (bones.shape != (len(BONES),) or bones.dtype.kind != 'f'):
             raise ModelError(f'{path}: bone_lengths must be {len(BONES)} floats, got shape '

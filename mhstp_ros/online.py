@@ -157,7 +157,9 @@ class OnlineConfig:
       and to those of an arm-kinematics view (``stage2_kinematics``,
       :mod:`mhstp_ros.kinematics`: velocity covariances and rotation sense of the arm
       joints; runs of the training subjects' inner folds 92.1 -> 94.2 % on UTD-MHAD,
-      96.7 -> 97.8 % on KARD, ``scripts/explore_kinematics.py``).
+      96.7 -> 97.8 % on KARD, ``scripts/explore_kinematics.py``); optionally a
+      frame-matching view (``stage2_frames`` instants, :mod:`mhstp_ros.frame_matching`,
+      scores weighted by ``stage2_frame_weight``; off by default: measured offline only).
       The thesis superposes the short MH-STPs instead (``'superposed'``, with ``pool`` /
       ``stage2_pool``); those are normalised with a running yaw estimate, which on a
       pre-cut clip starts from its first frames: UTD-MHAD cross-subject 81.6 % superposed
@@ -213,6 +215,8 @@ class OnlineConfig:
     stage2_trajectory_dim: int = 40
     stage2_trajectory_trim: float = MOTION_TRIM
     stage2_kinematics: bool = True
+    stage2_frames: int = 0
+    stage2_frame_weight: float = 3.0
     pool: int = 3
     min_run_windows: int = 2
     confirm_windows: int = 2
@@ -242,6 +246,12 @@ class OnlineConfig:
                               f'got {self.stage2_features!r}')
         if int(self.stage2_context) < 0:
             raise ConfigError(f'stage2_context must be >= 0, got {self.stage2_context}')
+        from mhstp_ros.frame_matching import LAG
+        if int(self.stage2_frames) != 0 and int(self.stage2_frames) <= LAG:
+            raise ConfigError(f'stage2_frames must be 0 (off) or > {LAG} instants, '
+                              f'got {self.stage2_frames}')
+        if not float(self.stage2_frame_weight) > 0:
+            raise ConfigError(f'stage2_frame_weight must be > 0, got {self.stage2_frame_weight}')
         if int(self.stage2_trajectory) != 0 and int(self.stage2_trajectory) < 2:
             raise ConfigError('stage2_trajectory must be 0 (off) or >= 2 steps, '
                               f'got {self.stage2_trajectory}')
@@ -469,7 +479,9 @@ class OnlineRecognizer:
                                   trajectory_steps=int(c.stage2_trajectory),
                                   trajectory_components=int(c.stage2_trajectory_dim),
                                   trajectory_trim=float(c.stage2_trajectory_trim),
-                                  kinematics=bool(c.stage2_kinematics))
+                                  kinematics=bool(c.stage2_kinematics),
+                                  frame_steps=int(c.stage2_frames),
+                                  frame_weight=float(c.stage2_frame_weight))
         model.featurizer_ = model.make_featurizer()
         model.featurizer_.bone_lengths_ = np.asarray(self.bone_lengths_, dtype=np.float64)
         model.featurizer_.fitted_ = True

@@ -156,7 +156,7 @@ def test_fused_scores_add_the_kinematics_view():
                                kinematics_features([s.skeleton.positions
                                                     for s in speed_samples(12)],
                                                    bone_lengths=f.bone_lengths_), atol=1e-6)
-    z, zt, zk = m.reduce_views(x)
+    z, zt, zk, _ = m.reduce_views(x)
     s = (m.classifier_.class_scores(z) + m.trajectory_classifier_.class_scores(zt)
          + m.kinematics_classifier_.class_scores(zk))
     np.testing.assert_allclose(m.scores_features(x), s)
@@ -165,7 +165,7 @@ def test_fused_scores_add_the_kinematics_view():
     assert np.array_equal(np.argmax(p, 1), np.argmax(s, 1))
     # the kinematics view alone with the MH-STP one works too
     m2 = _fit()
-    z, zt, zk = m2.reduce_views(m2.features(speed_samples(12)))
+    z, zt, zk, _ = m2.reduce_views(m2.features(speed_samples(12)))
     assert zt is None and zk is not None
 
 

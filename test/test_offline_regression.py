@@ -52,6 +52,14 @@ def test_stronger_classifier_floor(as3):
     assert model.score(test) >= 0.80
 
 
+def test_frame_matching_view_floor(as3):
+    train, test = as3
+    model = OfflineRecognizer(frame_steps=48).fit(train)
+    # ... --subsets AS3 --frames 48 (thesis grid and cosine + the frame-matching view)
+    # printed 99.10 (110 of 111); the thesis settings alone 86.49.
+    assert model.score(test) >= 0.93
+
+
 def test_bone_lengths_come_from_training_fold_only(as3, thesis_model):
     from mhstp_ros.normalization import learn_bone_lengths
     train, test = as3

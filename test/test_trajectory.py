@@ -165,7 +165,7 @@ def test_fused_scores_are_the_sum_of_both_views(classifier):
     assert np.array_equal(np.argmax(p, 1), np.argmax(s_main + s_traj, 1))
     assert m.fusion_temperature_ > 0
     # the validation-free path of the online stage 2 gives the same, and checks the width
-    z, zt, zk = m.reduce_views(x)
+    z, zt, zk, _ = m.reduce_views(x)
     assert zk is None                                  # no kinematics view
     np.testing.assert_allclose(z, m.reducer_.transform(m.mhstp_part(x)))
     np.testing.assert_allclose(m.proba_reduced(z, zt), p)

@@ -118,6 +118,13 @@ def _register_offline(sub: argparse._SubParsersAction) -> None:
                         'covariances, rotation sense and hand distance of the arm joints, '
                         'standardised PCA and its own classifier, class scores added); on in '
                         'the online stage 2')
+    g.add_argument('--frames', type=int, default=0, metavar='STEPS',
+                   help='add the frame-matching view (mhstp_ros.frame_matching: every pose '
+                        'of the action, resampled to STEPS instants, matched to the nearest '
+                        'training pose of each class; 48 in docs/offline.md; default 0 = off)')
+    g.add_argument('--frame-weight', type=float, default=None, metavar='W',
+                   help='weight of the --frames scores in the fused sum (default '
+                        'mhstp_ros.offline.FRAME_WEIGHT)')
     g.add_argument('--augment', action='store_true',
                    help='add augmented copies of the training samples (time warp, crops, '
                         'small yaw turns; mhstp_ros.augmentation); test samples are never '
@@ -200,6 +207,7 @@ def run_offline(args: argparse.Namespace) -> int:
     from mhstp_ros.commands import select_samples
     from mhstp_ros.datasets import load_dataset
     from mhstp_ros.errors import ConfigError
+    from mhstp_ros.offline import FRAME_WEIGHT
 
     if args.repeats < 1:
         raise ConfigError(f'--repeats must be >= 1, got {args.repeats}')
@@ -234,14 +242,21 @@ def run_offline(args: argparse.Namespace) -> int:
         'exclude_labels': args.exclude_labels, 'split_by': args.split_by,
         'trajectory_steps': args.trajectory, 'trajectory_components': args.trajectory_dim,
         'trajectory_trim': args.trajectory_trim, 'kinematics': args.kinematics,
+        'frame_steps': args.frames, 'frame_weight': args.frame_weight,
     }
     if args.trajectory and (args.trajectory < 2 or args.trajectory_dim < 1
                             or not 0 <= args.trajectory_trim < 0.5):
         raise ConfigError('--trajectory takes 0 (off) or >= 2 steps, --trajectory-dim >= 1 '
                           f'and --trajectory-trim in [0, 0.5), got {args.trajectory}, '
                           f'{args.trajectory_dim} and {args.trajectory_trim}')
+    from mhstp_ros.frame_matching import LAG
+    if args.frames and args.frames <= LAG:
+        raise ConfigError(f'--frames takes 0 (off) or more than {LAG} steps, got {args.frames}')
+    if args.frame_weight is not None and not args.frame_weight > 0:
+        raise ConfigError(f'--frame-weight must be > 0, got {args.frame_weight}')
     traj = {'trajectory_steps': args.trajectory, 'trajectory_components': args.trajectory_dim,
-            'trajectory_trim': args.trajectory_trim, 'kinematics': args.kinematics}
+            'trajectory_trim': args.trajectory_trim, 'kinematics': args.kinematics,
+            'frame_steps': args.frames, 'frame_weight': args.frame_weight}
     t0 = time.perf_counter()
     if args.sweep:
         sweep = ev.parse_sweep(args.sweep)
@@ -275,7 +290,10 @@ def run_offline(args: argparse.Namespace) -> int:
           f'delay {cfg.delay}{_yaw_note(cfg)}{_extras_note(extra, args.augment)}'
           + (f' + trajectory {args.trajectory} steps PCA {args.trajectory_dim} trim '
              f'{args.trajectory_trim:g}' if args.trajectory else '')
-          + (' + kinematics' if args.kinematics else '') + '; '
+          + (' + kinematics' if args.kinematics else '')
+          + (f' + frames {args.frames} steps weight '
+             f'{args.frame_weight if args.frame_weight is not None else FRAME_WEIGHT:g}'
+             if args.frames else '') + '; '
           f'repeats {args.repeats}, '
           f'seed {args.seed}{split_note(args)}')
     print(ev.format_table(cells, args.protocol))

@@ -96,6 +96,11 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
                    default=d.stage2_kinematics,
                    help='batch stage 2 adds the arm-kinematics view (mhstp_ros.kinematics: '
                         'velocity covariances and rotation sense of the arm joints)')
+    p.add_argument('--stage2-frames', type=int, default=d.stage2_frames, metavar='STEPS',
+                   help='batch stage 2 adds the frame-matching view (mhstp_ros.frame_matching) '
+                        'with STEPS instants; 0 = off (default; measured offline only)')
+    p.add_argument('--stage2-frame-weight', type=float, default=d.stage2_frame_weight,
+                   metavar='W', help='weight of the frame-matching view in the fused sum')
     p.add_argument('--stage2-trajectory-dim', type=int, default=d.stage2_trajectory_dim,
                    metavar='N', help='reduced dimension of the trajectory view')
     p.add_argument('--stage2-trajectory-trim', type=float, default=d.stage2_trajectory_trim,
@@ -163,6 +168,7 @@ def config_from_args(args: argparse.Namespace):
         stage2_trajectory_dim=args.stage2_trajectory_dim,
         stage2_trajectory_trim=args.stage2_trajectory_trim,
         stage2_kinematics=args.stage2_kinematics,
+        stage2_frames=args.stage2_frames, stage2_frame_weight=args.stage2_frame_weight,
         stage2_arm_segments=args.stage2_arm_segments, relative_threshold=args.relative_threshold,
         routing=args.routing,
         em_iter=args.em_iter, window_frames=args.window_frames, window_s=args.window_s,
