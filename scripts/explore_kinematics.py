@@ -22,17 +22,11 @@ The test subjects (even) are never read.
 from __future__ import annotations
 
 import sys
-import time
-from collections import Counter
 
-import numpy as np
-from _inner_folds import training_subjects
-from explore_trajectory import BODY, GRIDS, SEGMENTATION, run_frames
+from _stage2_compare import compare
+from explore_trajectory import BODY, GRIDS
 
 from mhstp_ros.offline import OfflineRecognizer
-from mhstp_ros.online import OnlineConfig, OnlineRecognizer
-
-CONTEXT = OnlineConfig().stage2_context
 
 
 def stage2_model(fit, kinematics: bool) -> OfflineRecognizer:
@@ -44,38 +38,8 @@ def stage2_model(fit, kinematics: bool) -> OfflineRecognizer:
 
 
 def main(argv: list[str]) -> int:
-    spec = argv[0] if argv else 'utd-mhad:'
-    train, held_out = training_subjects(spec)
-    t0 = time.perf_counter()
-    acc = {(k, w): [] for k in (False, True) for w in ('runs', 'clips')}
-    confusions = {False: Counter(), True: Counter()}
-    for h in held_out:
-        fit = [s for s in train if s.subject != h]
-        test = [s for s in train if s.subject == h]
-        online = OnlineRecognizer(SEGMENTATION).fit(fit)
-        runs = [run_frames(online, s, CONTEXT) for s in test]
-        clips = [s.segment().positions for s in test]
-        y = np.array([s.label for s in test])
-        line = [f'held out {h}:']
-        for kin in (False, True):
-            model = stage2_model(fit, kin)
-            for what, frames in (('runs', runs), ('clips', clips)):
-                pred = model.predict_features(model.featurizer_.transform_positions(frames))
-                acc[(kin, what)].append(float(np.mean(pred == y)))
-                if what == 'runs':
-                    confusions[kin].update((a, b) for a, b in zip(y, pred, strict=True)
-                                           if a != b)
-            line.append(f'{"with" if kin else "without"} runs '
-                        f'{100 * acc[(kin, "runs")][-1]:.1f} clips '
-                        f'{100 * acc[(kin, "clips")][-1]:.1f}')
-        print('  '.join(line) + f'  ({time.perf_counter() - t0:.0f} s)', flush=True)
-    for kin in (False, True):
-        name = 'with kinematics' if kin else 'without (previous default)'
-        print(f'{name:28s} runs {100 * np.mean(acc[(kin, "runs")]):6.2f} %  clips '
-              f'{100 * np.mean(acc[(kin, "clips")]):6.2f} %', flush=True)
-    for kin in (False, True):
-        top = ', '.join(f'{a} -> {b} {n}' for (a, b), n in confusions[kin].most_common(6))
-        print(f'top run confusions {"with" if kin else "without"}: {top}')
+    compare(argv[0] if argv else 'utd-mhad:', stage2_model, ('without', 'with'),
+            ('without (previous default)', 'with kinematics'))
     return 0
 
 

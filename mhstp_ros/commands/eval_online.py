@@ -98,7 +98,7 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
                         'velocity covariances and rotation sense of the arm joints)')
     p.add_argument('--stage2-frames', type=int, default=d.stage2_frames, metavar='STEPS',
                    help='batch stage 2 adds the frame-matching view (mhstp_ros.frame_matching) '
-                        'with STEPS instants; 0 = off (default; measured offline only)')
+                        'with STEPS instants; 0 = off (default; docs/offline.md)')
     p.add_argument('--stage2-frame-weight', type=float, default=d.stage2_frame_weight,
                    metavar='W', help='weight of the frame-matching view in the fused sum')
     p.add_argument('--stage2-trajectory-dim', type=int, default=d.stage2_trajectory_dim,
