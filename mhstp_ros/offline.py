@@ -560,6 +560,26 @@ def _bench_classify(ctx) -> list[float]:
     return out
 
 
+def _bench_frames_classify(ctx) -> list[float]:
+    import time
+
+    from mhstp_ros.frame_matching import STEPS, frame_features
+    from mhstp_ros.normalization import learn_bone_lengths
+    ds = ctx.dataset()
+    if ds is None:
+        raise ConfigError('offline benchmarks need a real dataset (not synthetic)')
+    positions = [s.segment().positions for s in ds.samples]
+    x = frame_features(positions, STEPS, bone_lengths=learn_bone_lengths(positions))
+    clf = FrameNBNNClassifier(STEPS).fit(x, np.array([s.label for s in ds.samples]))
+    out = []
+    for i in range(min(len(x), 200)):
+        one = x[i:i + 1]
+        t0 = time.perf_counter()
+        clf.class_scores(one)
+        out.append((time.perf_counter() - t0) * 1e3)
+    return out
+
+
 def register_benchmarks(add) -> None:
     """Offline benchmarks for ``mhstp bench`` (see :mod:`mhstp_ros.commands.bench`)."""
     from mhstp_ros.commands.bench import Benchmark
@@ -572,3 +592,7 @@ def register_benchmarks(add) -> None:
         'offline.classify.sample', _bench_classify, 'ms/sample', 1.0,
         'thesis Fig. 43 (Matlab)',
         'reduce (OCL 40) + mean-cosine classify one precomputed 10x10x10x3 MH-STP'))
+    add(Benchmark(
+        'offline.frames.classify', _bench_frames_classify, 'ms/sample', 20.0,
+        '-', 'frame-matching view: score one precomputed 48-instant row against a bank of '
+        'every sample of the dataset (48 instants each, the same samples as ocl_fit)'))
