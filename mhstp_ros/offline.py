@@ -213,10 +213,14 @@ class OfflineRecognizer:
         if len(views) > 1:
             _, yi = np.unique(y, return_inverse=True)
             # without held-out scores (a class too small for the SVM's 3 folds) the sum's
-            # temperature falls back to the sum of the views' own temperatures
+            # temperature falls back to the sum of the views' own (weighted) temperatures
+            weights = [1.0] * len(views)
+            if self.uses_frames:
+                weights[-1] = float(self.frame_weight)
             self.fusion_temperature_ = (
                 fit_temperature(np.sum(cvs, axis=0), yi) if all(c is not None for c in cvs)
-                else float(sum(v.temperature_ for v in views)))
+                else float(sum(w * v.temperature_ for w, v in zip(weights, views,
+                                                                  strict=True))))
         return self
 
     def mhstp_part(self, features: np.ndarray) -> np.ndarray:
