@@ -473,7 +473,10 @@ class OfflineRecognizer:
         except (TypeError, ValueError, IndexError) as exc:
             # unknown estimator parameters, arrays of the wrong shape or dtype
             raise ModelError(f'{path}: malformed offline model ({exc})') from None
-        obj.featurizer_ = obj.make_featurizer()
+        try:
+            obj.featurizer_ = obj.make_featurizer()
+        except ConfigError as exc:       # e.g. view settings out of range in the metadata
+            raise ModelError(f'{path}: {exc}') from None
         n_mhstp = obj.featurizer_.n_mhstp_features
         if obj.reducer_.components_.shape[1] != n_mhstp:
             raise ModelError(f'{path}: reducer expects {obj.reducer_.components_.shape[1]} '

@@ -7,6 +7,8 @@ and the MSR regression floor in test_offline_regression.py.
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 from _mhstp_synth import speed_samples, wave, yaw_rotate
@@ -177,6 +179,12 @@ def test_fused_scores_add_the_weighted_frame_view(tmp_path):
              **{k: v for k, v in data.items() if k != 'frameclassifier_bank'})
     with pytest.raises(ModelError, match='broken.npz'):
         OfflineRecognizer.load(tmp_path / 'broken.npz')
+    # metadata with a view setting out of range: refused naming the file, not a traceback
+    meta = json.loads(str(data['__meta__']))
+    meta['frame_weight'] = -1.0
+    np.savez(tmp_path / 'badmeta.npz', **dict(data, __meta__=np.array(json.dumps(meta))))
+    with pytest.raises(ModelError, match=r'badmeta.npz: frame_weight must be > 0'):
+        OfflineRecognizer.load(tmp_path / 'badmeta.npz')
 
 
 def test_recognizer_options_are_checked():
