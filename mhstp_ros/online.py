@@ -161,7 +161,8 @@ class OnlineConfig:
       frame-matching view (``stage2_frames`` instants, :mod:`mhstp_ros.frame_matching`,
       scores weighted by ``stage2_frame_weight``; off by default: runs of the training
       subjects' inner folds 94.2 -> 95.4 % on UTD-MHAD, 97.8 -> 98.5 % on KARD,
-      ``scripts/explore_frames.py``, but not yet run on test subjects).
+      ``scripts/explore_frames.py``; on one test run per dataset the segmented accuracy
+      rose but the continuous-stream F1 fell, docs/results_online.md).
       The thesis superposes the short MH-STPs instead (``'superposed'``, with ``pool`` /
       ``stage2_pool``); those are normalised with a running yaw estimate, which on a
       pre-cut clip starts from its first frames: UTD-MHAD cross-subject 81.6 % superposed
