@@ -140,7 +140,11 @@ class MHSTPFeaturizer:
             # these views start from the same normalised, gap-filled joints: normalise once
             from mhstp_ros.frame_matching import frame_vector
             from mhstp_ros.kinematics import kinematics_vector
-            from mhstp_ros.trajectory import normalized_sequences, trajectory_vector
+            from mhstp_ros.trajectory import (
+                normalized_sequences,
+                trajectory_vector,
+                view_rows,
+            )
             steps = int(self.trajectory_steps)
             if n_traj and steps < 2:
                 raise ConfigError(f'trajectory steps must be >= 2, got {steps}')
@@ -150,15 +154,13 @@ class MHSTPFeaturizer:
                                               self.bone_lengths_))
             if n_traj:
                 trim = float(self.trajectory_trim)
-                blocks.append(np.array([trajectory_vector(n, steps, trim) for n in norms],
-                                       dtype=np.float32).reshape(len(norms), n_traj))
+                blocks.append(view_rows(norms, lambda n: trajectory_vector(n, steps, trim),
+                                        n_traj))
             if n_kin:
-                blocks.append(np.array([kinematics_vector(n) for n in norms],
-                                       dtype=np.float32).reshape(len(norms), n_kin))
+                blocks.append(view_rows(norms, kinematics_vector, n_kin))
             if n_frames:
                 fs = int(self.frame_steps)
-                blocks.append(np.array([frame_vector(n, fs) for n in norms],
-                                       dtype=np.float32).reshape(len(norms), n_frames))
+                blocks.append(view_rows(norms, lambda n: frame_vector(n, fs), n_frames))
         return blocks[0] if len(blocks) == 1 else np.hstack(blocks)
 
     def fit_transform(self, samples: Sequence[Sample]) -> np.ndarray:

@@ -38,7 +38,7 @@ from mhstp_ros.classifiers import _ScoreClassifier, fit_temperature
 from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.normalization import Normalization
 from mhstp_ros.skeleton import N_JOINTS
-from mhstp_ros.trajectory import normalized_sequences, resample
+from mhstp_ros.trajectory import normalized_sequences, resample, view_rows
 
 __all__ = ['STEPS', 'LAG', 'N_COMPONENTS', 'n_frame_features', 'frame_vector',
            'frame_features', 'frame_descriptors', 'FrameNBNNClassifier']
@@ -80,11 +80,8 @@ def frame_features(list_of_positions: Sequence[np.ndarray], steps: int = STEPS, 
     """
     if int(steps) < 2:
         raise ConfigError(f'frame steps must be >= 2, got {steps}')
-    out = np.zeros((len(list_of_positions), n_frame_features(steps)), dtype=np.float32)
-    for i, norm in enumerate(normalized_sequences(list_of_positions, normalization,
-                                                  bone_lengths)):
-        out[i] = frame_vector(norm, steps)
-    return out
+    norms = list(normalized_sequences(list_of_positions, normalization, bone_lengths))
+    return view_rows(norms, lambda n: frame_vector(n, steps), n_frame_features(steps))
 
 
 def frame_descriptors(rows: np.ndarray, steps: int, lag: int = LAG) -> np.ndarray:
@@ -158,6 +155,10 @@ class FrameNBNNClassifier(_ScoreClassifier):
         """Learn block scales, PCA and the bank of training instants."""
         self._check_params()
         X, yi = self._validate_fit(X, y)
+        groups = np.arange(len(yi)) if groups is None else np.asarray(groups)
+        if groups.shape != (len(yi),):
+            raise ConfigError(f'groups must have one entry per row ({len(yi)}), '
+                              f'got shape {groups.shape}')
         d = frame_descriptors(X, int(self.steps), int(self.lag))
         rms = np.sqrt(np.mean(d ** 2, axis=(0, 1, 3)))
         self.block_scale_ = np.where(rms > 0, rms, 1.0)
@@ -166,14 +167,12 @@ class FrameNBNNClassifier(_ScoreClassifier):
         k = min(int(self.n_components), *flat.shape)
         _, _, vt = np.linalg.svd(flat - self.mean_, full_matrices=False)
         self.components_ = vt[:k].T.copy()
-        z = self._project(X)
+        # the training instants projected as _project would, from the descriptors above
+        z = ((flat - self.mean_) @ self.components_).astype(np.float32).reshape(
+            len(X), int(self.steps), k)
         order = np.argsort(yi, kind='stable')
         self.bank_ = z[order].reshape(-1, k)
         self.bank_class_ = np.repeat(yi[order], int(self.steps)).astype(np.intp)
-        groups = np.arange(len(yi)) if groups is None else np.asarray(groups)
-        if groups.shape != (len(yi),):
-            raise ConfigError(f'groups must have one entry per row ({len(yi)}), '
-                              f'got shape {groups.shape}')
         bank_group = np.repeat(groups[order], int(self.steps))
         cv = self._distances(z, exclude=(groups, bank_group))
         self.cv_scores_ = _standardized(cv)

@@ -41,7 +41,7 @@ import numpy as np
 
 from mhstp_ros.normalization import Normalization
 from mhstp_ros.skeleton import JOINTS
-from mhstp_ros.trajectory import motion_span, normalized_sequences, sample_at
+from mhstp_ros.trajectory import motion_span, normalized_sequences, sample_at, view_rows
 
 __all__ = ['ARM_JOINTS', 'KINEMATICS_TRIM', 'N_KINEMATICS_FEATURES', 'STEPS',
            'kinematics_features', 'kinematics_vector']
@@ -92,8 +92,5 @@ def kinematics_features(list_of_positions: Sequence[np.ndarray], *,
         normalization: the normalisation to apply (default: the MH-STP default).
         bone_lengths: reference lengths for ``size='learned'`` (as for the MH-STP).
     """
-    out = np.zeros((len(list_of_positions), N_KINEMATICS_FEATURES), dtype=np.float32)
-    for i, norm in enumerate(normalized_sequences(list_of_positions, normalization,
-                                                  bone_lengths)):
-        out[i] = kinematics_vector(norm, trim)
-    return out
+    norms = list(normalized_sequences(list_of_positions, normalization, bone_lengths))
+    return view_rows(norms, lambda n: kinematics_vector(n, trim), N_KINEMATICS_FEATURES)

@@ -43,7 +43,7 @@ from mhstp_ros.skeleton import N_JOINTS
 
 __all__ = ['VELOCITY_WEIGHT', 'MOTION_TRIM', 'fill_gaps', 'resample', 'sample_at',
            'motion_span', 'trajectory_features', 'trajectory_vector', 'n_trajectory_features',
-           'normalized_sequences']
+           'normalized_sequences', 'view_rows']
 
 #: Weight of the velocity half of the vector (see the module docstring).
 VELOCITY_WEIGHT = 0.1
@@ -141,10 +141,20 @@ def trajectory_features(list_of_positions: Sequence[np.ndarray], steps: int = 16
     """
     if int(steps) < 2:
         raise ConfigError(f'trajectory steps must be >= 2, got {steps}')
-    out = np.zeros((len(list_of_positions), n_trajectory_features(steps)), dtype=np.float32)
-    for i, norm in enumerate(normalized_sequences(list_of_positions, normalization,
-                                                  bone_lengths)):
-        out[i] = trajectory_vector(norm, steps, trim)
+    norms = list(normalized_sequences(list_of_positions, normalization, bone_lengths))
+    return view_rows(norms, lambda n: trajectory_vector(n, steps, trim),
+                     n_trajectory_features(steps))
+
+
+def view_rows(normalized: Sequence[np.ndarray], vector, width: int) -> np.ndarray:
+    """(len(normalized), width) float32 rows ``vector(n)`` of normalised sequences.
+
+    The one loop behind every per-sequence view (trajectory, kinematics, frame matching)
+    and the featurizer, which normalises once and hands the same sequences to each view.
+    """
+    out = np.zeros((len(normalized), int(width)), dtype=np.float32)
+    for i, n in enumerate(normalized):
+        out[i] = vector(n)
     return out
 
 
