@@ -1,0 +1,64 @@
+"""What every mhstp node shares, in one import.
+
+- parameters: :func:`declare` (description, range / choices, read-only) and
+  :class:`ParameterError` (:mod:`mhstp_ros.ros.parameters`);
+- the executable's ``main``: :func:`run_nodes` (:mod:`mhstp_ros.ros.run`);
+- timers that fire with a paused bag or ``use_sim_time``: :func:`steady_timer`
+  (:mod:`mhstp_ros.ros.timers`);
+- ``/diagnostics`` per node: :class:`NodeDiagnostics` (:mod:`mhstp_ros.ros.node_diagnostics`);
+- QoS of every topic and the ``skeleton_qos`` parameter (:mod:`mhstp_ros.ros.qos`).
+
+Parameters every stage node declares the same way: :func:`declare_diagnostics`.
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+
+from mhstp_ros.ros.node_diagnostics import ERROR, OK, WARN, NodeDiagnostics
+from mhstp_ros.ros.parameters import ParameterError, ParamSpec, declare, format_value
+from mhstp_ros.ros.qos import (
+    ACTIONS_QOS,
+    ALERTS_QOS,
+    EVENTS_QOS,
+    MHSTP_QOS,
+    SKELETON_QOS_CHOICES,
+    SKELETONS_QOS,
+    skeleton_qos,
+)
+from mhstp_ros.ros.run import request_stop, run_nodes, spin_for
+from mhstp_ros.ros.timers import steady_clock, steady_timer
+
+__all__ = [
+    'ACTIONS_QOS', 'ALERTS_QOS', 'ERROR', 'EVENTS_QOS', 'MHSTP_QOS', 'OK', 'SKELETONS_QOS',
+    'SKELETON_QOS_CHOICES', 'WARN', 'NodeDiagnostics', 'ParamSpec', 'ParameterError',
+    'declare', 'declare_diagnostics', 'declare_skeleton_qos', 'format_value', 'request_stop',
+    'run_nodes', 'skeleton_qos', 'spin_for', 'steady_clock', 'steady_timer',
+]
+
+
+def declare_diagnostics(node: Node, *, no_input_warn_s: float = 5.0) -> NodeDiagnostics:
+    """Declare ``diagnostics_period_s`` and ``no_input_warn_s`` and start the diagnostics.
+
+    Args:
+        node: the node.
+        no_input_warn_s: default of the parameter (s); a node whose input is naturally
+            sparse (actions, alerts) uses a larger one or 0 (off).
+    """
+    period = declare(node, 'diagnostics_period_s', 1.0,
+                     "Period of this node's /diagnostics status (s, steady clock); rates, "
+                     'processing-time percentiles and rejections cover one period.',
+                     range=(0.1, 60.0))
+    silent = declare(node, 'no_input_warn_s', float(no_input_warn_s),
+                     'Diagnostics WARN when no input message arrived for this long (s); '
+                     '0 disables the warning.', range=(0.0, 3600.0))
+    return NodeDiagnostics(node, period_s=period, no_input_warn_s=silent)
+
+
+def declare_skeleton_qos(node: Node) -> object:
+    """Declare ``skeleton_qos`` and return the driver-side subscription QoS profile."""
+    name = declare(node, 'skeleton_qos', 'reliable',
+                   'Reliability of the driver skeleton subscription: reliable (matches '
+                   'reliable publishers only) or best_effort (matches both, e.g. drivers '
+                   'publishing with the sensor-data profile).', choices=SKELETON_QOS_CHOICES)
+    return skeleton_qos(name)

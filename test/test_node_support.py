@@ -1,0 +1,209 @@
+"""Shared node support: parameter checks, diagnostics levels, QoS, the executable's main."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+import pytest
+import rclpy
+from rclpy.clock_type import ClockType
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import ReliabilityPolicy
+
+from mhstp_ros.errors import ConfigError, MhstpError
+from mhstp_ros.ros.node_support import (
+    ERROR,
+    OK,
+    WARN,
+    NodeDiagnostics,
+    ParameterError,
+    declare,
+    skeleton_qos,
+    steady_timer,
+)
+from mhstp_ros.ros.period_stats import PeriodStats
+
+
+@pytest.fixture
+def context():
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def _node(context: Context, **overrides) -> Node:
+    params = [Parameter(k, value=v) for k, v in overrides.items()]
+    return Node('probe', context=context, parameter_overrides=params)
+
+
+def test_parameter_error_is_a_config_error_naming_name_value_and_allowed():
+    err = ParameterError('body_timeout_s', 100.0, 'a float in [0.1, 60.0]')
+    assert isinstance(err, ConfigError) and isinstance(err, MhstpError)
+    assert str(err) == ('parameter body_timeout_s:=100.0 is not allowed; '
+                        'expected a float in [0.1, 60.0]')
+
+
+def test_declare_returns_the_given_value_when_allowed(context):
+    node = _node(context, body_timeout_s=5.0, driver='nite', labels=['bend'])
+    assert declare(node, 'body_timeout_s', 2.0, 'timeout (s)', range=(0.1, 60.0)) == 5.0
+    assert declare(node, 'driver', 'azure', 'driver', choices=('azure', 'nite')) == 'nite'
+    assert list(declare(node, 'labels', ['x'], 'labels')) == ['bend']
+    assert declare(node, 'max_bodies', 6, 'bodies', range=(1, 64)) == 6  # default
+    descriptor = node.describe_parameter('body_timeout_s')
+    assert descriptor.read_only and descriptor.description == 'timeout (s)'
+    assert descriptor.floating_point_range[0].to_value == 60.0
+    node.destroy_node()
+
+
+@pytest.mark.parametrize(('name', 'given', 'default', 'kwargs', 'expected'), [
+    # out of the descriptor range: rclpy refuses, we name it
+    ('body_timeout_s', 100.0, 2.0, {'range': (0.1, 60.0)},
+     'parameter body_timeout_s:=100.0 is not allowed; expected a float in [0.1, 60.0]'),
+    # an integer for a float parameter
+    ('body_timeout_s', 5, 2.0, {'range': (0.1, 60.0)},
+     'parameter body_timeout_s:=5 is not allowed; expected a float in [0.1, 60.0]'),
+    # a string for a list
+    ('danger_labels', 'bend', ['x'], {},
+     "parameter danger_labels:='bend' is not allowed; expected a list of strings"),
+    # not one of the choices (checked by us, rclpy has no choices)
+    ('driver', 'kinect9', 'azure', {'choices': ('azure', 'nite')},
+     "parameter driver:='kinect9' is not allowed; expected a string, one of azure | nite"),
+    # element-wise choices of a list
+    ('modes', ['a', 'z'], ['a'], {'choices': ('a', 'b')},
+     "parameter modes:=['a', 'z'] is not allowed; expected a list of strings from a | b"),
+])
+def test_declare_refuses_with_one_line_naming_what_is_wrong(context, name, given, default,
+                                                            kwargs, expected):
+    node = _node(context, **{name: given})
+    with pytest.raises(ParameterError) as info:
+        declare(node, name, default, 'doc', **kwargs)
+    assert str(info.value) == expected
+    assert '\n' not in str(info.value)
+    node.destroy_node()
+
+
+def test_skeleton_qos_maps_names_to_reliability():
+    assert skeleton_qos('reliable').reliability == ReliabilityPolicy.RELIABLE
+    assert skeleton_qos('best_effort').reliability == ReliabilityPolicy.BEST_EFFORT
+    assert skeleton_qos('best_effort').depth == 50
+    with pytest.raises(ParameterError, match='skeleton_qos'):
+        skeleton_qos('sensor_data')
+
+
+def test_rejections_warn_only_in_their_period():
+    stats = PeriodStats(start=0.0)
+    stats.received(0.5)
+    stats.reject('nan_position')
+    stats.reject('nan_position')
+    first = stats.close(1.0)
+    assert first.level == WARN
+    assert first.message == '2 rejected (nan_position x2)'
+    assert first.values['rejected: nan_position'] == '2'
+    stats.received(1.5)
+    second = stats.close(2.0)
+    assert (second.level, second.message) == (OK, 'ok')
+    assert second.values['total_rejected'] == '2'
+
+
+def test_error_rejection_and_conditions_set_the_level_for_one_period():
+    stats = PeriodStats(start=0.0)
+    stats.received(0.1)
+    stats.reject('unknown_frame', error=True)
+    stats.condition('plausibility', WARN, 'body 1: head below pelvis (wrong axes?)')
+    report = stats.close(1.0)
+    assert report.level == ERROR
+    assert 'unknown_frame' in report.message and 'head below pelvis' in report.message
+    stats.received(1.1)
+    assert stats.close(2.0).level == OK
+    held = stats.close(3.0, persistent={'qos': (ERROR, 'incompatible QoS')})
+    assert held.level == ERROR and 'incompatible QoS' in held.message
+
+
+def test_no_input_warns_after_the_configured_time_and_clears_on_input():
+    stats = PeriodStats(start=0.0, no_input_warn_s=2.0)
+    assert stats.close(1.0).level == OK
+    silent = stats.close(2.5)
+    assert silent.level == WARN and silent.message.startswith('no input since start')
+    stats.received(2.6)
+    assert stats.close(3.0).level == OK
+    late = stats.close(5.0)
+    assert late.level == WARN and late.message == 'no input for 2.4 s'
+
+
+def test_rates_dropped_frames_and_percentiles_cover_one_period():
+    stats = PeriodStats(start=0.0)
+    for i in range(20):
+        stats.received(i * 0.1)
+        stats.processed(0.001 * (i + 1))  # 1 .. 20 ms
+    stats.published(5)
+    stats.dropped(3)
+    report = stats.close(2.0)
+    assert report.values['input_rate_hz'] == '10.00'
+    assert report.values['output_rate_hz'] == '2.50'
+    assert report.values['processing_p50_ms'] == '10.500'
+    assert float(report.values['processing_p99_ms']) == pytest.approx(19.81)
+    assert report.level == WARN and report.message == '3 input frames dropped'
+    empty = stats.close(3.0)
+    assert empty.values['processing_p95_ms'] == 'n/a'
+    assert empty.values['dropped_frames'] == '0'
+
+
+def test_node_diagnostics_status_is_named_by_the_fully_qualified_node_name(context):
+    node = Node('adapter', namespace='/robot1', context=context)
+    diag = NodeDiagnostics(node, period_s=1.0, no_input_warn_s=0.0,
+                           extra=lambda: {'bodies': 2})
+    diag.received()
+    diag.reject('bad_id', 'marker 5 is not body*100+joint')
+    with diag.timed():
+        pass
+    report = diag.publish()
+    assert report.level == WARN
+    assert report.values['processing_p50_ms'] != 'n/a'
+    assert node.get_fully_qualified_name() == '/robot1/adapter'
+    diag.destroy()
+    node.destroy_node()
+
+
+def test_steady_timer_runs_on_the_steady_clock(context):
+    node = Node('timers', context=context,
+                parameter_overrides=[Parameter('use_sim_time', value=True)])
+    timer = steady_timer(node, 0.5, lambda: None)
+    assert timer.clock.clock_type == ClockType.STEADY_TIME
+    node.destroy_node()
+
+
+_TOY = textwrap.dedent('''
+    import sys
+    from rclpy.node import Node
+    from mhstp_ros.ros.node_support import declare, run_nodes
+
+    class Toy(Node):
+        """A probe node."""
+        def __init__(self):
+            super().__init__('toy')
+            declare(self, 'body_timeout_s', 2.0, 'Forget a body after this long (s).',
+                    range=(0.1, 60.0))
+
+    run_nodes([Toy], sys.argv[1:], 'toy')
+''')
+
+
+def test_parameter_error_is_one_line_on_stderr_with_exit_code_2():
+    """A real process: the executable's main prints one line and exits 2, no traceback."""
+    proc = subprocess.run([sys.executable, '-c', _TOY, '--ros-args', '-p',
+                           'body_timeout_s:=100.0'], capture_output=True, text=True,
+                          timeout=60, env=dict(os.environ))
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == ('toy: error: parameter body_timeout_s:=100.0 is not '
+                                   'allowed; expected a float in [0.1, 60.0]')
+    helped = subprocess.run([sys.executable, '-c', _TOY, '--help'], capture_output=True,
+                            text=True, timeout=60, env=dict(os.environ))
+    assert helped.returncode == 0
+    assert 'body_timeout_s (a float in [0.1, 60.0]; default 2.0)' in helped.stdout
+    assert 'Forget a body after this long (s).' in helped.stdout
