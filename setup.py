@@ -28,6 +28,8 @@ setup(
             'mhstp = mhstp_ros.cli.main:main',
             'replay_node = mhstp_ros.ros.replay_node:main',
             'recognizer_node = mhstp_ros.ros.recognizer_node:main',
+            'skeleton_adapter = mhstp_ros.ros.skeleton_adapter:main',
+            'danger_alert = mhstp_ros.ros.danger_alert_node:main',
         ],
     },
 )

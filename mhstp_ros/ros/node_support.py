@@ -14,9 +14,10 @@ Parameters every stage node declares the same way: :func:`declare_diagnostics`.
 from __future__ import annotations
 
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 
 from mhstp_ros.ros.node_diagnostics import ERROR, OK, WARN, NodeDiagnostics
-from mhstp_ros.ros.parameters import ParameterError, ParamSpec, declare, format_value
+from mhstp_ros.ros.parameters import ParameterError, ParamSpec, declare, format_value, given
 from mhstp_ros.ros.qos import (
     ACTIONS_QOS,
     ALERTS_QOS,
@@ -32,7 +33,8 @@ from mhstp_ros.ros.timers import steady_clock, steady_timer
 __all__ = [
     'ACTIONS_QOS', 'ALERTS_QOS', 'ERROR', 'EVENTS_QOS', 'MHSTP_QOS', 'OK', 'SKELETONS_QOS',
     'SKELETON_QOS_CHOICES', 'WARN', 'NodeDiagnostics', 'ParamSpec', 'ParameterError',
-    'declare', 'declare_diagnostics', 'declare_skeleton_qos', 'format_value', 'request_stop',
+    'declare', 'declare_diagnostics', 'declare_skeleton_qos', 'format_value', 'given',
+    'request_stop',
     'run_nodes', 'skeleton_qos', 'spin_for', 'steady_clock', 'steady_timer',
 ]
 
@@ -55,10 +57,10 @@ def declare_diagnostics(node: Node, *, no_input_warn_s: float = 5.0) -> NodeDiag
     return NodeDiagnostics(node, period_s=period, no_input_warn_s=silent)
 
 
-def declare_skeleton_qos(node: Node) -> object:
-    """Declare ``skeleton_qos`` and return the driver-side subscription QoS profile."""
+def declare_skeleton_qos(node: Node, depth: int = 50) -> QoSProfile:
+    """Declare ``skeleton_qos`` and return the driver-side subscription QoS (``depth``)."""
     name = declare(node, 'skeleton_qos', 'reliable',
                    'Reliability of the driver skeleton subscription: reliable (matches '
                    'reliable publishers only) or best_effort (matches both, e.g. drivers '
                    'publishing with the sensor-data profile).', choices=SKELETON_QOS_CHOICES)
-    return skeleton_qos(name)
+    return skeleton_qos(name, depth)

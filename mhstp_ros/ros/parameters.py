@@ -158,12 +158,28 @@ def declare(node: Node, name: str, default: Any, description: str, *,
     elif range is not None and kind in (Parameter.Type.INTEGER, Parameter.Type.INTEGER_ARRAY):
         descriptor.integer_range = [IntegerRange(
             from_value=int(range[0]), to_value=int(range[1]), step=1)]
+    empty_list = isinstance(default, (list, tuple)) and len(default) == 0
+    if empty_list and type is None:
+        raise TypeError(f'parameter {name}: an empty-list default needs type=')
     try:
-        value = node.declare_parameter(name, default, descriptor).value
+        # An empty list has no parameter type of its own: declare the type, unset.
+        value = node.declare_parameter(name, kind if empty_list else default,
+                                       descriptor).value
     except (InvalidParameterTypeException, InvalidParameterValueException):
         raise ParameterError(name, _given_value(node, name), spec.allowed()) from None
+    if value is None:  # unset: not given, or given as an empty list (``:=[]``)
+        value = list(default)
     spec.check(value)
     return value
+
+
+def given(node: Node, name: str) -> bool:
+    """Whether ``name`` was set on the command line or in a params file.
+
+    Also true for an explicit empty list (``-p name:=[]`` or ``name: []``), which rcl passes
+    on as an unset value.
+    """
+    return name in getattr(node, '_parameter_overrides', {})
 
 
 def _given_value(node: Node, name: str) -> Any:

@@ -158,7 +158,8 @@ def help_text(factories: Sequence[NodeFactory], prog: str) -> str:
     os.environ.pop('ROS_STATIC_PEERS', None)
     lines = [f'usage: {prog} [-h] [--ros-args [-p NAME:=VALUE ...] [--params-file FILE] '
              '[-r __ns:=/NAMESPACE] ...]', '']
-    rclpy.init(args=[prog], signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=[prog, '--ros-args', '--log-level', 'fatal'],  # no start-up log lines
+               signal_handler_options=SignalHandlerOptions.NO)
     try:
         for factory in factories:
             collect_specs(True)
@@ -173,7 +174,7 @@ def help_text(factories: Sequence[NodeFactory], prog: str) -> str:
                 specs = collect_specs(False)
                 if node is not None:
                     node.destroy_node()
-            doc = (getattr(factory, '__doc__', None) or '').strip().splitlines()
+            doc = (getattr(factory, '__doc__', None) or '').replace('``', '').strip().splitlines()
             lines.append(f'{name}: {doc[0]}' if doc else f'{name}:')
             lines.append('  parameters (-p NAME:=VALUE, or a params file under '
                          '"/**: ros__parameters:"):')

@@ -1,0 +1,144 @@
+"""SkeletonAdapterNode in-process (private rclpy context, callbacks called directly).
+
+Real data: a KARD recording written as the Azure Kinect ROS driver publishes it (K4ABT ids,
+``depth_camera_link`` optical axes) must come out on ``skeletons`` as the original canonical
+joints with the source stamp. Synthetic, labelled where used: a body in an unknown frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.parameter import Parameter
+from visualization_msgs.msg import Marker, MarkerArray
+
+from mhstp_ros.core.skeleton import JOINT_INDEX
+from mhstp_ros.errors import ConfigError
+from mhstp_ros.io.datasets import load_dataset
+from mhstp_ros.msg_adapters.azure_kinect import K4ABT_JOINTS, K4ABT_TO_CANONICAL
+from mhstp_ros.msg_adapters.canonical import canonical_markers_to_frame
+from mhstp_ros.msg_adapters.frames import make_conversion
+from mhstp_ros.ros.node_support import ERROR, OK, WARN, ParameterError
+from mhstp_ros.ros.skeleton_adapter import SkeletonAdapterNode
+
+BASE_NS = 1_700_000_000_123_456_789
+PERIOD_NS = 33_333_333
+OPTICAL = make_conversion('optical')
+
+
+@pytest.fixture
+def context():
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture(scope='module')
+def bend(datasets):
+    """(F, 20, 3) canonical positions of one real KARD 'bend' recording."""
+    kard = load_dataset('kard:')
+    return next(s for s in kard.samples if s.label == 'bend').skeleton.positions
+
+
+def azure_message(stamp_ns: int, bodies: dict, frame: str = 'depth_camera_link') -> MarkerArray:
+    """The markers the Azure Kinect driver would publish for canonical ``bodies``."""
+    markers = []
+    sec, nsec = divmod(stamp_ns, 1_000_000_000)
+    for body, canonical in bodies.items():
+        for j, name in enumerate(K4ABT_JOINTS):
+            target = K4ABT_TO_CANONICAL[name]
+            if target is None or not np.isfinite(canonical[JOINT_INDEX[target]]).all():
+                continue
+            x, y, z = OPTICAL.invert(canonical[JOINT_INDEX[target]][None])[0]
+            m = Marker(id=body * 100 + j, type=Marker.SPHERE)
+            m.header.stamp.sec, m.header.stamp.nanosec = sec, nsec
+            m.header.frame_id = frame
+            m.pose.position.x, m.pose.position.y, m.pose.position.z = float(x), float(y), float(z)
+            markers.append(m)
+    return MarkerArray(markers=markers)
+
+
+def make_node(context, **params) -> tuple[SkeletonAdapterNode, list]:
+    node = SkeletonAdapterNode(context=context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()])
+    sent: list = []
+    node.pub.publish = sent.append  # capture what would go on `skeletons`
+    return node, sent
+
+
+@pytest.mark.dataset
+def test_azure_driver_markers_come_out_canonical_with_the_source_stamp(context, bend):
+    node, sent = make_node(context, driver='azure')
+    for i in range(40):
+        node.on_message(azure_message(BASE_NS + i * PERIOD_NS, {3: bend[i]}))
+    assert len(sent) == 40
+    for i, msg in enumerate(sent):
+        frame = canonical_markers_to_frame(msg)
+        assert frame.stamp_ns == BASE_NS + i * PERIOD_NS
+        assert {m.header.frame_id for m in msg.markers} == {'camera_link'}
+        np.testing.assert_allclose(frame.bodies[3], bend[i], rtol=0, atol=1e-6)
+    report = node.diag.publish()
+    assert report.level == OK, report.message
+    assert report.values['total_outputs'] == '40'
+    node.destroy_node()
+
+
+@pytest.mark.dataset
+def test_unknown_frame_is_an_error_for_that_body_only_and_clears(context, bend):
+    node, sent = make_node(context, driver='azure')
+    good = azure_message(BASE_NS, {1: bend[0]})
+    # synthetic: the same joints claimed in a frame no driver publishes
+    bad = azure_message(BASE_NS, {2: bend[0]}, frame='my_camera')
+    node.on_message(MarkerArray(markers=good.markers + bad.markers))
+    assert len(sent) == 1 and sorted(canonical_markers_to_frame(sent[0]).bodies) == [1]
+    report = node.diag.publish()
+    assert report.level == ERROR and 'unknown_frame' in report.message
+    node.on_message(good)
+    assert node.diag.publish().level == OK
+    node.destroy_node()
+
+
+@pytest.mark.dataset
+def test_wrong_axes_warn_within_a_second_naming_the_cause(context, bend):
+    # The optical frame read as REP-103 (an explicit, wrong `axes`).
+    node, sent = make_node(context, driver='azure', axes='rep103')
+    for i in range(20):  # 0.63 s of frames
+        node.on_message(azure_message(BASE_NS + i * PERIOD_NS, {0: bend[i]}))
+    report = node.diag.publish()
+    assert report.level == WARN
+    assert 'wrong axes' in report.message and 'body 0' in report.message
+    node.destroy_node()
+
+
+def test_nite_without_tf2_msgs_refuses_with_one_line(context):
+    try:
+        import tf2_msgs  # noqa: F401
+        pytest.skip('tf2_msgs is installed here (a sourced ROS 2)')
+    except ImportError:
+        pass
+    with pytest.raises(ConfigError) as info:
+        SkeletonAdapterNode(context=context, parameter_overrides=[
+            Parameter('driver', value='nite')])
+    assert 'tf2_msgs' in str(info.value) and 'mhstp convert' in str(info.value)
+    assert '\n' not in str(info.value)
+
+
+@pytest.mark.parametrize(('params', 'match'), [
+    ({'driver': 'kinect'}, "driver:='kinect' is not allowed"),
+    ({'driver': 'azure', 'joint_order': ['head']}, 'joint_order applies to kinect2'),
+    ({'driver': 'pose_array', 'joint_order': ['head', 'nose']}, "unknown joint 'nose'"),
+    ({'units': 'inch'}, "units:='inch'"),
+    ({'axes': '+q+y+z'}, 'axes'),
+    ({'min_joints': 30}, 'min_joints:=30'),
+    ({'skeleton_qos': 'sensor'}, 'skeleton_qos'),
+])
+def test_bad_parameters_are_one_line_config_errors(context, params, match):
+    with pytest.raises(ConfigError, match=match) as info:
+        SkeletonAdapterNode(context=context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in params.items()])
+    assert '\n' not in str(info.value)
+    if 'joint_order' not in params and 'axes' not in params:
+        assert isinstance(info.value, ParameterError)
