@@ -166,7 +166,12 @@ def declare(node: Node, name: str, default: Any, description: str, *,
         value = node.declare_parameter(name, kind if empty_list else default,
                                        descriptor).value
     except (InvalidParameterTypeException, InvalidParameterValueException):
-        raise ParameterError(name, _given_value(node, name), spec.allowed()) from None
+        given_value = _given_value(node, name)
+        if not (_is_array(kind) and isinstance(given_value, (list, tuple))
+                and len(given_value) == 0):
+            raise ParameterError(name, given_value, spec.allowed()) from None
+        # An empty list given in-process (rclpy calls its type a byte array): allowed.
+        value = node.declare_parameter(name, kind, descriptor, ignore_override=True).value
     if value is None:  # unset: not given, or given as an empty list (``:=[]``)
         value = list(default)
     spec.check(value)
