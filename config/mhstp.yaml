@@ -1,0 +1,38 @@
+# Parameters of every mhstp node (`NODE --ros-args --params-file mhstp.yaml`, `mhstp bringup
+# --params-file`, mhstp_pipeline). One `/**:` section: it applies whatever a node is called and
+# whichever namespace it runs in (-r __node:=..., -r __ns:=/robot1). Each node reads only the
+# parameters it declares; a name several nodes declare (model_path, diagnostics_period_s) is
+# shared. `NODE --help` lists every parameter with its range and meaning.
+/**:
+  ros__parameters:
+    # -- every stage node -------------------------------------------------------------------
+    model_path: ""               # the .npz written by `mhstp train` (features, segmenter,
+                                 # classifier; danger_alert checks danger_labels against it)
+    diagnostics_period_s: 1.0    # /diagnostics period (s, steady clock)
+    # no_input_warn_s is left to each node's default (5 s for the stream stages; 0 = off for
+    # danger_alert, whose input, actions, is sparse by nature). Set it here to override all.
+
+    # -- skeleton_adapter: driver skeletons -> canonical `skeletons` -------------------------
+    driver: azure                # azure | kinect2 | kinect2_poses | nite | canonical | pose_array
+    axes: ""                     # "" = from header.frame_id; else a preset (rep103, optical,
+                                 # kinect, openni) or e.g. "+z-x-y"
+    units: ""                    # "" = the frame table's (m); m | cm | mm
+    frame_prefix: ""             # the Azure Kinect driver's tf_prefix
+    joint_order: []              # kinect2 / kinect2_poses / pose_array only; [] = default order
+    min_joints: 10               # fewest mapped canonical joints of a kept body
+    max_bodies: 16               # most bodies kept per message
+    max_items: 1024              # most markers / poses / transforms per message
+    skeleton_qos: reliable       # reliable | best_effort (drivers with the sensor-data profile)
+    nite_swap_left_right: true   # nite: openni_tracker names joints as in a mirror
+    nite_child_prefix: ""
+    nite_max_skew_s: 0.015
+
+    # -- mhstp_features, segmenter, action_classifier ----------------------------------------
+    # (their parameters follow in this section)
+
+    # -- danger_alert: actions -> alerts ------------------------------------------------------
+    # Must be class names of the model (`mhstp train` prints them); with model_path set, a
+    # name the model cannot output is refused at start-up, so a typo cannot disable an alert.
+    # danger_alert refuses to start without this list; [] runs without alerts.
+    danger_labels: [bend, sit_down, stand_up]   # KARD names: fall-risk actions
+    alert_on_unknown: false      # also alert on actions seen but not recognised
