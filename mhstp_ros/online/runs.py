@@ -164,6 +164,16 @@ class RunTracker:
             out.extend(self._end(body, st, t, 'flush'))
         return out
 
+    def flush_body(self, body: int, t: float) -> list[Run]:
+        """End of stream for one body: end its pending run at ``t`` (state kept)."""
+        st = self._bodies.get(body)
+        return [] if st is None else self._end(body, st, t, 'flush')
+
+    def open_since(self, body: int) -> float | None:
+        """``t_start`` of the body's open run, or ``None`` when it has none."""
+        st = self._bodies.get(body)
+        return None if st is None or st.run is None else st.run.t_start
+
     def forget(self, body: int, t: float) -> list[Run]:
         """The body left: end its pending run at ``t`` and drop its state."""
         st = self._bodies.pop(body, None)

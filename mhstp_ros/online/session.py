@@ -1,9 +1,10 @@
 """Live recognition over one stream of many bodies: frames in, decisions out.
 
-A :class:`RecognitionSession` chains the stages of a trained
-:class:`~mhstp_ros.online.recognizer.OnlineRecognizer` per body: the window stage's stream
-engine, the neutral SVM and the :class:`~mhstp_ros.online.runs.RunTracker`, and the run
-classifier for every run that ends.
+A :class:`RecognitionSession` chains the three stages of :mod:`mhstp_ros.online.feeds` in
+one process: the :class:`~mhstp_ros.online.feeds.WindowFeed` (per-body stream engine), the
+:class:`~mhstp_ros.online.feeds.SegmentFeed` (neutral SVM and run tracker) and the
+:class:`~mhstp_ros.online.feeds.RunDecider` (run classifier). The pipeline nodes run the
+same three objects, one per process.
 """
 
 from __future__ import annotations
@@ -11,14 +12,15 @@ from __future__ import annotations
 import math
 from collections import Counter
 from collections.abc import Iterable
-from dataclasses import replace
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mhstp_ros.core.streaming import ShortWindow
+from mhstp_ros.core.stage_messages import FORGET, WindowMessage
+from mhstp_ros.core.streaming import ShortWindow, StreamEngine
 from mhstp_ros.online.decision import Decision
-from mhstp_ros.online.runs import Run
+from mhstp_ros.online.feeds import RunDecider, SegmentFeed, WindowFeed
+from mhstp_ros.online.runs import RunTracker
 
 if TYPE_CHECKING:  # annotations only: the recognizer imports this module and passes itself
     from mhstp_ros.online.recognizer import OnlineRecognizer
@@ -43,14 +45,41 @@ class RecognitionSession:
                  min_run_windows: int | None = None, max_run_windows: int | None = None,
                  keep_short_labels: Iterable[str] = ()):
         self.recognizer = recognizer
-        self.tracker = recognizer.new_tracker(confirm_windows=confirm_windows,
-                                              min_run_windows=min_run_windows,
-                                              max_run_windows=max_run_windows)
-        self.keep_short_labels = frozenset(str(x) for x in keep_short_labels)
-        self.engine = recognizer.windows_.new_engine()
-        self.n_windows = 0
-        self.n_discarded_runs = 0
-        self.n_kept_short_runs = 0
+        self.segments = SegmentFeed(recognizer, confirm_windows=confirm_windows,
+                                    min_run_windows=min_run_windows,
+                                    max_run_windows=max_run_windows)
+        self.decider = RunDecider(recognizer, keep_short_labels)
+        self.feed = WindowFeed(recognizer)
+
+    @property
+    def engine(self) -> StreamEngine:
+        """The per-body stream engine (of the window feed)."""
+        return self.feed.engine
+
+    @property
+    def tracker(self) -> RunTracker:
+        """The per-body run tracker (of the segment feed)."""
+        return self.segments.tracker
+
+    @property
+    def keep_short_labels(self) -> frozenset[str]:
+        """Labels of short runs that are decided and reported anyway."""
+        return self.decider.keep_short_labels
+
+    @property
+    def n_windows(self) -> int:
+        """Windows fed so far."""
+        return self.segments.n_windows
+
+    @property
+    def n_discarded_runs(self) -> int:
+        """Short runs dropped as fragments."""
+        return self.decider.n_discarded_runs
+
+    @property
+    def n_kept_short_runs(self) -> int:
+        """Short runs reported because of their label."""
+        return self.decider.n_kept_short_runs
 
     @property
     def confirm_windows(self) -> int:
@@ -70,7 +99,7 @@ class RecognitionSession:
     @property
     def rejected(self) -> Counter[str]:
         """Rejected frames by reason (see :data:`mhstp_ros.core.streaming.REJECT_REASONS`)."""
-        return self.engine.rejected
+        return self.feed.rejected
 
     @property
     def bodies(self) -> list[int]:
@@ -83,17 +112,12 @@ class RecognitionSession:
         Raises:
             DataError: malformed frame (counted in :attr:`rejected`; state unchanged).
         """
-        before = self.engine.resets[body]
-        last = self.engine.last_time(body)
-        win = self.engine.push(body, t, positions)
-        self.tracker.see(body)
+        messages = self.feed.push(body, t, positions)
+        self.tracker.see(body)                  # a body exists from its first frame
         out: list[Decision] = []
-        if self.engine.resets[body] != before:
-            # tracking gap: decide what was running, at the time the body was last seen
-            out = self._decide(self.tracker.gap(body, last if last is not None else t))
-        if win is None:
-            return out
-        return out + self.push_window(body, win)
+        for m in messages:                       # a gap event first, then the window
+            out += self.decider.decide(self.segments.feed(m)[0])
+        return out
 
     def push_window(self, body: int, win: ShortWindow, vec: np.ndarray | None = None, *,
                     neutral: bool | None = None) -> list[Decision]:
@@ -103,42 +127,16 @@ class RecognitionSession:
         replay precomputed windows (training-time calibration). ``vec``: its window vector
         and ``neutral``: the neutral SVM's decision on it, if already computed.
         """
-        self.tracker.check_window(win)
-        self.n_windows += 1
-        rec = self.recognizer
-        if vec is None:
-            vec = rec.window_vector(win.raw)
-        if neutral is None:
-            neutral = bool(rec.neutral_windows(vec[None])[0])
-        return self._decide(self.tracker.push_window(body, win, vec, neutral))
+        runs, _ = self.segments.feed_window(body, win, vec, neutral=neutral)
+        return self.decider.decide(runs)
 
     def flush(self, t: float) -> list[Decision]:
         """End of stream: decide every body's pending run (decided at time ``t``)."""
-        return self._decide(self.tracker.flush(t))
+        return self.decider.decide(self.segments.flush_all(t)[0])
 
     def forget(self, body: int) -> list[Decision]:
         """The body left: decide its pending run and drop its state."""
-        last = self.engine.last_time(body)
-        self.engine.forget(body)
-        return self._decide(self.tracker.forget(body, math.nan if last is None else last))
-
-    def _decide(self, runs: list[Run]) -> list[Decision]:
-        """Decisions of ended runs; short runs only when their label is kept."""
-        out = []
-        for run in runs:
-            if run.short and not self.keep_short_labels:
-                self.n_discarded_runs += 1
-                continue
-            d = self.recognizer.decide(run.vecs, run.raws, run.n_frames, body=run.body,
-                                       t_start=run.t_start, t_end=run.t_end,
-                                       t_decided=run.t_decided, reason=run.reason,
-                                       extras=run.extras, positions=run.positions())
-            if run.short:
-                if d.label not in self.keep_short_labels and \
-                        d.rejected_label not in self.keep_short_labels:
-                    self.n_discarded_runs += 1
-                    continue
-                self.n_kept_short_runs += 1
-                d = replace(d, reason=f'{d.reason}+short')
-            out.append(d)
-        return out
+        events = self.feed.forget(body)
+        # a body the engine never saw (windows pushed directly) still has a run to end
+        m = events[0] if events else WindowMessage(FORGET, body, math.nan)
+        return self.decider.decide(self.segments.feed(m)[0])
