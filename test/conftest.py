@@ -27,3 +27,28 @@ def datasets() -> Path:
             pytest.fail(msg)
         pytest.skip(msg)
     return root
+
+
+#: The small real-data online model shared by the stage-node tests (labels, subjects).
+STAGE_LABELS = ('bend', 'hand_clap', 'walk', 'drink')
+STAGE_TRAIN_SUBJECTS = frozenset({'1', '3'})
+
+
+@pytest.fixture(scope='session')
+def kard_stage_model(datasets, tmp_path_factory):
+    """A small online model trained on real KARD recordings (2 subjects, 4 actions).
+
+    Returns ``(recognizer, model_path, held_out)``: the model, its file and the held-out
+    subject 2's recordings of the same actions, for the stage-node tests.
+    """
+    from mhstp_ros.io.datasets import load_dataset
+    from mhstp_ros.online.config import GraphConfig, OnlineConfig
+    from mhstp_ros.online.recognizer import OnlineRecognizer
+
+    kard = load_dataset(f'kard:{datasets / "KARD"}')
+    train = [s for s in kard.samples
+             if s.label in STAGE_LABELS and s.subject in STAGE_TRAIN_SUBJECTS]
+    rec = OnlineRecognizer(OnlineConfig(graph=GraphConfig(n_poses=8))).fit(train)
+    path = rec.save(tmp_path_factory.mktemp('stage_model') / 'kard_small.npz')
+    held_out = [s for s in kard.samples if s.label in STAGE_LABELS and s.subject == '2']
+    return rec, path, held_out

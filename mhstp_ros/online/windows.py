@@ -131,6 +131,12 @@ class WindowStage(FittedState):
         self.extra_grids_ = ((mhstp.arm_grid(grid, cells=self.arm_cells, segments=1),)
                              if self.arm_grid else ())
 
+    def grid_shapes(self) -> list[tuple[int, int, int]]:
+        """Shapes of the window's grids, main grid first, then each extra grid."""
+        self.check_fitted()
+        return [tuple(int(n) for n in g.shape)
+                for g in (self.mhstp_config_, *self.extra_grids_)]
+
     def check_fitted(self) -> None:
         """Raise :class:`ModelError` unless fitted or loaded."""
         if not hasattr(self, 'bone_lengths_'):

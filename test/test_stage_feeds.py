@@ -1,0 +1,142 @@
+"""The stage objects of the node pipeline against the one-process session, on real KARD data.
+
+A held-out subject's recordings become one stream of two bodies (tracking gaps between
+some recordings, one body forgotten at the end, the rest flushed). The stream goes through
+:class:`RecognitionSession` and through the chain the nodes run: ``WindowFeed`` ->
+short_mhstp encode / CDR / decode -> ``SegmentFeed`` (neutral computed) -> labelled_mhstp
+encode / CDR / decode -> ``SegmentFeed`` (neutral given) -> ``RunDecider``. Both must give
+the same decisions, field by field.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import astuple
+
+import numpy as np
+import pytest
+from rosbags.typesys import Stores, get_typestore
+
+from mhstp_ros.core.stage_messages import FLUSH, FORGET, GAP, WINDOW
+from mhstp_ros.msg_adapters.short_mhstp import (
+    CloudClasses,
+    decode_segment_event,
+    decode_window_message,
+    encode_segment_event,
+    encode_window_message,
+    set_neutral,
+)
+from mhstp_ros.online.feeds import RunDecider, SegmentFeed, WindowFeed
+
+pytestmark = [pytest.mark.dataset, pytest.mark.slow]
+
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+CLOUD = 'sensor_msgs/msg/PointCloud2'
+KEEP = ('bend',)
+
+
+def _cdr(msg):
+    return TYPESTORE.deserialize_cdr(TYPESTORE.serialize_cdr(msg, CLOUD), CLOUD)
+
+
+def two_body_stream(held_out, bodies=(0, 5)):
+    """Frames ``(t, body, positions)`` in time order: recordings alternate between the two
+    bodies, each body's recordings one after another with 2.0 s (a tracking gap, longer
+    than the model's ``max_gap_s``) or 0.3 s between them."""
+    frames = []
+    clock = dict.fromkeys(bodies, 100.0)
+    for k, sample in enumerate(held_out):
+        body = bodies[k % len(bodies)]
+        seq = sample.skeleton
+        t0 = clock[body] - float(seq.times[0])
+        frames += [(t0 + float(t), body, p) for t, p in zip(seq.times, seq.positions,
+                                                               strict=True)]
+        clock[body] = t0 + float(seq.times[-1]) + (2.0 if k % 4 < 2 else 0.3)
+    frames.sort(key=lambda f: (f[0], f[1]))
+    return frames
+
+
+def _same(a, b) -> bool:
+    return all(x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y))
+               for x, y in zip(astuple(a), astuple(b), strict=True))
+
+
+def test_stage_chain_over_the_wire_decides_as_the_session(kard_stage_model):
+    rec, _, held_out = kard_stage_model
+    frames = two_body_stream(held_out)
+    shapes = rec.windows_.grid_shapes()
+    classes = CloudClasses.for_rosbags(TYPESTORE)
+
+    session = rec.new_session(keep_short_labels=KEEP)
+    expected = []
+    for t, body, p in frames:
+        expected += session.push(body, t, p)
+    expected += session.forget(5)
+    expected += session.flush(frames[-1][0])
+
+    feed, segmenter = WindowFeed(rec), SegmentFeed(rec)
+    classifier, decider = SegmentFeed(rec), RunDecider(rec, KEEP)
+    got, seg_runs, cls_runs, events, kinds = [], [], [], [], []
+
+    def through(messages):
+        for m in messages:
+            kinds.append(m.kind)
+            wire = decode_window_message(_cdr(encode_window_message(m, classes)), shapes)
+            vec = neutral = None
+            if wire.kind == WINDOW:
+                vec, neutral = segmenter.classify(wire.window)
+            runs, evs = segmenter.feed(wire, neutral, vec=vec)
+            seg_runs.extend(runs)
+            events.extend(decode_segment_event(encode_segment_event(e)) for e in evs)
+            labelled = encode_window_message(wire, classes)
+            if wire.kind == WINDOW:
+                labelled = set_neutral(labelled, neutral)
+            m2 = decode_window_message(_cdr(labelled), shapes)
+            runs, _ = classifier.feed(m2, neutral=bool(m2.neutral))
+            cls_runs.extend(runs)
+            got.extend(decider.decide(runs))
+
+    for t, body, p in frames:
+        through(feed.push(body, t, p))
+    through(feed.forget(5))
+    through(feed.flush(frames[-1][0]))
+
+    assert len(expected) >= 4
+    assert len(got) == len(expected)
+    assert all(_same(a, b) for a, b in zip(got, expected, strict=True))
+    # the stream exercised every kind of message, and both bodies were decided
+    assert {WINDOW, GAP, FORGET, FLUSH} <= set(kinds)
+    assert {d.body for d in expected} == {0, 5}
+    assert {d.reason.split('+')[0] for d in expected} >= {'neutral', 'gap'}
+    # the segmenter and the classifier held the same runs
+    assert [(r.body, r.t_start, r.t_end, r.t_decided, r.reason) for r in seg_runs] == \
+        [(r.body, r.t_start, r.t_end, r.t_decided, r.reason) for r in cls_runs]
+    # one start and one end event per run, in order per body
+    ends = [e for e in events if e.event == 'end']
+    assert [(e.body, e.t_start, e.t_end, e.stamp) for e in ends] == \
+        [(r.body, r.t_start, r.t_end, r.t_decided) for r in seg_runs]
+    for body in (0, 5):
+        seq = [e.event for e in events if e.body == body]
+        assert seq == ['start', 'end'] * (len(seq) // 2), seq
+    starts = [e for e in events if e.event == 'start']
+    assert all(e.t_start <= e.stamp for e in starts)
+    assert np.all([e.reason == 'motion' for e in starts])
+
+
+def test_window_feed_events(kard_stage_model):
+    """Gap, forget and flush events carry the body's last frame time."""
+    rec, _, held_out = kard_stage_model
+    seq = held_out[0].skeleton
+    feed = WindowFeed(rec)
+    out = []
+    for t, p in zip(seq.times[:12], seq.positions[:12], strict=True):
+        out += feed.push(2, float(t), p)
+    assert [m.kind for m in out] == [WINDOW, WINDOW]
+    assert out[-1].t == out[-1].window.t_end == float(seq.times[9])
+    last = float(seq.times[11])
+    gap = feed.push(2, last + 5.0, seq.positions[12])
+    assert [(m.kind, m.t) for m in gap] == [(GAP, last)]
+    assert [(m.kind, m.body, m.t) for m in feed.flush()] == [(FLUSH, 2, last + 5.0)]
+    assert [(m.kind, m.t) for m in feed.flush(7.0)] == [(FLUSH, 7.0)]
+    assert [(m.kind, m.t) for m in feed.forget(2)] == [(FORGET, last + 5.0)]
+    assert feed.forget(2) == [] and feed.flush() == []
