@@ -1,0 +1,180 @@
+"""ROS 2 node ``action_classifier``: labelled windows in, decided actions out.
+
+Subscribes ``labelled_mhstp``, rebuilds each body's runs with the segmenter's neutral
+verdicts (:class:`~mhstp_ros.online.feeds.SegmentFeed`, neutral given: the same runs as the
+segmenter's) and decides every ended run (:class:`~mhstp_ros.online.feeds.RunDecider`:
+action graph, routing, stage 2 on the run's frames, which travel inside the windows,
+novelty). Decisions run on a worker thread, so a slow stage 2 never blocks the subscription;
+each is published on ``actions`` as ``std_msgs/String`` JSON
+(:func:`mhstp_ros.online.danger.decision_to_dict` plus ``"schema"``: :data:`ACTIONS_SCHEMA`).
+At shutdown the runs still queued are decided and published first.
+"""
+
+from __future__ import annotations
+
+import json
+import queue
+import threading
+import time
+from typing import Any
+
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import String
+
+from mhstp_ros.errors import DataError, MhstpError
+from mhstp_ros.msg_adapters.short_mhstp import decode_window_message
+from mhstp_ros.online.danger import DangerPolicy, decision_to_dict
+from mhstp_ros.online.decision import UNKNOWN, Decision
+from mhstp_ros.online.feeds import RunDecider, SegmentFeed
+from mhstp_ros.online.runs import Run
+from mhstp_ros.ros.node_support import (
+    ACTIONS_QOS,
+    MHSTP_QOS,
+    ParameterError,
+    declare,
+    declare_diagnostics,
+    run_nodes,
+)
+from mhstp_ros.ros.stage_params import declare_model, declare_segmentation, grid_shapes
+
+INPUT_TOPIC = 'labelled_mhstp'
+OUTPUT_TOPIC = 'actions'
+#: ``"schema"`` of the ``actions`` JSON.
+ACTIONS_SCHEMA = 1
+#: How long :meth:`ClassifierNode.shutdown` waits for the queued runs to be decided (s).
+SHUTDOWN_TIMEOUT_S = 60.0
+
+
+def encode_action(decision: Decision, *, danger: bool) -> str:
+    """The ``actions`` JSON text of one decision (non-finite numbers as ``null``)."""
+    doc = decision_to_dict(decision, danger=danger)
+    doc['schema'] = ACTIONS_SCHEMA
+    return json.dumps(doc, sort_keys=True, allow_nan=False)
+
+
+class ClassifierNode(Node):
+    """Two-stage action classification of every ended run, on a worker thread."""
+
+    NODE_NAME = 'action_classifier'
+
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(self.NODE_NAME, **kwargs)
+        danger = declare(self, 'danger_labels', [],
+                         'Danger classes (model class names): a short run decided as one of '
+                         'these is published anyway (alert_short_runs), and actions carry '
+                         '"danger": true for them.', type=Parameter.Type.STRING_ARRAY)
+        alert_unknown = declare(self, 'alert_on_unknown', False,
+                                'Treat unknown decisions as danger too (see danger_labels).')
+        short_runs = declare(self, 'alert_short_runs', True,
+                             "Decide runs shorter than the model's min_run_windows and publish "
+                             'those decided as a danger label (else such fragments are '
+                             'dropped).')
+        novelty = declare(self, 'novelty', 'model',
+                          "Novelty rejection of actions unlike every training clip: 'model' "
+                          "(as trained), 'on' or 'off'.", choices=('model', 'on', 'off'))
+        quantile = declare(self, 'novelty_quantile', -1.0,
+                           'Share of known actions by new people that novelty rejection may '
+                           "reject, in [0, 1); -1 = the model's.", range=(-1.0, 1.0))
+        if quantile != -1.0 and not 0.0 <= quantile < 1.0:
+            raise ParameterError('novelty_quantile', quantile, '-1.0 or a float in [0, 1)')
+        overrides = declare_segmentation(self)
+        self.diag = declare_diagnostics(self)
+        self.diag.extra = self._diagnostic_values
+        recognizer = declare_model(self)
+        if novelty != 'model':
+            recognizer.set_novelty(enabled=novelty == 'on')
+        if quantile != -1.0:
+            recognizer.set_novelty(quantile=quantile)
+        self.policy = DangerPolicy.create(list(danger), alert_on_unknown=alert_unknown,
+                                          known_labels=list(recognizer.classes_))
+        keep = sorted(self.policy.danger_labels) if short_runs else []
+        if short_runs and alert_unknown:
+            keep.append(UNKNOWN)
+        self.shapes = grid_shapes(recognizer)
+        self.segments = SegmentFeed(recognizer, **overrides)
+        self.decider = RunDecider(recognizer, keep)
+        self.n_actions = 0
+        self.last_decision_s = 0.0
+        self._queue: queue.Queue[list[Run] | None] = queue.Queue()
+        self._closed = False
+        self.pub = self.diag.create_publisher(String, OUTPUT_TOPIC, ACTIONS_QOS)
+        self.sub = self.diag.create_subscription(PointCloud2, INPUT_TOPIC, self.on_window,
+                                                 MHSTP_QOS)
+        self._worker = threading.Thread(target=self._work, name='action_classifier.decide',
+                                        daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f'{self.sub.topic_name} -> {self.pub.topic_name}: {len(recognizer.classes_)} '
+            f'actions, novelty {"on" if recognizer.config.novelty.enabled else "off"}, '
+            f'short runs kept for {keep or "no label"}')
+
+    # -- callbacks ---------------------------------------------------------------------
+    def on_window(self, msg: PointCloud2) -> None:
+        """Track runs from one labelled window or event; queue the runs it ended."""
+        self.diag.received()
+        with self.diag.timed():
+            try:
+                m = decode_window_message(msg, self.shapes)
+                runs, _ = self.segments.feed(m, neutral=m.neutral >= 0.5)
+            except DataError as exc:
+                self.diag.reject('bad_labelled_mhstp', str(exc))
+                return
+            except MhstpError as exc:  # a window without the frames the model needs
+                self.diag.reject('bad_window', str(exc))
+                return
+            if not runs:
+                return
+            if self._closed:             # after shutdown (composed graph still draining)
+                self._decide(runs)
+            else:
+                self._queue.put(runs)
+
+    def shutdown(self) -> None:
+        """Decide and publish every queued run, then stop the worker."""
+        self._closed = True
+        self._queue.put(None)
+        self._worker.join(SHUTDOWN_TIMEOUT_S)
+        if self._worker.is_alive():
+            self.get_logger().error(f'decisions still running after {SHUTDOWN_TIMEOUT_S} s')
+
+    # -- worker ------------------------------------------------------------------------
+    def _work(self) -> None:
+        while True:
+            runs = self._queue.get()
+            if runs is None:
+                return
+            self._decide(runs)
+
+    def _decide(self, runs: list[Run]) -> None:
+        started = time.perf_counter()
+        try:
+            decisions = self.decider.decide(runs)
+        except Exception as exc:  # noqa: BLE001 - a core bug must not stop the node
+            self.diag.reject('internal_error', f'deciding body {runs[0].body}: '
+                                               f'{type(exc).__name__}: {exc}')
+            return
+        self.last_decision_s = time.perf_counter() - started
+        for d in decisions:
+            text = encode_action(d, danger=self.policy.is_alert(d.label, d.rejected_label))
+            self.pub.publish(String(data=text))
+            self.diag.published()
+            self.n_actions += 1
+            self.get_logger().info(f'action {text}')
+
+    def _diagnostic_values(self) -> dict[str, Any]:
+        return {'bodies': len(self.segments.tracker.bodies), 'actions': self.n_actions,
+                'runs_queued': self._queue.qsize(),
+                'last_decision_ms': round(self.last_decision_s * 1e3, 3),
+                'short_runs_dropped': self.decider.n_discarded_runs,
+                'short_runs_kept': self.decider.n_kept_short_runs}
+
+
+def main(args: list[str] | None = None) -> None:
+    """Entry point of the ``action_classifier`` executable."""
+    run_nodes([ClassifierNode], args, 'action_classifier')
+
+
+if __name__ == '__main__':
+    main()
