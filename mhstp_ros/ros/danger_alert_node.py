@@ -72,8 +72,10 @@ def parse_action(text: str) -> tuple[dict[str, Any] | None, str, str]:
 class DangerAlertNode(Node):
     """Raises an alert on ``alerts`` for every action of a danger class."""
 
+    NODE_NAME = 'danger_alert'
+
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('danger_alert', **kwargs)
+        super().__init__(self.NODE_NAME, **kwargs)
         labels = declare(self, 'danger_labels', [],
                          'Action labels (model class names) that raise an alert. Required: '
                          'the node refuses to start unless it is given; [] explicitly runs '

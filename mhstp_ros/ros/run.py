@@ -110,10 +110,13 @@ def run_nodes(factories: Sequence[NodeFactory], argv: Sequence[str] | None = Non
     try:
         try:
             for factory in factories:
+                where = f'{getattr(factory, "__name__", "node")}: ' if len(factories) > 1 else ''
                 nodes.append(factory())
         except (MhstpError, ParameterException) as exc:
-            _fail(prog, str(exc))
-        executor = MultiThreadedExecutor() if len(nodes) > 1 else SingleThreadedExecutor()
+            _fail(prog, f'{where}{exc}')
+        # one thread per node: a slow node (stage 2) never holds up the others
+        executor = (MultiThreadedExecutor(num_threads=len(nodes)) if len(nodes) > 1
+                    else SingleThreadedExecutor())
         for node in nodes:
             executor.add_node(node)
         while rclpy.ok() and not _Stop.event.is_set():

@@ -91,8 +91,10 @@ def message_type(driver: str) -> type:
 class SkeletonAdapterNode(Node):
     """Maps a Kinect driver's skeletons onto canonical skeletons on ``skeletons``."""
 
+    NODE_NAME = 'skeleton_adapter'
+
     def __init__(self, **kwargs: Any) -> None:
-        super().__init__('skeleton_adapter', **kwargs)
+        super().__init__(self.NODE_NAME, **kwargs)
         self.driver = declare(self, 'driver', 'azure',
                               'Driver convention of the input: azure (Azure Kinect ROS driver '
                               'MarkerArray, 32 joints), kinect2 (Kinect v2 MarkerArray, 25 '
