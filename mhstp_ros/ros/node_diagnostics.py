@@ -11,6 +11,7 @@ reports them) as dropped frames.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -29,6 +30,9 @@ from mhstp_ros.ros.period_stats import ERROR, OK, WARN, PeriodReport, PeriodStat
 from mhstp_ros.ros.timers import steady_timer
 
 __all__ = ['ERROR', 'OK', 'WARN', 'NodeDiagnostics']
+
+#: Shortest interval between two log lines of one rejection reason (s).
+LOG_THROTTLE_S = 5.0
 
 
 class NodeDiagnostics:
@@ -49,6 +53,8 @@ class NodeDiagnostics:
         self.last_report: PeriodReport | None = None
         #: (topic, 'subscription' | 'publisher') -> (our entity, QoS policy name)
         self._incompatible: dict[tuple[str, str], tuple[Any, str]] = {}
+        #: rejection reason -> monotonic time it was last logged
+        self._logged: dict[str, float] = {}
         self._pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._timer = steady_timer(node, period_s, self.publish)
 
@@ -78,15 +84,19 @@ class NodeDiagnostics:
         """Count one rejected input under a short ``reason`` and log ``detail`` (throttled).
 
         ``error=True`` makes the period ERROR (e.g. a message from an unknown frame) and logs
-        at error level.
+        at error level. Each reason is logged at most once per :data:`LOG_THROTTLE_S`.
         """
         self.stats.reject(reason, error=error)
+        now = time.monotonic()
+        if now - self._logged.get(reason, -math.inf) < LOG_THROTTLE_S:
+            return  # logged recently for this reason; still counted
+        self._logged[reason] = now
         text = f'{reason}: {detail}' if detail else reason
         log = self.node.get_logger()
         if error:
-            log.error(text, throttle_duration_sec=5.0)
+            log.error(text)
         else:
-            log.warn(text, throttle_duration_sec=5.0)
+            log.warn(text)
 
     def dropped(self, n: int) -> None:
         """``n`` input frames were lost before processing."""
