@@ -28,7 +28,6 @@ setup(
         'console_scripts': [
             'mhstp = mhstp_ros.cli.main:main',
             'replay_node = mhstp_ros.ros.replay_node:main',
-            'recognizer_node = mhstp_ros.ros.recognizer_node:main',
             'skeleton_adapter = mhstp_ros.ros.skeleton_adapter:main',
             'mhstp_features = mhstp_ros.ros.features_node:main',
             'segmenter = mhstp_ros.ros.segmenter_node:main',

@@ -105,8 +105,11 @@ def _stop(procs: list[subprocess.Popen], sig: int = signal.SIGTERM) -> list[str]
     return outs
 
 
-def _connected(node, executor, procs):
-    """A skeleton publisher the graph is subscribed to end to end, and /diagnostics."""
+def _connected(node, executor, procs, *, actions_readers: int):
+    """A skeleton publisher the graph is subscribed to end to end, and /diagnostics.
+
+    ``actions_readers``: subscribers of ``actions`` to wait for (danger_alert, the test).
+    """
     from diagnostic_msgs.msg import DiagnosticArray
     from visualization_msgs.msg import MarkerArray
 
@@ -122,7 +125,7 @@ def _connected(node, executor, procs):
                 and node.count_subscribers('short_mhstp') > 0
                 and node.count_subscribers('labelled_mhstp') > 0
                 and node.count_publishers('alerts') > 0
-                and node.count_subscribers('actions') > 1)   # danger_alert and us
+                and node.count_subscribers('actions') >= actions_readers)
 
     if not _spin_until(executor, up, 120):
         outs = _stop(procs)
@@ -155,7 +158,7 @@ def test_graph_publishes_actions_and_alerts_and_survives_bad_input(
     node.create_subscription(String, 'alerts', lambda m: alerts.append(json.loads(m.data)),
                              ALERTS_QOS)
     try:
-        pub, diags = _connected(node, executor, procs)
+        pub, diags = _connected(node, executor, procs, actions_readers=2)
         builder = MarkerArrayBuilder.for_rclpy()
         test = [s for s in kard.samples if s.label in LABELS and s.subject == '2'][:4]
         t_offset = 0.0
@@ -185,8 +188,9 @@ def test_graph_publishes_actions_and_alerts_and_survives_bad_input(
             seen = _status_values(diags, '/skeleton_adapter')
             return any(int(v.get('total_rejected', 0)) >= 2 for v in seen)
 
+        ok = _spin_until(executor, counted, 20)
         last = (_status_values(diags, '/skeleton_adapter') or [{}])[-1]
-        assert _spin_until(executor, counted, 20), (
+        assert ok, (
             f'{n_sent} sent; adapter: ' + ', '.join(f'{k}={last.get(k)}' for k in (
                 'total_inputs', 'total_rejected', 'dropped_frames', 'seconds_since_input')))
     finally:
@@ -228,7 +232,7 @@ def test_pending_action_is_decided_and_published_at_shutdown(kard, model_path, r
     node, executor = ros_node
     procs = _start_graph(model_path, ['bend'], composed=True, body_timeout_s=60.0)
     try:
-        pub, diags = _connected(node, executor, procs)
+        pub, diags = _connected(node, executor, procs, actions_readers=1)
         builder = MarkerArrayBuilder.for_rclpy()
         sample = next(s for s in kard.samples if s.label == 'bend' and s.subject == '2')
         seq = sample.skeleton

@@ -122,7 +122,7 @@ def test_nite_without_tf2_msgs_refuses_with_one_line(context):
     with pytest.raises(ConfigError) as info:
         SkeletonAdapterNode(context=context, parameter_overrides=[
             Parameter('driver', value='nite')])
-    assert 'tf2_msgs' in str(info.value) and 'mhstp convert' in str(info.value)
+    assert 'tf2_msgs, which is not installed' in str(info.value) and 'rosbags' in str(info.value)
     assert '\n' not in str(info.value)
 
 

@@ -3,9 +3,10 @@
 1. Train the online model on the training subjects of a real dataset (KARD by default:
    the daily actions and fall-risk actions a care robot must tell apart).
 2. Convert some recordings of the *other* subjects into a rosbag2 bag (with ground truth).
-3. Start the recognizer node and the replay node as separate processes, each with
-   loopback-only discovery and this run's private ``ROS_DOMAIN_ID``.
-4. Print every action and alert the recognizer publishes next to the ground truth, then a
+3. Start the recognition graph (the five stage nodes composed in one ``mhstp_pipeline``
+   process) and the replay node as separate processes, each with loopback-only discovery
+   and this run's private ``ROS_DOMAIN_ID``.
+4. Print every action and alert the graph publishes next to the ground truth, then a
    summary (accuracy of the decided actions, danger actions alerted and missed).
 
 Without the dataset on this machine (see docs/datasets.md) the demo says so in one line
@@ -205,18 +206,18 @@ def _run_pipeline(args: argparse.Namespace, model_path: Path, bag: Path, truth: 
     from rclpy.node import Node
     from std_msgs.msg import String
 
-    from mhstp_ros.ros.recognizer_node import ACTIONS_QOS, ALERTS_QOS
+    from mhstp_ros.ros.node_support import ACTIONS_QOS, ALERTS_QOS
 
     env = dict(os.environ, PYTHONUNBUFFERED='1')
     py = sys.executable
     say(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} '
         f'ROS_AUTOMATIC_DISCOVERY_RANGE={env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}')
-    danger_arg = '[' + ','.join(danger) + ']' if danger else '[__none__]'
+    danger_arg = '[' + ','.join(danger) + ']'  # [] explicitly: no alerts
     relays = []
-    recognizer, relay = _start(
-        [py, '-m', 'mhstp_ros.ros.recognizer_node', '--ros-args',
+    pipeline, relay = _start(  # the bag holds skeletons in the canonical convention
+        [py, '-m', 'mhstp_ros.ros.pipeline', '--ros-args', '-p', 'driver:=canonical',
          '-p', f'model_path:={model_path}', '-p', f'danger_labels:={danger_arg}',
-         '--log-level', 'error'], env, 'recognizer', say)  # the demo prints actions itself
+         '--log-level', 'error'], env, 'pipeline', say)  # the demo prints actions itself
     relays.append(relay)
     rclpy.init()
     node = Node('mhstp_demo_listener')
@@ -249,36 +250,36 @@ def _run_pipeline(args: argparse.Namespace, model_path: Path, bag: Path, truth: 
     node.create_subscription(String, 'alerts', on_alert, ALERTS_QOS)
     replay = None
     try:
-        # The listener must be matched with the recognizer's publishers before the first
+        # The listener must be matched with the graph's publishers before the first
         # action (the actions topic is volatile: an action published earlier is lost to it).
         deadline = time.monotonic() + 120.0
         while node.count_publishers('actions') < 1 or node.count_publishers('alerts') < 1:
-            if recognizer.poll() is not None:
-                raise MhstpError(f'the recognizer node exited with code {recognizer.returncode}')
+            if pipeline.poll() is not None:
+                raise MhstpError(f'the pipeline exited with code {pipeline.returncode}')
             if time.monotonic() > deadline:
-                raise MhstpError('the recognizer node did not come up within 120 s')
+                raise MhstpError('the pipeline did not come up within 120 s')
             rclpy.spin_once(node, timeout_sec=0.1)
-        # Then wait until the recognizer subscribes to the skeleton topic before replaying.
+        # Then wait until the adapter subscribes to the skeleton topic before replaying.
         replay, relay = _start(
             [py, '-m', 'mhstp_ros.cli.main', 'replay', str(bag), '--rate', str(args.rate),
              '--topics', '/body_tracking_data', '--wait-for-subscribers', '1',
              '--wait-timeout', '120'], env, 'replay', say)
         relays.append(relay)
-        say(f'replaying at x{args.rate}; actions as the recognizer publishes them:')
+        say(f'replaying at x{args.rate}; actions as the graph publishes them:')
         while replay.poll() is None:
             rclpy.spin_once(node, timeout_sec=0.1)
-            if recognizer.poll() is not None:
-                raise MhstpError(f'the recognizer node exited with code {recognizer.returncode}')
+            if pipeline.poll() is not None:
+                raise MhstpError(f'the pipeline exited with code {pipeline.returncode}')
         if replay.returncode != 0:
             raise MhstpError(f'the replay node exited with code {replay.returncode}')
         deadline = time.monotonic() + 4.0  # body timeout (2 s) + margin: last decision
         while time.monotonic() < deadline:
             rclpy.spin_once(node, timeout_sec=0.1)
     finally:
-        for proc in (replay, recognizer):
+        for proc in (replay, pipeline):
             if proc is not None and proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
-        for proc in (replay, recognizer):
+        for proc in (replay, pipeline):
             if proc is not None:
                 try:
                     proc.wait(timeout=10)

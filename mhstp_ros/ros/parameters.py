@@ -85,7 +85,7 @@ class ParamSpec:
         text = TYPE_NAMES.get(self.type, self.type.name.lower())
         if self.choices is not None:
             text += ' from ' if self.type == Parameter.Type.STRING_ARRAY else ', one of '
-            text += ' | '.join(self.choices)
+            text += ' | '.join(c if c else "''" for c in self.choices)
         if self.range is not None:
             text += f' in [{self.range[0]}, {self.range[1]}]'
         return text

@@ -125,10 +125,11 @@ def run_nodes(factories: Sequence[NodeFactory], argv: Sequence[str] | None = Non
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        if executor is not None:  # first: no callback may run on a destroyed node
+            _wait_for_callbacks(executor, 5.0)
+            executor.shutdown(timeout_sec=5.0)
         for node in reversed(nodes):
             node.destroy_node()
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown()
 
 
@@ -145,6 +146,18 @@ def _shutdown_in_order(nodes: Sequence[Node], executor: Executor) -> None:
                 node.get_logger().error(f'shutdown failed: {type(exc).__name__}: {exc}')
         if i + 1 < len(nodes):
             spin_for(executor, DRAIN_S)
+
+
+def _wait_for_callbacks(executor: Executor, timeout_s: float) -> None:
+    """Wait for callbacks a MultiThreadedExecutor still runs on its pool threads.
+
+    ``Executor.shutdown`` of Jazzy does not wait for them, and destroying a node under a
+    running callback makes that callback fail (``cannot use Destroyable``).
+    """
+    deadline = time.monotonic() + timeout_s
+    for task in list(getattr(executor, '_futures', ())):
+        while not task.done() and time.monotonic() < deadline:
+            time.sleep(0.01)
 
 
 def spin_for(executor: Executor, seconds: float) -> None:

@@ -83,8 +83,8 @@ def message_type(driver: str) -> type:
         if driver == 'nite':
             raise ConfigError(
                 'driver nite needs tf2_msgs, which is not installed (it is not on PyPI: '
-                'source a ROS 2 installation); bags with /tf can be converted with '
-                '`mhstp convert`') from None
+                'source a ROS 2 installation); a bag with /tf is read without it through '
+                'rosbags (mhstp_ros.msg_adapters.nite_tf)') from None
         raise ConfigError(f'driver {driver} needs {module}, which is not installed') from None
 
 
