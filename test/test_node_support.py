@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 
 import pytest
 import rclpy
@@ -207,3 +208,55 @@ def test_parameter_error_is_one_line_on_stderr_with_exit_code_2():
     assert helped.returncode == 0
     assert 'body_timeout_s (a float in [0.1, 60.0]; default 2.0)' in helped.stdout
     assert 'Forget a body after this long (s).' in helped.stdout
+
+
+def test_steady_timer_fires_under_sim_time_without_a_clock(context):
+    """use_sim_time and no /clock publisher (a paused bag): the ROS clock stands still."""
+    from rclpy.executors import SingleThreadedExecutor
+
+    node = Node('paused', context=context,
+                parameter_overrides=[Parameter('use_sim_time', value=True)])
+    fired = []
+    steady_timer(node, 0.05, lambda: fired.append(1))
+    ros_timer = node.create_timer(0.05, lambda: fired.append(0))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    deadline = time.monotonic() + 0.6
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.05)
+    assert fired.count(1) >= 3 and fired.count(0) == 0
+    ros_timer.cancel()
+    executor.shutdown()
+    node.destroy_node()
+
+
+def test_incompatible_qos_is_an_error_until_the_peer_is_gone(context):
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    node = Node('reader', context=context)
+    diag = NodeDiagnostics(node, period_s=10.0, no_input_warn_s=0.0)
+    diag.create_subscription(String, 'chatter', lambda m: None, skeleton_qos('reliable'))
+    peer = Node('writer', context=context)
+    pub = peer.create_publisher(String, 'chatter', skeleton_qos('best_effort'))
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(peer)
+    report = None
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.1)
+        if diag._incompatible:
+            report = diag.publish()
+            break
+    assert report is not None and report.level == ERROR
+    assert report.message == 'incompatible QoS with a publisher on /chatter (RELIABILITY)'
+    peer.destroy_publisher(pub)
+    deadline = time.monotonic() + 10.0
+    while time.monotonic() < deadline and report.level != OK:
+        executor.spin_once(timeout_sec=0.1)
+        report = diag.publish()
+    assert report.level == OK
+    executor.shutdown()
+    peer.destroy_node()
+    node.destroy_node()
