@@ -37,7 +37,12 @@ from mhstp_ros.ros.node_support import (
     declare_diagnostics,
     run_nodes,
 )
-from mhstp_ros.ros.stage_params import declare_model, declare_segmentation, grid_shapes
+from mhstp_ros.ros.stage_params import (
+    declare_model,
+    declare_segmentation,
+    grid_shapes,
+    wait_acked,
+)
 
 INPUT_TOPIC = 'labelled_mhstp'
 OUTPUT_TOPIC = 'actions'
@@ -138,6 +143,7 @@ class ClassifierNode(Node):
         self._worker.join(SHUTDOWN_TIMEOUT_S)
         if self._worker.is_alive():
             self.get_logger().error(f'decisions still running after {SHUTDOWN_TIMEOUT_S} s')
+        wait_acked(self, self.pub)
 
     # -- worker ------------------------------------------------------------------------
     def _work(self) -> None:

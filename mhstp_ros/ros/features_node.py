@@ -32,7 +32,7 @@ from mhstp_ros.ros.node_support import (
     run_nodes,
     steady_timer,
 )
-from mhstp_ros.ros.stage_params import declare_model
+from mhstp_ros.ros.stage_params import declare_model, wait_acked
 
 #: Topics (relative, so ``-r __ns:=/robot1`` moves them).
 INPUT_TOPIC = 'skeletons'
@@ -114,6 +114,7 @@ class FeaturesNode(Node):
         """End of stream: a flush event per body at its last frame (pending runs decided)."""
         self._publish(self.feed.flush())
         self.received_at.clear()
+        wait_acked(self, self.pub)
 
     # -- helpers -----------------------------------------------------------------------
     def _publish(self, messages: list) -> None:

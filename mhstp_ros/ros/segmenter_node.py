@@ -25,7 +25,12 @@ from mhstp_ros.msg_adapters.short_mhstp import (
 )
 from mhstp_ros.online.feeds import SegmentFeed
 from mhstp_ros.ros.node_support import EVENTS_QOS, MHSTP_QOS, declare_diagnostics, run_nodes
-from mhstp_ros.ros.stage_params import declare_model, declare_segmentation, grid_shapes
+from mhstp_ros.ros.stage_params import (
+    declare_model,
+    declare_segmentation,
+    grid_shapes,
+    wait_acked,
+)
 
 INPUT_TOPIC = 'short_mhstp'
 OUTPUT_TOPIC = 'labelled_mhstp'
@@ -87,7 +92,9 @@ class SegmenterNode(Node):
                     self.n_ends += 1
 
     def shutdown(self) -> None:
-        """Nothing is held back: each message is labelled and passed on when it arrives."""
+        """Nothing is held back (each message is passed on as it arrives): wait for acks."""
+        wait_acked(self, self.pub)
+        wait_acked(self, self.events_pub)
 
     def _diagnostic_values(self) -> dict[str, Any]:
         return {'bodies': len(self.segments.tracker.bodies), 'windows': self.segments.n_windows,

@@ -8,13 +8,19 @@ parameter file under ``/**:`` both nodes get the same values.
 
 from __future__ import annotations
 
+from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 
 from mhstp_ros.errors import ConfigError
 from mhstp_ros.online.recognizer import OnlineRecognizer
 from mhstp_ros.ros.node_support import declare
 
-__all__ = ['declare_model', 'declare_segmentation', 'grid_shapes']
+__all__ = ['ACK_TIMEOUT_S', 'declare_model', 'declare_segmentation', 'grid_shapes',
+           'wait_acked']
+
+#: How long a stopping node waits for its last messages to be acknowledged (s).
+ACK_TIMEOUT_S = 2.0
 
 
 def declare_model(node: Node) -> OnlineRecognizer:
@@ -50,3 +56,14 @@ def declare_segmentation(node: Node) -> dict[str, int | None]:
 def grid_shapes(recognizer: OnlineRecognizer) -> list[tuple[int, int, int]]:
     """The short windows' grid shapes (main grid first): what the codec checks against."""
     return recognizer.windows_.grid_shapes()
+
+
+def wait_acked(node: Node, publisher: Publisher, timeout_s: float = ACK_TIMEOUT_S) -> None:
+    """Wait until every reliable subscriber acknowledged what ``publisher`` sent.
+
+    A stopping node calls this after publishing what it held: a process that exits with
+    samples still unacknowledged may lose them.
+    """
+    if not publisher.wait_for_all_acked(Duration(seconds=timeout_s)):
+        node.get_logger().warn(f'{publisher.topic_name}: not every subscriber acknowledged '
+                               f'the last messages within {timeout_s} s')

@@ -1,0 +1,255 @@
+"""The stage nodes (mhstp_features, segmenter, action_classifier) on real KARD skeletons.
+
+In process: the three node classes chained by their callbacks (each node's publisher
+replaced by the next node's callback) decide as :class:`RecognitionSession` does, with a
+bad body in some messages dropped and counted while the good body of the same message is
+kept, the body timeout forgetting a body and shutdown flushing the rest. Over DDS: the three
+nodes as separate processes on loopback, stopped upstream first, publish on ``actions`` the
+labels and stamps the pure core decides on the same frames.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from ros_helpers import stop
+from test_stage_feeds import two_body_stream
+
+pytestmark = [pytest.mark.ros, pytest.mark.dataset, pytest.mark.slow]
+
+KEEP = ('bend',)
+
+
+class _Forward:
+    """A publisher stand-in that hands each message to ``sink`` (callbacks of the next node)."""
+
+    def __init__(self, sink, topic: str = 'stub'):
+        self.sink = sink
+        self.topic_name = topic
+
+    def publish(self, msg) -> None:
+        self.sink(msg)
+
+    def wait_for_all_acked(self, timeout=None) -> bool:
+        return True
+
+
+def _stamped(frames):
+    """Frames with their times as the nodes see them (ns stamps back in seconds)."""
+    return [(int(round(t * 1e9)) * 1e-9, int(round(t * 1e9)), b, p) for t, b, p in frames]
+
+
+def _expected(rec, frames, forget=(), flush=True):
+    session = rec.new_session(keep_short_labels=KEEP)
+    out = []
+    for t, _, body, p in frames:
+        out += session.push(body, t, p)
+    for body in forget:
+        out += session.forget(body)
+    if flush:
+        out += session.flush(frames[-1][0])
+    return out
+
+
+def _key(d) -> tuple:
+    """What must agree: body, label, stage, stamps (decisions as objects or JSON)."""
+    get = d.get if isinstance(d, dict) else lambda k: getattr(d, k)
+    return (get('body'), get('label'), get('stage'), get('t_start'), get('t_end'),
+            get('t_decided'), get('reason'))
+
+
+@pytest.fixture()
+def ros_context():
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.shutdown(context=ctx)
+
+
+def test_nodes_chained_in_process_decide_as_the_session(kard_stage_model, ros_context):
+    from rclpy.parameter import Parameter
+
+    from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
+    from mhstp_ros.ros.classifier_node import ClassifierNode
+    from mhstp_ros.ros.features_node import FeaturesNode
+    from mhstp_ros.ros.segmenter_node import SegmenterNode
+
+    rec, path, held_out = kard_stage_model
+    model = Parameter('model_path', Parameter.Type.STRING, str(path))
+    features = FeaturesNode(context=ros_context, parameter_overrides=[model])
+    segmenter = SegmenterNode(context=ros_context, parameter_overrides=[model])
+    classifier = ClassifierNode(context=ros_context, parameter_overrides=[
+        model, Parameter('danger_labels', Parameter.Type.STRING_ARRAY, list(KEEP))])
+    actions, segments = [], []
+    try:
+        features.pub = _Forward(segmenter.on_window)
+        segmenter.pub = _Forward(classifier.on_window)
+        segmenter.events_pub = _Forward(lambda m: segments.append(json.loads(m.data)))
+        classifier.pub = _Forward(lambda m: actions.append(json.loads(m.data)))
+
+        frames = _stamped(two_body_stream(held_out[:8]))
+        builder = MarkerArrayBuilder.for_rclpy()
+        for i, (_, ns, body, p) in enumerate(frames):
+            bodies = {body: p}
+            if i % 50 == 7:
+                bodies[9] = p                 # a second body, made bad below
+            msg = builder.build(ns, bodies)
+            if 9 in bodies:
+                bad = next(m for m in msg.markers if m.id // 100 == 9)
+                bad.pose.position.y = math.nan
+            features.on_skeletons(msg)
+        n_bad = sum(1 for i in range(len(frames)) if i % 50 == 7)
+        report = features.diag.publish()
+        assert report.values['rejected: non_finite'] == str(n_bad)
+        assert 9 not in features.received_at and set(features.received_at) == {0, 5}
+        # body 5 stops being received: the steady timer forgets it
+        features.received_at[5] -= features.body_timeout_s + 1.0
+        features.on_stale_timer()
+        assert set(features.received_at) == {0}
+        features.shutdown()                   # upstream first: flush events, then decide
+        segmenter.shutdown()
+        classifier.shutdown()
+    finally:
+        for node in (features, segmenter, classifier):
+            node.destroy_node()
+    expected = _expected(rec, frames, forget=(5,))
+    assert len(expected) >= 4
+    assert [_key(a) for a in actions] == [_key(d) for d in expected]
+    assert all(a['schema'] == 1 for a in actions)
+    assert all(a['danger'] == (a['label'] in KEEP or a['rejected_label'] in KEEP)
+               for a in actions)
+    assert {a['reason'].split('+')[0] for a in actions} >= {'forget', 'flush', 'gap'}
+    ends = [s for s in segments if s['event'] == 'end']
+    assert len(ends) >= len(actions)
+    assert all(s['schema'] == 1 for s in segments)
+
+
+def test_a_bad_labelled_window_is_refused_and_counted(kard_stage_model, ros_context):
+    from rclpy.parameter import Parameter
+
+    from mhstp_ros.core.stage_messages import GAP, WindowMessage
+    from mhstp_ros.msg_adapters.short_mhstp import CloudClasses, encode_window_message
+    from mhstp_ros.ros.classifier_node import ClassifierNode
+
+    _, path, _ = kard_stage_model
+    node = ClassifierNode(context=ros_context, parameter_overrides=[
+        Parameter('model_path', Parameter.Type.STRING, str(path))])
+    try:
+        msg = encode_window_message(WindowMessage(GAP, 1, 2.0), CloudClasses.for_rclpy())
+        msg.point_step = 60
+        node.on_window(msg)
+        node.on_window(encode_window_message(WindowMessage(GAP, 1, 2.0),
+                                             CloudClasses.for_rclpy()))
+        report = node.diag.publish()
+        assert report.values['rejected: bad_labelled_mhstp'] == '1'
+        assert report.level == 1 and 'bad_labelled_mhstp' in report.message
+        assert node.diag.publish().level == 0          # the WARN clears the next period
+    finally:
+        node.shutdown()
+        node.destroy_node()
+
+
+# -- separate processes over DDS ----------------------------------------------------------
+def _start(module: str, model_path, *params: str) -> subprocess.Popen:
+    args = [sys.executable, '-m', f'mhstp_ros.ros.{module}', '--ros-args',
+            '-p', f'model_path:={model_path}', '-p', 'no_input_warn_s:=0.0']
+    for p in params:
+        args += ['-p', p]
+    return subprocess.Popen(args, env=dict(os.environ), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+def _spin_until(executor, predicate, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.02)
+        if predicate():
+            return True
+    return predicate()
+
+
+def _sigterm(proc: subprocess.Popen, timeout: float = 30.0) -> str:
+    proc.send_signal(signal.SIGTERM)
+    out, _ = proc.communicate(timeout=timeout)
+    return out
+
+
+def test_separate_processes_publish_the_core_decisions(kard_stage_model, ros_context):
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import PointCloud2
+    from std_msgs.msg import String
+    from visualization_msgs.msg import MarkerArray
+
+    from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
+    from mhstp_ros.online.feeds import WindowFeed
+    from mhstp_ros.ros.node_support import ACTIONS_QOS, EVENTS_QOS, MHSTP_QOS, SKELETONS_QOS
+
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    rec, path, held_out = kard_stage_model
+    frames = _stamped(two_body_stream(held_out[:4], bodies=(0,)))
+    frames = frames[:-int(0.4 * len(held_out[3].skeleton.times))]   # stop inside an action
+    feed = WindowFeed(rec)          # how many short_mhstp messages each frame triggers
+    n_out = np.cumsum([len(feed.push(b, t, p)) for t, _, b, p in frames])
+    expected = _expected(rec, frames)
+
+    procs = [_start('features_node', path, 'body_timeout_s:=60.0'),
+             _start('segmenter_node', path),
+             _start('classifier_node', path, 'danger_labels:=[bend]')]
+    node = Node('stage_nodes_test_peer', context=ros_context)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    windows, actions, segments, outputs = [], [], [], {}
+    node.create_subscription(PointCloud2, 'short_mhstp', windows.append, MHSTP_QOS)
+    node.create_subscription(String, 'actions', lambda m: actions.append(json.loads(m.data)),
+                             ACTIONS_QOS)
+    node.create_subscription(String, 'segments',
+                             lambda m: segments.append(json.loads(m.data)), EVENTS_QOS)
+    pub = node.create_publisher(MarkerArray, 'skeletons', SKELETONS_QOS)
+    try:
+        ready = _spin_until(executor, lambda: (
+            pub.get_subscription_count() >= 1
+            and node.count_subscribers('short_mhstp') >= 2
+            and node.count_subscribers('labelled_mhstp') >= 1
+            and node.count_publishers('actions') >= 1), 90)
+        assert ready, 'the stage nodes did not connect within 90 s: ' + \
+            ' | '.join(f'exit {p.poll()}' for p in procs)
+        builder = MarkerArrayBuilder.for_rclpy()
+        for i, (_, ns, body, p) in enumerate(frames):
+            pub.publish(builder.build(ns, {body: p}))
+            executor.spin_once(timeout_sec=0.0)
+            if i % 20 == 19:   # pace by the features node's output (a reader queue of 50)
+                assert _spin_until(executor, lambda k=i: len(windows) >= n_out[k], 30), \
+                    f'features node stalled at frame {i}: {len(windows)} < {n_out[i]}'
+        assert _spin_until(executor, lambda: len(windows) >= n_out[-1], 30)
+        outputs['features'] = _sigterm(procs[0])          # upstream first: flush events
+        assert _spin_until(executor, lambda: len(actions) >= len(expected), 60), \
+            f'{len(actions)} actions of {len(expected)}'
+        _spin_until(executor, lambda: False, 0.5)          # nothing more may arrive
+        outputs['segmenter'] = _sigterm(procs[1])
+        outputs['classifier'] = _sigterm(procs[2])
+    finally:
+        for p in procs:
+            stop(p)
+        executor.shutdown()
+        node.destroy_node()
+    for name, proc in zip(('features', 'segmenter', 'classifier'), procs, strict=True):
+        assert proc.returncode == 0, f'{name} exit {proc.returncode}:\n{outputs.get(name)}'
+    assert len(expected) >= 3
+    assert [_key(a) for a in actions] == [_key(d) for d in expected]
+    assert expected[-1].reason.startswith('flush')     # decided at shutdown
+    assert all(a['schema'] == 1 for a in actions)
+    ends = [s for s in segments if s['event'] == 'end']
+    assert [(s['t_start'], s['t_end']) for s in ends][-1] == \
+        (actions[-1]['t_start'], actions[-1]['t_end'])
