@@ -32,6 +32,7 @@ from mhstp_ros.online.runs import Run
 from mhstp_ros.ros.node_support import (
     ACTIONS_QOS,
     MHSTP_QOS,
+    WARN,
     ParameterError,
     declare,
     declare_diagnostics,
@@ -48,6 +49,8 @@ INPUT_TOPIC = 'labelled_mhstp'
 OUTPUT_TOPIC = 'actions'
 #: ``"schema"`` of the ``actions`` JSON.
 ACTIONS_SCHEMA = 1
+#: Runs waiting for a decision above which diagnostics WARN (decisions fall behind).
+BACKLOG_WARN_RUNS = 20
 #: How long :meth:`ClassifierNode.shutdown` waits for the queued runs to be decided (s).
 SHUTDOWN_TIMEOUT_S = 60.0
 
@@ -135,6 +138,9 @@ class ClassifierNode(Node):
                 self._decide(runs)
             else:
                 self._queue.put(runs)
+                backlog = self._queue.qsize()
+                if backlog > BACKLOG_WARN_RUNS:
+                    self.diag.condition('backlog', WARN, f'{backlog} runs wait for a decision')
 
     def shutdown(self) -> None:
         """Decide and publish every queued run, then stop the worker."""
