@@ -160,6 +160,43 @@ def test_a_bad_labelled_window_is_refused_and_counted(kard_stage_model, ros_cont
         node.destroy_node()
 
 
+def test_body_timeout_fires_on_the_steady_clock_without_input(kard_stage_model, ros_context):
+    """No message arrives after the last frame: the steady timer still forgets the body."""
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from mhstp_ros.core.stage_messages import FORGET
+    from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
+    from mhstp_ros.msg_adapters.short_mhstp import decode_window_message
+    from mhstp_ros.ros.features_node import FeaturesNode
+
+    rec, path, held_out = kard_stage_model
+    node = FeaturesNode(context=ros_context, parameter_overrides=[
+        Parameter('model_path', Parameter.Type.STRING, str(path)),
+        Parameter('body_timeout_s', Parameter.Type.DOUBLE, 0.2),
+        Parameter('use_sim_time', Parameter.Type.BOOL, True)])   # no /clock: ROS time stands
+    sent = []
+    node.pub = _Forward(sent.append)
+    executor = SingleThreadedExecutor(context=ros_context)
+    executor.add_node(node)
+    try:
+        seq = held_out[0].skeleton
+        builder = MarkerArrayBuilder.for_rclpy()
+        for t, p in zip(seq.times[:7], seq.positions[:7], strict=True):
+            node.on_skeletons(builder.build(int(round(t * 1e9)), {3: p}))
+        assert len(sent) == 1 and 3 in node.received_at
+        deadline = time.monotonic() + 5.0
+        while 3 in node.received_at and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+    shapes = rec.windows_.grid_shapes()
+    forget = decode_window_message(sent[-1], shapes)
+    assert (forget.kind, forget.body) == (FORGET, 3)
+    assert forget.t == int(round(seq.times[6] * 1e9)) * 1e-9   # the body's last frame
+
+
 # -- separate processes over DDS ----------------------------------------------------------
 def _start(module: str, model_path, *params: str) -> subprocess.Popen:
     args = [sys.executable, '-m', f'mhstp_ros.ros.{module}', '--ros-args',
