@@ -99,6 +99,10 @@ class FeaturesNode(Node):
                 except DataError as exc:       # counted by the core's reason too
                     self.diag.reject(str(exc).split(':')[0], f'body {body}: {exc}')
                     continue
+                except Exception as exc:  # noqa: BLE001 - a core bug must not stop the node
+                    self.diag.reject('internal_error', f'body {body}: {type(exc).__name__}: '
+                                                       f'{exc}')
+                    continue
                 self.received_at[body] = now
                 self._publish(messages)
 
