@@ -7,6 +7,7 @@ import sys
 
 from mhstp_ros.io.bag_format import GAP_FILLS, GROUND_TRUTH_TOPIC, SKELETON_TOPIC, STORAGES
 from mhstp_ros.io.datasets import load_dataset
+from mhstp_ros.io.marker_conventions import CONVENTIONS, DEFAULT_FRAME_IDS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -14,8 +15,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         'convert', help='write a dataset as a rosbag2 bag (skeletons + ground truth)',
         description='Write the skeleton stream of a dataset as visualization_msgs/MarkerArray '
-                    '(Azure Kinect driver convention) and its labels as JSON ground truth '
-                    'into a rosbag2 bag. Sequences follow one another with a neutral gap.')
+                    '(id = body*100 + joint) and its labels as JSON ground truth into a '
+                    'rosbag2 bag. Sequences follow one another with a neutral gap.')
     p.add_argument('dataset', metavar='DATASET',
                    help='dataset spec: msr3d:PATH, msr3d-all:PATH, utd-mhad:PATH, kard:PATH '
                         '(empty PATH = default folder) or a skeleton-csv folder')
@@ -33,8 +34,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help='skeleton topic (default: %(default)s)')
     p.add_argument('--ground-truth-topic', default=GROUND_TRUTH_TOPIC,
                    help='ground-truth topic (default: %(default)s)')
-    p.add_argument('--frame-id', default='camera_link',
-                   help='header.frame_id of the markers (default: %(default)s)')
+    p.add_argument('--convention', choices=CONVENTIONS, default='canonical',
+                   help='canonical: the 20 Kinect v1 joints in camera_link (REP-103); azure: '
+                        "the Azure Kinect ROS driver's 32-joint K4ABT markers in "
+                        'depth_camera_link axes (x right, y down, z forward), only the '
+                        'joints with a canonical counterpart (default: %(default)s)')
+    p.add_argument('--frame-id', default=None,
+                   help='header.frame_id of the markers (default: '
+                        + ', '.join(f'{v} for {k}' for k, v in DEFAULT_FRAME_IDS.items())
+                        + ')')
     p.add_argument('--sequences', nargs='+', metavar='PATTERN',
                    help='only sequences whose id matches one of these shell patterns '
                         '(e.g. "a01_s01_*")')
@@ -49,14 +57,15 @@ def run(args: argparse.Namespace) -> int:
 
     check_conversion_options(
         args.out, storage=args.storage, gap_s=args.gap, gap_fill=args.gap_fill,
-        topic=args.topic, ground_truth_topic=args.ground_truth_topic)
+        topic=args.topic, ground_truth_topic=args.ground_truth_topic,
+        convention=args.convention, frame_id=args.frame_id)
     progress = False if args.quiet else None  # None: a bar only on a terminal
     dataset = load_dataset(args.dataset, progress=not args.quiet and sys.stderr.isatty())
     summary = write_skeleton_bag(
         dataset, args.out, storage=args.storage, gap_s=args.gap, gap_fill=args.gap_fill,
         topic=args.topic, ground_truth_topic=args.ground_truth_topic,
-        frame_id=args.frame_id, sequences=args.sequences, limit=args.limit,
-        progress=progress)
+        frame_id=args.frame_id, convention=args.convention, sequences=args.sequences,
+        limit=args.limit, progress=progress)
     if not args.quiet:
         print(f'wrote {summary.path}: {summary.n_sequences} sequences, {summary.n_frames} '
               f'frames + {summary.n_fill_frames} gap-fill frames on {args.topic}, '

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import apsw  # the sqlite3 storage backend of rosbags: its errors surface when reading
+import yaml
 from rosbags.interfaces import QosDurability, QosReliability
 from rosbags.rosbag2 import Reader, ReaderError
 from rosbags.serde import SerdeError
@@ -32,9 +33,11 @@ from mhstp_ros.io.bag_format import (
     TopicSummary,
     jazzy_typestore,
 )
-from mhstp_ros.msg_adapters.body_markers import is_fill_frame, markers_to_frame
+from mhstp_ros.io.marker_conventions import CANONICAL, CONVENTION_KEY, decode_frame
+from mhstp_ros.msg_adapters.body_markers import is_fill_frame
 
-__all__ = ['READ_ERRORS', 'bag_time_range', 'bag_topics', 'iter_raw_messages',
+__all__ = ['READ_ERRORS', 'bag_convention', 'bag_time_range', 'bag_topics',
+           'iter_raw_messages',
            'iter_skeleton_frames', 'read_ground_truth', 'read_skeleton_bag']
 
 #: What opening or reading a damaged bag can raise (rosbags, its sqlite3 backend, the CDR
@@ -85,6 +88,24 @@ def bag_topics(path: str | Path) -> list[TopicSummary]:
         return out
     finally:
         reader.close()
+
+
+def bag_convention(path: str | Path) -> str:
+    """The skeleton convention a bag was written in (``'canonical'`` when not recorded).
+
+    Read from the ``custom_data`` of the bag's ``metadata.yaml`` (rosbags has no public
+    accessor for it); see :mod:`mhstp_ros.io.marker_conventions`. Bags of other tools,
+    without the key, are read as canonical.
+    """
+    path = Path(path)
+    try:
+        info = yaml.safe_load((path / 'metadata.yaml').read_text())
+        custom = info['rosbag2_bagfile_information'].get('custom_data') or {}
+    except FileNotFoundError:
+        raise DataError('not a rosbag2 bag (no metadata.yaml)', path) from None
+    except (OSError, yaml.YAMLError, KeyError, TypeError, AttributeError) as exc:
+        raise DataError(f'unreadable bag metadata: {exc}', path) from None
+    return str(custom.get(CONVENTION_KEY, CANONICAL))
 
 
 def _connections(reader: Any, path: Path, topics: Iterable[str]) -> list:
@@ -146,6 +167,7 @@ def iter_skeleton_frames(path: str | Path, topic: str = SKELETON_TOPIC) -> Itera
                         f'expected {MARKER_ARRAY}', path)
     if summaries[topic].count == 0:
         raise DataError(f'topic {topic!r} has no messages', path)
+    convention = bag_convention(path)
     n = 0
     for _, t_ns, raw in iter_raw_messages(path, [topic]):
         n += 1
@@ -154,7 +176,7 @@ def iter_skeleton_frames(path: str | Path, topic: str = SKELETON_TOPIC) -> Itera
         except READ_ERRORS as exc:
             raise DataError(f'{topic} message {n} cannot be decoded: {exc}', path) from None
         try:
-            stamp, bodies = markers_to_frame(msg)
+            stamp, bodies = decode_frame(msg, convention)
         except DataError as exc:
             raise DataError(f'{topic} message {n}: {exc.reason}', path) from None
         yield Frame(t_ns if stamp is None else stamp, bodies, is_fill_frame(msg))
@@ -191,7 +213,8 @@ def read_skeleton_bag(path: str | Path, topic: str = SKELETON_TOPIC, *,
     """Read every frame of a skeleton topic and the ground truth of a bag.
 
     Frames keep the bag's stamps (``header.stamp``; the bag time for an empty message)
-    and ``{body: (20, 3)}`` float64 positions, ``NaN`` for missing joints.
+    and ``{body: (20, 3)}`` float64 canonical positions, ``NaN`` for missing joints, in
+    whichever convention the bag was written (:func:`bag_convention`).
 
     Raises:
         DataError: naming the file, for a path that is not a bag, an absent or empty topic,

@@ -53,6 +53,14 @@ from mhstp_ros.io.bag_format import (
     QosSpec,
     jazzy_typestore,
 )
+from mhstp_ros.io.marker_conventions import (
+    CANONICAL,
+    CONVENTION_KEY,
+    DEFAULT_FRAME_IDS,
+    check_convention,
+    relabel_ids,
+    to_source_bodies,
+)
 from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
 
 __all__ = ['check_conversion_options', 'write_skeleton_bag']
@@ -127,8 +135,11 @@ def _recording_frames(bodies: dict[int, SkeletonSequence]
 def check_conversion_options(out: str | Path, *, storage: str = 'sqlite3',
                              gap_s: float = 1.0, gap_fill: str = 'hold',
                              topic: str = SKELETON_TOPIC,
-                             ground_truth_topic: str = GROUND_TRUTH_TOPIC) -> None:
+                             ground_truth_topic: str = GROUND_TRUTH_TOPIC,
+                             convention: str = CANONICAL, frame_id: str | None = None) -> None:
     """Raise ``ConfigError`` for options :func:`write_skeleton_bag` would reject."""
+    check_convention(convention, DEFAULT_FRAME_IDS.get(convention, '') if frame_id is None
+                     else frame_id)
     if storage not in STORAGES:
         raise ConfigError(f'storage must be one of {STORAGES}, got {storage!r}')
     if gap_fill not in GAP_FILLS:
@@ -148,7 +159,7 @@ def write_skeleton_bag(dataset: Dataset, out: str | Path, *, storage: str = 'sql
                        gap_s: float = 1.0, gap_fill: str = 'hold',
                        topic: str = SKELETON_TOPIC,
                        ground_truth_topic: str = GROUND_TRUTH_TOPIC,
-                       frame_id: str = 'camera_link',
+                       frame_id: str | None = None, convention: str = CANONICAL,
                        sequences: Sequence[str] | None = None, limit: int | None = None,
                        progress: bool | None = False) -> ConversionSummary:
     """Write ``dataset`` as a rosbag2 bag (skeleton stream + ground truth).
@@ -161,7 +172,11 @@ def write_skeleton_bag(dataset: Dataset, out: str | Path, *, storage: str = 'sql
         gap_fill: ``'hold'`` (synthesised rest frames at the nominal rate) or ``'none'``.
         topic: skeleton topic name.
         ground_truth_topic: ground-truth topic name.
-        frame_id: ``header.frame_id`` of the markers.
+        frame_id: ``header.frame_id`` of the markers (default: the convention's,
+            ``camera_link`` or ``depth_camera_link``).
+        convention: ``'canonical'`` (the project's markers) or ``'azure'`` (the Azure Kinect
+            ROS driver's 32-joint K4ABT markers in ``frame_id``'s axes); see
+            :mod:`mhstp_ros.io.marker_conventions`. Stored in the bag metadata.
         sequences: fnmatch patterns of sequence ids to convert (default: all).
         limit: convert at most this many sequences (after ``sequences``).
         progress: tqdm progress bar (``None``: only on a terminal).
@@ -172,7 +187,10 @@ def write_skeleton_bag(dataset: Dataset, out: str | Path, *, storage: str = 'sql
     """
     out = Path(out)
     check_conversion_options(out, storage=storage, gap_s=gap_s, gap_fill=gap_fill,
-                             topic=topic, ground_truth_topic=ground_truth_topic)
+                             topic=topic, ground_truth_topic=ground_truth_topic,
+                             convention=convention, frame_id=frame_id)
+    if frame_id is None:
+        frame_id = DEFAULT_FRAME_IDS[convention]
     fps = float(dataset.nominal_fps)
     if not np.isfinite(fps) or fps <= 0:
         raise ConfigError(f'dataset {dataset.name!r} has an invalid nominal_fps {fps}')
@@ -212,6 +230,7 @@ def write_skeleton_bag(dataset: Dataset, out: str | Path, *, storage: str = 'sql
         writer.set_custom_data('mhstp.dataset', dataset.name)
         writer.set_custom_data('mhstp.gap_s', repr(float(gap_s)))
         writer.set_custom_data('mhstp.gap_fill', gap_fill)
+        writer.set_custom_data(CONVENTION_KEY, convention)
         writer.open()
     except (WriterError, OSError) as exc:
         raise DataError(f'cannot create the bag: {exc}', out) from None
@@ -228,7 +247,9 @@ def write_skeleton_bag(dataset: Dataset, out: str | Path, *, storage: str = 'sql
         last_ns = [BAG_START_NS]
 
         def put_frame(stamp: int, bodies: dict[int, np.ndarray], fill: bool) -> None:
-            msg = builder.build(stamp, bodies, frame_id=frame_id, fill=fill)
+            msg = relabel_ids(builder.build(
+                stamp, to_source_bodies(bodies, convention, frame_id), frame_id=frame_id,
+                fill=fill), convention)
             last_ns[0] = stamp
             writer.write(skel_conn, stamp, typestore.serialize_cdr(msg, MARKER_ARRAY))
 

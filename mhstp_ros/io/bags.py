@@ -31,6 +31,7 @@ from mhstp_ros.io.bag_format import (
     TopicSummary,
 )
 from mhstp_ros.io.bag_reader import (
+    bag_convention,
     bag_time_range,
     bag_topics,
     iter_raw_messages,
@@ -39,11 +40,13 @@ from mhstp_ros.io.bag_reader import (
     read_skeleton_bag,
 )
 from mhstp_ros.io.bag_writer import check_conversion_options, write_skeleton_bag
+from mhstp_ros.io.marker_conventions import CONVENTIONS
 
 __all__ = [
-    'BAG_START_NS', 'GAP_FILLS', 'GROUND_TRUTH_SCHEMA', 'GROUND_TRUTH_TOPIC', 'MARKER_ARRAY',
-    'MAX_BODY_ID', 'SKELETON_DEPTH', 'SKELETON_TOPIC', 'STORAGES', 'STRING',
+    'BAG_START_NS', 'CONVENTIONS', 'GAP_FILLS', 'GROUND_TRUTH_SCHEMA', 'GROUND_TRUTH_TOPIC',
+    'MARKER_ARRAY', 'MAX_BODY_ID', 'SKELETON_DEPTH', 'SKELETON_TOPIC', 'STORAGES', 'STRING',
     'ConversionSummary', 'Frame', 'GroundTruth', 'QosSpec', 'SkeletonBag', 'TopicSummary',
-    'bag_time_range', 'bag_topics', 'check_conversion_options', 'iter_raw_messages',
+    'bag_convention', 'bag_time_range', 'bag_topics', 'check_conversion_options',
+    'iter_raw_messages',
     'iter_skeleton_frames', 'read_ground_truth', 'read_skeleton_bag', 'write_skeleton_bag',
 ]
