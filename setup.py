@@ -28,6 +28,12 @@ setup(
             'mhstp = mhstp_ros.cli.main:main',
             'replay_node = mhstp_ros.ros.replay_node:main',
             'recognizer_node = mhstp_ros.ros.recognizer_node:main',
+            'skeleton_adapter = mhstp_ros.ros.skeleton_adapter:main',
+            'mhstp_features = mhstp_ros.ros.features_node:main',
+            'segmenter = mhstp_ros.ros.segmenter_node:main',
+            'action_classifier = mhstp_ros.ros.classifier_node:main',
+            'danger_alert = mhstp_ros.ros.danger_alert_node:main',
+            'mhstp_pipeline = mhstp_ros.ros.pipeline:main',
         ],
     },
 )

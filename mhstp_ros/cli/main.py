@@ -35,6 +35,7 @@ COMMANDS: tuple[str, ...] = (
     'mhstp_ros.cli.train',
     'mhstp_ros.cli.replay',
     'mhstp_ros.cli.demo',
+    'mhstp_ros.cli.bringup',
 )
 
 
