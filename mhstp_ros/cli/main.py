@@ -36,6 +36,7 @@ COMMANDS: tuple[str, ...] = (
     'mhstp_ros.cli.replay',
     'mhstp_ros.cli.demo',
     'mhstp_ros.cli.bringup',
+    'mhstp_ros.cli.monitor',
 )
 
 
