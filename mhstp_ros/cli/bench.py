@@ -217,26 +217,38 @@ def load_registry() -> dict[str, Benchmark]:
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``bench`` verb."""
+    """Add the ``bench`` verb (``mhstp bench`` times the core, ``mhstp bench ros`` the graph)."""
     p = subparsers.add_parser(
-        'bench', help='median timings of MH-STP construction and other hot paths',
+        'bench', help='median timings of MH-STP construction and other hot paths; '
+                      '"bench ros": latency and throughput of the node graph',
         description='Time the registered benchmarks on real sequences and print medians '
                     'with the targets and the thesis figures (PASS/MISS). Run on an idle '
-                    'machine: timings of a loaded machine are higher.',
+                    'machine: timings of a loaded machine are higher. "mhstp bench ros" '
+                    'instead measures the running node graph (see the ros options).',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument('--dataset', default='msr3d:', metavar='SPEC',
-                   help="dataset spec, or 'synthetic' (labelled) when none is available")
+    p.add_argument('suite', nargs='?', choices=('core', 'ros'), default='core',
+                   help='core: the pure hot paths; ros: the node graph over DDS')
+    p.add_argument('--dataset', default=None, metavar='SPEC',
+                   help="dataset spec (core: msr3d:, or 'synthetic' (labelled) when none is "
+                        'available; ros: kard:, its test subjects are replayed)')
     p.add_argument('--sequences', type=int, default=120, help='sequences to time on')
     p.add_argument('--repeats', type=int, default=3, help='repeats per measurement')
     p.add_argument('--only', nargs='+', metavar='PREFIX',
                    help='run only benchmarks whose name starts with one of these')
     p.add_argument('--list', action='store_true', help='list the benchmarks and exit')
     p.add_argument('--json', metavar='OUT', help='also write the results as JSON')
+    from mhstp_ros.cli.bench_ros import add_ros_options
+
+    add_ros_options(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the benchmarks; exit code 0 (MISS is reported, not an error)."""
+    if args.suite == 'ros':
+        from mhstp_ros.cli.bench_ros import run_ros
+
+        return run_ros(args)
     registry = load_registry()
     names = sorted(registry)
     if args.only:
@@ -249,7 +261,8 @@ def run(args: argparse.Namespace) -> int:
         return 0
     if args.sequences < 1 or args.repeats < 1:
         raise ConfigError('--sequences and --repeats must be >= 1')
-    ctx = BenchContext(spec=args.dataset, max_sequences=args.sequences, repeats=args.repeats)
+    ctx = BenchContext(spec=args.dataset or 'msr3d:', max_sequences=args.sequences,
+                       repeats=args.repeats)
     try:
         source = ctx.source
     except DataError as exc:
