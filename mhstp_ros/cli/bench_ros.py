@@ -91,8 +91,9 @@ def run_ros(args: argparse.Namespace) -> int:
                 t0 = time.perf_counter()
                 frames = ros_bench.serialise_stream(stream)
                 expected = ros_bench.expected_decisions(recognizer, stream)
-                print(f'{n} bodies: {len(expected)} frame-triggered decisions by the pure '
-                      f'core ({time.perf_counter() - t0:.1f} s to prepare)', flush=True)
+                what_n = f'{n} {"body" if n == 1 else "bodies"}'
+                print(f'{what_n}: {len(expected)} frame-triggered decisions by the pure core '
+                      f'({time.perf_counter() - t0:.1f} s to prepare)', flush=True)
                 for mode in args.modes:
                     specs = child_specs(model=args.model, driver='canonical',
                                         composed=mode == 'composed', params_file=params,

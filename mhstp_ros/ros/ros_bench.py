@@ -139,6 +139,9 @@ class RunResult:
     publish_late_ms: float = 0.0
     error: str = ''
     max_p99_s: float = 0.5
+    #: (body, label, t_decided in us) the pure core decided and the graph did not, and back
+    missing: list[tuple[int, str, int]] = field(default_factory=list)
+    extra: list[tuple[int, str, int]] = field(default_factory=list)
 
     def percentile(self, q: float) -> float:
         """Latency percentile (ms); NaN without a matched decision."""
@@ -160,7 +163,8 @@ class RunResult:
                 'missing': self.n_missing, 'extra': self.n_extra,
                 'dropped_frames': self.dropped_frames,
                 'publish_late_ms_max': self.publish_late_ms, 'sustained': self.sustained,
-                'error': self.error}
+                'error': self.error, 'missing_decisions': self.missing,
+                'extra_decisions': self.extra}
 
 
 class BenchProbe(Node):
@@ -254,6 +258,7 @@ def run_once(specs: Sequence[ChildSpec], env: Mapping[str, str], *, mode: str,
         sup.request_stop()
         sup_thread.join(60)
         executor.shutdown()
+        spin.join(10)
         probe.destroy_node()
 
 
@@ -275,12 +280,14 @@ def _score(result: RunResult, probe: BenchProbe, stream: BenchStream, published:
             continue
         key = _key(d.get('body', -1), d.get('label', '?'), t)
         got.add(key)
-        i = by_stamp.get(key[2] // 1)
+        i = by_stamp.get(key[2])
         if i is not None:
             result.latencies_ms.append((received - published[i]) * 1e3)
     result.n_matched = len(got & expected)
-    result.n_missing = len(expected - got)
-    result.n_extra = len(got - expected)
+    result.missing = sorted(expected - got)
+    result.extra = sorted(got - expected)
+    result.n_missing = len(result.missing)
+    result.n_extra = len(result.extra)
 
 
 def format_results(results: Sequence[RunResult]) -> str:
