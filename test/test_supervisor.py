@@ -248,3 +248,21 @@ def test_bringup_cli_errors_are_one_line(tmp_path, capsys):
     assert cli_main(['bringup', '--model', str(tmp_path / 'missing.npz')]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith('mhstp: error: model file') and '\n' not in err
+
+
+@pytest.mark.skipif(not sys.platform.startswith('linux'), reason='PR_SET_PDEATHSIG is Linux')
+def test_children_get_sigterm_when_the_supervisor_is_killed(tmp_path):
+    log = tmp_path / 'log'
+    proc = subprocess.Popen([sys.executable, '-c', SUPERVISOR_MAIN, str(ROOT / 'test'),
+                             str(log)], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        wait_until(lambda: len(list(tmp_path.glob('log.*.runs'))) == 2)
+        time.sleep(0.3)
+        proc.kill()   # no chance to stop its children itself
+        proc.wait(10)
+        wait_until(lambda: {(n, t) for _, n, t in read_log(log)} >= {
+            ('a', 'got SIGTERM'), ('b', 'got SIGTERM'), ('a', 'exit'), ('b', 'exit')})
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()

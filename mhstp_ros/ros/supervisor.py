@@ -67,12 +67,27 @@ class _Child:
     n_starts: int = 0
 
 
+def _load_prctl() -> object | None:
+    """The C library's ``prctl``, resolved in the parent (``None`` off Linux).
+
+    The child only calls it: no dlopen after fork, which could deadlock in a multi-threaded
+    parent such as an rclpy process.
+    """
+    if not sys.platform.startswith('linux'):
+        return None
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+
+
+_PRCTL = _load_prctl()
+_PR_SET_PDEATHSIG = 1
+
+
 def _die_with_parent() -> None:  # pragma: no cover - runs in the child before exec
     """``PR_SET_PDEATHSIG``: the child gets SIGTERM when the supervisor's thread dies."""
-    try:
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)
-    except (OSError, AttributeError):
-        pass
+    _PRCTL(_PR_SET_PDEATHSIG, int(signal.SIGTERM))
 
 
 def describe_exit(code: int) -> str:
@@ -176,7 +191,7 @@ class Supervisor:
                 list(child.spec.argv), env=self.env, stdin=subprocess.DEVNULL,
                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                 errors='replace', bufsize=1, start_new_session=True,
-                preexec_fn=_die_with_parent if sys.platform.startswith('linux') else None)
+                preexec_fn=_die_with_parent if _PRCTL is not None else None)
         except OSError as exc:
             raise RuntimeError(f'cannot start {child.spec.name}: {exc}') from None
         child.proc = proc
