@@ -3,9 +3,10 @@
 1. Train the online model on the training subjects of a real dataset (KARD by default:
    the daily actions and fall-risk actions a care robot must tell apart).
 2. Convert some recordings of the *other* subjects into a rosbag2 bag (with ground truth).
-3. Start the recognition graph (the five stage nodes composed in one ``mhstp_pipeline``
-   process) and the replay node as separate processes, each with loopback-only discovery
-   and this run's private ``ROS_DOMAIN_ID``.
+3. Start the recognition graph with ``mhstp bringup --isolated`` (the five stage nodes as
+   supervised processes, ``driver:=azure``: the bag is written as the Azure Kinect ROS
+   driver publishes skeletons) and the replay node, each with loopback-only discovery and
+   this run's private ``ROS_DOMAIN_ID``.
 4. Print every action and alert the graph publishes next to the ground truth, then a
    summary (accuracy of the decided actions, danger actions alerted and missed).
 
@@ -26,6 +27,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +36,7 @@ from mhstp_ros.core.skeleton import Dataset
 from mhstp_ros.errors import ConfigError, DatasetNotFoundError, MhstpError
 from mhstp_ros.evaluation.splits import alternating_subject_split
 from mhstp_ros.io.datasets import SYNTHETIC_PREFIX, load_dataset
+from mhstp_ros.io.marker_conventions import AZURE
 from mhstp_ros.ros import discovery
 
 DEFAULT_DANGER = ('bend', 'sit_down', 'stand_up')
@@ -108,11 +111,13 @@ class DemoPrinter:
             for line in text.splitlines() or ['']:
                 print(f'{self.tag} {line}', flush=True)
 
-    def relay(self, name: str, stream) -> threading.Thread:
-        """Echo a child process' output line by line, tagged, until it closes."""
+    def relay(self, name: str, stream, keep: Callable[[str], bool] | None = None
+              ) -> threading.Thread:
+        """Echo a child process' output line by line (those ``keep`` accepts), tagged."""
         def pump() -> None:
             for raw in iter(stream.readline, ''):
-                self(f'[{name}] {raw.rstrip()}')
+                if keep is None or keep(raw):
+                    self(f'[{name}] {raw.rstrip()}')
             stream.close()
         thread = threading.Thread(target=pump, name=f'demo-relay-{name}', daemon=True)
         thread.start()
@@ -182,9 +187,9 @@ def run(args: argparse.Namespace) -> int:
     bag = out / f'bag_seed{args.seed}'
     if bag.exists():
         shutil.rmtree(bag)
-    write_skeleton_bag(sub, bag, gap_s=args.gap)
+    write_skeleton_bag(sub, bag, gap_s=args.gap, convention=AZURE)
     truth = sorted(read_ground_truth(bag), key=lambda g: g.start_s)
-    say(f'wrote {bag} with {len(truth)} {say.kind} test recordings '
+    say(f'wrote {bag} (Azure Kinect convention) with {len(truth)} {say.kind} test recordings '
         f'({sum(g.label in danger for g in truth)} of danger classes {danger})')
 
     code = _run_pipeline(args, model_path, bag, truth, danger, say)
@@ -192,12 +197,39 @@ def run(args: argparse.Namespace) -> int:
     return code
 
 
-def _start(cmd: list[str], env: dict[str, str], name: str,
-           say: DemoPrinter) -> tuple[subprocess.Popen, threading.Thread]:
-    """A child process whose output is relayed through ``say`` (so it carries the tag)."""
+def _start(cmd: list[str], env: dict[str, str], name: str, say: DemoPrinter,
+           keep: Callable[[str], bool] | None = None
+           ) -> tuple[subprocess.Popen, threading.Thread]:
+    """A child process whose output (the lines ``keep`` accepts) is relayed through ``say``."""
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, bufsize=1)
-    return proc, say.relay(name, proc.stdout)
+    return proc, say.relay(name, proc.stdout, keep)
+
+
+def _bringup_line(line: str) -> bool:
+    """Whether a line of bringup's output is shown by the demo.
+
+    Bringup's own lines (started, exited, restarted) and every node's warnings and errors
+    are; the nodes' per-action lines and danger_alert's alert lines are not: the demo
+    prints each action and alert itself.
+    """
+    if ']: ALERT {' in line:        # danger_alert's log of an alert the demo prints too
+        return False
+    return line.startswith('bringup:') or '[WARN]' in line or '[ERROR]' in line \
+        or 'error:' in line
+
+
+def _graph_up(node) -> bool:
+    """Whether the whole graph is up.
+
+    Every stage subscribed downstream of the driver topic, and the demo's listener matched
+    with the publishers of actions and alerts.
+    """
+    return (node.count_subscribers('skeletons') > 0
+            and node.count_subscribers('short_mhstp') > 0
+            and node.count_subscribers('labelled_mhstp') > 0
+            and node.count_subscribers('actions') >= 2      # danger_alert and the demo
+            and node.count_publishers('actions') > 0 and node.count_publishers('alerts') > 0)
 
 
 def _run_pipeline(args: argparse.Namespace, model_path: Path, bag: Path, truth: list,
@@ -212,12 +244,14 @@ def _run_pipeline(args: argparse.Namespace, model_path: Path, bag: Path, truth: 
     py = sys.executable
     say(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} '
         f'ROS_AUTOMATIC_DISCOVERY_RANGE={env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}')
-    danger_arg = '[' + ','.join(danger) + ']'  # [] explicitly: no alerts
+    params = Path(args.out) / 'demo_params.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    danger_labels: ['  # [] = no alerts
+                      + ', '.join(danger) + ']\n')
     relays = []
-    pipeline, relay = _start(  # the bag holds skeletons in the canonical convention
-        [py, '-m', 'mhstp_ros.ros.pipeline', '--ros-args', '-p', 'driver:=canonical',
-         '-p', f'model_path:={model_path}', '-p', f'danger_labels:={danger_arg}',
-         '--log-level', 'error'], env, 'pipeline', say)  # the demo prints actions itself
+    pipeline, relay = _start(
+        [py, '-m', 'mhstp_ros.cli.main', 'bringup', '--isolated', '--driver', 'azure',
+         '--model', str(model_path), '--params-file', str(params)], env, 'bringup', say,
+        keep=_bringup_line)
     relays.append(relay)
     rclpy.init()
     node = Node('mhstp_demo_listener')
@@ -250,14 +284,15 @@ def _run_pipeline(args: argparse.Namespace, model_path: Path, bag: Path, truth: 
     node.create_subscription(String, 'alerts', on_alert, ALERTS_QOS)
     replay = None
     try:
-        # The listener must be matched with the graph's publishers before the first
-        # action (the actions topic is volatile: an action published earlier is lost to it).
+        # Every stage must be subscribed (each does so once its model is loaded) and the
+        # listener matched before the first frame: the topics are volatile, so a frame or
+        # an action published earlier is lost to a late subscriber.
         deadline = time.monotonic() + 120.0
-        while node.count_publishers('actions') < 1 or node.count_publishers('alerts') < 1:
+        while not _graph_up(node):
             if pipeline.poll() is not None:
-                raise MhstpError(f'the pipeline exited with code {pipeline.returncode}')
+                raise MhstpError(f'bringup exited with code {pipeline.returncode}')
             if time.monotonic() > deadline:
-                raise MhstpError('the pipeline did not come up within 120 s')
+                raise MhstpError('the graph did not come up within 120 s')
             rclpy.spin_once(node, timeout_sec=0.1)
         # Then wait until the adapter subscribes to the skeleton topic before replaying.
         replay, relay = _start(
@@ -269,7 +304,7 @@ def _run_pipeline(args: argparse.Namespace, model_path: Path, bag: Path, truth: 
         while replay.poll() is None:
             rclpy.spin_once(node, timeout_sec=0.1)
             if pipeline.poll() is not None:
-                raise MhstpError(f'the pipeline exited with code {pipeline.returncode}')
+                raise MhstpError(f'bringup exited with code {pipeline.returncode}')
         if replay.returncode != 0:
             raise MhstpError(f'the replay node exited with code {replay.returncode}')
         deadline = time.monotonic() + 4.0  # body timeout (2 s) + margin: last decision
