@@ -27,12 +27,24 @@
     nite_child_prefix: ""
     nite_max_skew_s: 0.015
 
-    # -- mhstp_features, segmenter, action_classifier ----------------------------------------
-    # (their parameters follow in this section)
+    # -- mhstp_features: canonical skeletons -> short MH-STP windows (min_joints, max_bodies
+    #    and max_items above apply to it too) -------------------------------------------------
+    body_timeout_s: 2.0          # forget a body not received for this long (receive clock);
+                                 # its pending action is decided first
 
-    # -- danger_alert: actions -> alerts ------------------------------------------------------
-    # Must be class names of the model (`mhstp train` prints them); with model_path set, a
-    # name the model cannot output is refused at start-up, so a typo cannot disable an alert.
-    # danger_alert refuses to start without this list; [] runs without alerts.
+    # -- segmenter and action_classifier (both must see the same values) --------------------
+    confirm_windows: 0           # neutral windows that end a run; 0 = the model's
+    min_run_windows: 0           # shortest decided run (windows); 0 = the model's
+    max_run_windows: 0           # a run this long is decided at once; 0 = the model's
+
+    # -- action_classifier -------------------------------------------------------------------
+    alert_short_runs: true       # decide too-short runs and publish those of danger_labels
+    novelty: model               # model | on | off: reject runs unlike every training clip
+    novelty_quantile: -1.0       # -1 = the model's; else in [0, 1) (docs/online.md)
+
+    # -- danger_alert and action_classifier -------------------------------------------------
+    # Both refuse to start without danger_labels ([] explicitly: no alerts). They must be
+    # class names of the model (`mhstp train` prints them): a name the model cannot output is
+    # refused at start-up, so a typo cannot disable an alert.
     danger_labels: [bend, sit_down, stand_up]   # KARD names: fall-risk actions
     alert_on_unknown: false      # also alert on actions seen but not recognised

@@ -144,7 +144,8 @@ def test_a_bad_labelled_window_is_refused_and_counted(kard_stage_model, ros_cont
 
     _, path, _ = kard_stage_model
     node = ClassifierNode(context=ros_context, parameter_overrides=[
-        Parameter('model_path', Parameter.Type.STRING, str(path))])
+        Parameter('model_path', Parameter.Type.STRING, str(path)),
+        Parameter('danger_labels', Parameter.Type.STRING_ARRAY, [])])
     try:
         msg = encode_window_message(WindowMessage(GAP, 1, 2.0), CloudClasses.for_rclpy())
         msg.point_step = 60
@@ -290,3 +291,16 @@ def test_separate_processes_publish_the_core_decisions(kard_stage_model, ros_con
     ends = [s for s in segments if s['event'] == 'end']
     assert [(s['t_start'], s['t_end']) for s in ends][-1] == \
         (actions[-1]['t_start'], actions[-1]['t_end'])
+
+
+def test_classifier_refuses_to_start_without_danger_labels(kard_stage_model, ros_context):
+    """Its short-run rule keeps short dangerous motions: a missing list must not drop them."""
+    from rclpy.parameter import Parameter
+
+    from mhstp_ros.errors import ConfigError
+    from mhstp_ros.ros.classifier_node import ClassifierNode
+
+    _, path, _ = kard_stage_model
+    with pytest.raises(ConfigError, match='danger_labels is not set'):
+        ClassifierNode(context=ros_context, parameter_overrides=[
+            Parameter('model_path', Parameter.Type.STRING, str(path))])

@@ -23,7 +23,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 
-from mhstp_ros.errors import DataError, MhstpError
+from mhstp_ros.errors import ConfigError, DataError, MhstpError
 from mhstp_ros.msg_adapters.short_mhstp import decode_window_message
 from mhstp_ros.online.danger import DangerPolicy, decision_to_dict
 from mhstp_ros.online.decision import UNKNOWN, Decision
@@ -36,6 +36,7 @@ from mhstp_ros.ros.node_support import (
     ParameterError,
     declare,
     declare_diagnostics,
+    given,
     run_nodes,
 )
 from mhstp_ros.ros.stage_params import (
@@ -70,9 +71,10 @@ class ClassifierNode(Node):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(self.NODE_NAME, **kwargs)
         danger = declare(self, 'danger_labels', [],
-                         'Danger classes (model class names): a short run decided as one of '
-                         'these is published anyway (alert_short_runs), and actions carry '
-                         '"danger": true for them.', type=Parameter.Type.STRING_ARRAY)
+                         'Danger classes (model class names), required: a short run decided '
+                         'as one of these is published anyway (alert_short_runs), and '
+                         'actions carry "danger": true for them; [] keeps no short run.',
+                         type=Parameter.Type.STRING_ARRAY)
         alert_unknown = declare(self, 'alert_on_unknown', False,
                                 'Treat unknown decisions as danger too (see danger_labels).')
         short_runs = declare(self, 'alert_short_runs', True,
@@ -85,6 +87,12 @@ class ClassifierNode(Node):
         quantile = declare(self, 'novelty_quantile', -1.0,
                            'Share of known actions by new people that novelty rejection may '
                            "reject, in [0, 1); -1 = the model's.", range=(-1.0, 1.0))
+        if not given(self, 'danger_labels'):
+            # its short-run rule depends on them: without them a short dangerous motion
+            # would be dropped here, so a missing parameter must not start the node
+            raise ConfigError('danger_labels is not set: give the danger classes in the '
+                              'parameter file or with -p "danger_labels:=[fall, bend]" '
+                              '(danger_labels:=[] keeps no short run)')
         if quantile != -1.0 and not 0.0 <= quantile < 1.0:
             raise ParameterError('novelty_quantile', quantile, '-1.0 or a float in [0, 1)')
         overrides = declare_segmentation(self)
