@@ -75,7 +75,8 @@ def veth_pair(tag: str | None = None) -> Iterator[VethPair]:
         _ip('link', 'add', pair.dev_a, 'type', 'veth', 'peer', 'name', pair.dev_b)
         _ip('link', 'set', pair.dev_a, 'netns', pair.ns_a)
         _ip('link', 'set', pair.dev_b, 'netns', pair.ns_b)
-        for ns, dev, ip in ((pair.ns_a, pair.dev_a, pair.ip_a), (pair.ns_b, pair.dev_b, pair.ip_b)):
+        for ns, dev, ip in ((pair.ns_a, pair.dev_a, pair.ip_a),
+                            (pair.ns_b, pair.dev_b, pair.ip_b)):
             _ip('-n', ns, 'addr', 'add', f'{ip}/30', 'dev', dev)
             _ip('-n', ns, 'link', 'set', 'lo', 'up')
             _ip('-n', ns, 'link', 'set', dev, 'up')

@@ -19,9 +19,8 @@ import signal
 import subprocess
 import time
 
-import pytest
-
 import e2e_support as e2e
+import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.dataset, pytest.mark.slow]
 
@@ -80,8 +79,8 @@ def _replay_to_the_end(bag, collector_out, n_actions: int, procs) -> list[dict]:
     out, _ = replay.communicate(timeout=180)
     assert replay.returncode == 0, out
     # the last action is decided when the features node's body timeout forgets the body
-    records = e2e.wait_records(collector_out, lambda r: len(e2e.of_topic(r, 'actions'))
-                               >= n_actions, 60)
+    e2e.wait_records(collector_out, lambda r: len(e2e.of_topic(r, 'actions')) >= n_actions,
+                     60)
     time.sleep(1.0)                               # nothing more may arrive
     return e2e.read_records(collector_out)
 
@@ -215,7 +214,7 @@ def test_a_killed_segmenter_restarts_and_the_test_states_what_is_lost(long_bag, 
         json.dumps(a, sort_keys=True) for a in alerts}
     print(f'restart: windows {missing[0]}..{missing[-1]} of {len(windows)} lost '
           f'(stream {windows[missing[0]].t_end:.2f}..{windows[missing[-1]].t_end:.2f} s); '
-          f'back in step at {sync:.2f} s; reference affected: '
+          f'classifier back by {t_back:.2f} s, in step at {sync:.2f} s; reference affected: '
           f'{[(a["label"], a["t_start"], a["t_end"]) for a in affected]}; published '
           f'instead: {[(a["label"], a["t_start"], a["t_end"]) for a in extra]}; '
           f'{len(before)} before and {len(after)} after unchanged; '
