@@ -39,6 +39,16 @@ HELPER = Path(__file__).resolve()
 #: Stage modules of the separate-process graph (``python -m mhstp_ros.ros.X``), upstream first.
 STAGE_MODULES = ('skeleton_adapter', 'features_node', 'segmenter_node', 'classifier_node',
                  'danger_alert_node')
+#: Danger classes of the end-to-end tests (two of the ``kard_stage_model`` classes).
+DANGER = ('bend', 'drink')
+#: Held-out KARD recordings (subject 2) written back to back (the bag orders them by id):
+#: bend twice, hand_clap, walk, drink.
+SEQUENCES = ('a12_s02_e01', 'a12_s02_e02', 'a13_s02_e01', 'a14_s02_e01', 'a16_s02_e01')
+#: Neutral hold between recordings in the bag (s).
+GAP_S = 1.0
+#: Replay speed: twice real time (every stamp is a data stamp, so the decisions do not
+#: change as long as no frame is lost on the way).
+RATE = 2.0
 #: Fields of an action that must equal the reference's.
 ACTION_KEY = ('body', 'label', 'stage', 't_start', 't_end', 't_decided', 'reason')
 #: Collector exit code when the graph did not connect in time.

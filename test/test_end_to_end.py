@@ -24,17 +24,9 @@ import pytest
 
 pytestmark = [pytest.mark.ros, pytest.mark.dataset, pytest.mark.slow]
 
-#: Danger classes (two of the model's four).
-DANGER = ('bend', 'drink')
-#: Held-out recordings, written back to back (the bag orders them by id): bend twice,
-#: hand_clap, walk, drink.
-SEQUENCES = ('a12_s02_e01', 'a12_s02_e02', 'a13_s02_e01', 'a14_s02_e01', 'a16_s02_e01')
+DANGER, GAP_S, RATE, SEQUENCES = e2e.DANGER, e2e.GAP_S, e2e.RATE, e2e.SEQUENCES
 #: The restart test needs more stream after the restart: three more recordings.
 LONG_SEQUENCES = SEQUENCES + ('a12_s02_e03', 'a13_s02_e02', 'a16_s02_e02')
-#: Neutral hold between recordings in the bag (s).
-GAP_S = 1.0
-#: Replay speed: twice real time (every stamp is a data stamp).
-RATE = 2.0
 #: Windows the classifier may miss around the restart beyond those the collector missed
 #: (the restarted segmenter matches the two readers independently).
 SKEW_WINDOWS = 6
