@@ -10,6 +10,11 @@ and replayed by ``replay_node`` (``--wait-for-subscribers``) into ``skeleton_ada
 ``labelled_mhstp``. The reference is the pure core (:class:`RecognitionSession`) on exactly
 the frames of the bag as the graph decodes them (:mod:`e2e_support`). Stamps are data
 stamps, so the replay runs faster than real time and the decisions stay the same.
+
+The last test SIGKILLs the segmenter in the middle of an action, starts it again and checks
+what an integrator loses in the gap (see its docstring): the windows published while no
+segmenter was subscribed, hence the actions overlapping the down time; every action after
+the graph is back in step is decided and alerted as without the kill, nothing twice.
 """
 
 from __future__ import annotations
@@ -25,8 +30,10 @@ import pytest
 pytestmark = [pytest.mark.ros, pytest.mark.dataset, pytest.mark.slow]
 
 DANGER, GAP_S, RATE, SEQUENCES = e2e.DANGER, e2e.GAP_S, e2e.RATE, e2e.SEQUENCES
-#: The restart test needs more stream after the restart: three more recordings.
-LONG_SEQUENCES = SEQUENCES + ('a12_s02_e03', 'a13_s02_e02', 'a16_s02_e02')
+#: The restart test needs stream after the restart (a restart takes several seconds on a
+#: loaded machine, twice as much bag time): five more recordings, about 60 s in all.
+LONG_SEQUENCES = SEQUENCES + ('a12_s02_e03', 'a13_s02_e02', 'a14_s02_e02', 'a16_s02_e02',
+                              'a16_s02_e03')
 #: Windows the classifier may miss around the restart beyond those the collector missed
 #: (the restarted segmenter matches the two readers independently).
 SKEW_WINDOWS = 6
@@ -194,10 +201,13 @@ def test_a_killed_segmenter_restarts_and_the_test_states_what_is_lost(long_bag, 
     keys = [e2e.key(a) for a in actions]
     assert len(set(keys)) == len(keys), 'an action was published twice'
     for a in before + after:
-        assert keys.count(e2e.key(a)) == 1, f'reference action not published: {a}'
+        assert keys.count(e2e.key(a)) == 1, (
+            f'reference action {e2e.key(a)} not published once; lost windows '
+            f'{missing[0]}..{missing[-1]} (t_down {t_down}, in step at {sync}); published '
+            f'{keys}; {e2e.last_diagnostics(records)}')
         assert a in actions                       # with its confidences
     assert after, 'no action after the restart: the graph did not recover'
-    extra = [a for a in actions if a not in before + after]
+    extra = [a for a in actions if a not in reference]
     for a in extra:                               # what the gap produced instead
         assert a['t_decided'] >= t_down and a['t_start'] <= sync, a
     assert sorted(json.dumps(a, sort_keys=True) for a in alerts) == \
@@ -206,8 +216,13 @@ def test_a_killed_segmenter_restarts_and_the_test_states_what_is_lost(long_bag, 
         json.dumps(a, sort_keys=True) for a in alerts}
     print(f'restart: windows {missing[0]}..{missing[-1]} of {len(windows)} lost '
           f'(stream {windows[missing[0]].t_end:.2f}..{windows[missing[-1]].t_end:.2f} s); '
-          f'classifier back by {t_back:.2f} s, in step at {sync:.2f} s; reference affected: '
-          f'{[(a["label"], a["t_start"], a["t_end"]) for a in affected]}; published '
-          f'instead: {[(a["label"], a["t_start"], a["t_end"]) for a in extra]}; '
+          f'classifier back by {t_back:.2f} s, in step at {sync:.2f} s; reference actions '
+          f'lost or changed: {[_span(a) for a in affected if a not in actions]}, unchanged '
+          f'though near the gap: {[_span(a) for a in affected if a in actions]}; published '
+          f'instead: {[_span(a) for a in extra]}; '
           f'{len(before)} before and {len(after)} after unchanged; '
           f'{time.monotonic() - t0:.1f} s')
+
+
+def _span(action: dict) -> str:
+    return f'{action["label"]} {action["t_start"]:.2f}..{action["t_end"]:.2f} s'
