@@ -51,6 +51,9 @@ GAP_S = 1.0
 RATE = 2.0
 #: Fields of an action that must equal the reference's.
 ACTION_KEY = ('body', 'label', 'stage', 't_start', 't_end', 't_decided', 'reason')
+#: After every endpoint is in the graph (and the collector's own subscriptions are
+#: matched), time for the stages' own matching before ``READY`` (s).
+SETTLE_S = 2.0
 #: Collector exit code when the graph did not connect in time.
 NOT_CONNECTED = 3
 
@@ -173,6 +176,11 @@ def lost_windows(windows: Sequence[RefWindow], records: Iterable[Mapping[str, An
     got = {(x['body'], round(x['t'], 6)) for x in of_topic(records, 'labelled_mhstp')
            if x['kind'] == 0}
     return [i for i, w in enumerate(windows) if (w.body, round(w.t_end, 6)) not in got]
+
+
+def last_values(records: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, str]]:
+    """Each node's last ``/diagnostics`` values (node name -> key -> value)."""
+    return {d['name']: d['values'] for d in of_topic(records, 'diagnostics')}
 
 
 def last_diagnostics(records: Iterable[Mapping[str, Any]]) -> str:
@@ -305,7 +313,8 @@ def collect(args: argparse.Namespace) -> int:
 
     Prints ``READY`` once every stage's endpoints are in the graph (the adapter on
     ``body_tracking_data`` ... danger_alert on ``actions``, with the collector's own
-    subscriptions counted) and one more second has passed for the matching to settle;
+    subscriptions counted), the collector's subscriptions are matched with a publisher each
+    and :data:`SETTLE_S` more seconds have passed for the stages' own matching;
     exits :data:`NOT_CONNECTED` if that does not happen within ``--timeout`` seconds.
     """
     import rclpy
@@ -338,11 +347,11 @@ def collect(args: argparse.Namespace) -> int:
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
         write('labelled_mhstp', {'kind': kind, 'body': body, 't': stamp})
 
-    node.create_subscription(String, 'actions', lambda m: write('actions', json.loads(m.data)),
-                             ACTIONS_QOS)
-    node.create_subscription(String, 'alerts', lambda m: write('alerts', json.loads(m.data)),
-                             ALERTS_QOS)
-    node.create_subscription(PointCloud2, 'labelled_mhstp', on_labelled, MHSTP_QOS)
+    own = [node.create_subscription(String, 'actions',
+                                    lambda m: write('actions', json.loads(m.data)), ACTIONS_QOS),
+           node.create_subscription(String, 'alerts',
+                                    lambda m: write('alerts', json.loads(m.data)), ALERTS_QOS),
+           node.create_subscription(PointCloud2, 'labelled_mhstp', on_labelled, MHSTP_QOS)]
 
     def on_diagnostics(msg: DiagnosticArray) -> None:
         for st in msg.status:
@@ -362,7 +371,8 @@ def collect(args: argparse.Namespace) -> int:
                 and node.count_subscribers('labelled_mhstp') >= args.labelled_readers
                 and node.count_subscribers('actions') >= args.actions_readers
                 and node.count_publishers('alerts') >= 1
-                and node.count_publishers('actions') >= 1)
+                and node.count_publishers('actions') >= 1
+                and all(sub.get_publisher_count() >= 1 for sub in own))
 
     code = 0
     try:
@@ -375,7 +385,7 @@ def collect(args: argparse.Namespace) -> int:
                               'labelled_mhstp', 'actions', 'alerts')), flush=True)
                 return NOT_CONNECTED
             executor.spin_once(timeout_sec=0.05)
-        settle = time.monotonic() + 1.0
+        settle = time.monotonic() + SETTLE_S
         while time.monotonic() < settle and not stop['now']:
             executor.spin_once(timeout_sec=0.05)
         print('READY', flush=True)

@@ -34,9 +34,6 @@ DANGER, GAP_S, RATE, SEQUENCES = e2e.DANGER, e2e.GAP_S, e2e.RATE, e2e.SEQUENCES
 #: loaded machine, twice as much bag time): five more recordings, about 60 s in all.
 LONG_SEQUENCES = SEQUENCES + ('a12_s02_e03', 'a13_s02_e02', 'a14_s02_e02', 'a16_s02_e02',
                               'a16_s02_e03')
-#: Windows the classifier may miss around the restart beyond those the collector missed
-#: (the restarted segmenter matches the two readers independently).
-SKEW_WINDOWS = 6
 
 
 @pytest.fixture(scope='module')
@@ -171,7 +168,12 @@ def test_a_killed_segmenter_restarts_and_the_test_states_what_is_lost(long_bag, 
         e2e.wait_records(out_file, lambda r: any(
             e2e.key(a) == last for a in e2e.of_topic(r, 'actions')), 60)
         time.sleep(1.0)                           # nothing more may arrive
-        records = e2e.read_records(out_file)
+        # the classifier's input count once it has had everything (a status after the last
+        # action): the restarted segmenter matches it and the collector independently
+        t_last = max(r['wall'] for r in e2e.read_records(out_file) if r['topic'] == 'actions')
+        records = e2e.wait_records(out_file, lambda r: any(
+            d['topic'] == 'diagnostics' and d['wall'] > t_last
+            and d['data']['name'] == '/action_classifier' for d in r), 10)
         outs = e2e.stop_all(procs)
     finally:
         e2e.kill_all(procs)
@@ -182,7 +184,13 @@ def test_a_killed_segmenter_restarts_and_the_test_states_what_is_lost(long_bag, 
     assert missing, 'no window was lost: the kill came too late or too early'
     assert missing == list(range(missing[0], missing[-1] + 1)), \
         f'windows lost outside one block: {missing}'
-    first, last = max(0, missing[0] - 1), min(len(windows) - 1, missing[-1] + SKEW_WINDOWS)
+    # the classifier may have missed a few more windows than the collector: after the
+    # block, as it matched the restarted segmenter later (and one at the kill)
+    inputs = e2e.last_values(records)
+    classifier_missed = (int(inputs['/mhstp_features']['total_outputs'])
+                         - int(inputs['/action_classifier']['total_inputs']))
+    skew = max(0, classifier_missed - len(missing)) + 1
+    first, last = max(0, missing[0] - 1), min(len(windows) - 1, missing[-1] + skew)
     t_down, t_back = windows[first].t_end, windows[last].t_end
     need = tracker.confirm_windows + tracker.context
     run, sync = 0, None
@@ -215,6 +223,7 @@ def test_a_killed_segmenter_restarts_and_the_test_states_what_is_lost(long_bag, 
     assert set(e2e.expected_alerts(before + after, DANGER)) <= {
         json.dumps(a, sort_keys=True) for a in alerts}
     print(f'restart: windows {missing[0]}..{missing[-1]} of {len(windows)} lost '
+          f'(the classifier missed {classifier_missed}) '
           f'(stream {windows[missing[0]].t_end:.2f}..{windows[missing[-1]].t_end:.2f} s); '
           f'classifier back by {t_back:.2f} s, in step at {sync:.2f} s; reference actions '
           f'lost or changed: {[_span(a) for a in affected if a not in actions]}, unchanged '
