@@ -46,9 +46,13 @@ DANGER = ('bend', 'drink')
 SEQUENCES = ('a12_s02_e01', 'a12_s02_e02', 'a13_s02_e01', 'a14_s02_e01', 'a16_s02_e01')
 #: Neutral hold between recordings in the bag (s).
 GAP_S = 1.0
-#: Replay speed: twice real time (every stamp is a data stamp, so the decisions do not
-#: change as long as no frame is lost on the way).
+#: Replay speed of the separate-process graph: twice real time (every stamp is a data
+#: stamp, so the decisions do not change as long as no frame is lost on the way).
 RATE = 2.0
+#: Replay speed of the composed graph: real time. All five stages share one interpreter
+#: there, and faster than real time on a loaded 2-core machine its skeleton subscriptions
+#: (reliable, keep last 50) fell behind and lost frames without a diagnostics report.
+COMPOSED_RATE = 1.0
 #: Fields of an action that must equal the reference's.
 ACTION_KEY = ('body', 'label', 'stage', 't_start', 't_end', 't_decided', 'reason')
 #: After every endpoint is in the graph (and the collector's own subscriptions are
@@ -71,6 +75,13 @@ def write_azure_bag(dataset, sequence_ids: Sequence[str], out: Path, *, gap_s: f
     write_skeleton_bag(dataset, out, convention='azure', sequences=list(sequence_ids),
                        gap_s=gap_s)
     return out
+
+
+def n_messages(bag: Path) -> int:
+    """Messages on the bag's skeleton topic (what the adapter should receive)."""
+    from mhstp_ros.io import bags as bag_io
+
+    return next(t.count for t in bag_io.bag_topics(bag) if t.name == bag_io.SKELETON_TOPIC)
 
 
 @dataclass(frozen=True)

@@ -92,8 +92,8 @@ def test_robot_and_server_namespaces_give_the_core_decisions(namespaces, kard,
     alerts = e2e.of_topic(records, 'alerts')
     lost = e2e.lost_windows(windows, records)
     assert [e2e.key(a) for a in actions] == [e2e.key(a) for a in reference], \
-        f'{len(lost)} windows never reached labelled_mhstp: {lost[:10]}; ' \
-        f'{e2e.last_diagnostics(records)}'
+        f'{len(lost)} windows never reached labelled_mhstp: {lost[:10]}; the bag has ' \
+        f'{e2e.n_messages(bag)} skeleton messages; {e2e.last_diagnostics(records)}'
     assert actions == reference
     assert sorted(json.dumps(a, sort_keys=True) for a in alerts) == \
         e2e.expected_alerts(reference, DANGER)

@@ -68,9 +68,9 @@ def _graph(model_path, *, composed: bool) -> list[subprocess.Popen]:
     return [e2e.start(e2e.node_argv(m, params)) for m in modules]
 
 
-def _replay_to_the_end(bag, collector_out, n_actions: int, procs) -> list[dict]:
-    """Replay ``bag``; wait for its exit and for ``n_actions`` actions; the records."""
-    replay = e2e.start(e2e.replay_argv(bag, RATE))
+def _replay_to_the_end(bag, collector_out, n_actions: int, procs, rate: float) -> list[dict]:
+    """Replay ``bag`` at ``rate``; wait for its exit and ``n_actions`` actions; the records."""
+    replay = e2e.start(e2e.replay_argv(bag, rate))
     procs.append(replay)
     out, _ = replay.communicate(timeout=180)
     assert replay.returncode == 0, out
@@ -94,7 +94,8 @@ def test_azure_bag_through_the_graph_gives_the_core_decisions(short_bag, tmp_pat
     procs = [*_graph(model_path, composed=composed), collector]
     try:
         e2e.wait_ready(collector, 120)
-        records = _replay_to_the_end(bag, out_file, len(reference), procs)
+        records = _replay_to_the_end(bag, out_file, len(reference), procs,
+                                     e2e.COMPOSED_RATE if composed else RATE)
         outs = e2e.stop_all(procs)
     finally:
         e2e.kill_all(procs)
@@ -103,8 +104,8 @@ def test_azure_bag_through_the_graph_gives_the_core_decisions(short_bag, tmp_pat
     assert all(p.returncode == 0 for p in procs), outs
     lost = e2e.lost_windows(e2e.reference_windows(rec, frames), records)
     assert [e2e.key(a) for a in actions] == [e2e.key(a) for a in reference], \
-        f'{len(lost)} windows never reached labelled_mhstp: {lost[:10]}; ' \
-        f'{e2e.last_diagnostics(records)}'
+        f'{len(lost)} windows never reached labelled_mhstp: {lost[:10]}; the bag has ' \
+        f'{e2e.n_messages(bag)} skeleton messages; {e2e.last_diagnostics(records)}'
     assert actions == reference                   # the whole JSON, confidences included
     assert sorted(json.dumps(a, sort_keys=True) for a in alerts) == \
         e2e.expected_alerts(reference, DANGER)
