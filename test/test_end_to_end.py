@@ -34,6 +34,9 @@ DANGER, GAP_S, RATE, SEQUENCES = e2e.DANGER, e2e.GAP_S, e2e.RATE, e2e.SEQUENCES
 #: loaded machine, twice as much bag time): five more recordings, about 60 s in all.
 LONG_SEQUENCES = SEQUENCES + ('a12_s02_e03', 'a13_s02_e02', 'a14_s02_e02', 'a16_s02_e02',
                               'a16_s02_e03')
+#: Replay speed of the restart test: real time, so a restart slowed down by a loaded
+#: machine still leaves recordings after it (bag time passes no faster than wall time).
+RESTART_RATE = 1.0
 
 
 @pytest.fixture(scope='module')
@@ -121,9 +124,9 @@ def test_a_killed_segmenter_restarts_and_the_test_states_what_is_lost(long_bag, 
     nothing is replayed to a late subscriber). The classifier keeps its state, so:
 
     * every action decided before the kill is published as without the kill;
-    * the action in progress at the kill and any action during the down time are decided
-      on the windows the classifier got: the open run keeps its start and ends on the
-      windows after the restart (it may run on into the motion that follows), an action
+    * the action in progress at the kill is decided on the windows that arrived before the
+      lost block (the classifier sees the gap in the window numbers: reason ``gap``, decided
+      at the last window that arrived, alerted if decided as a danger class); an action
       that starts in the gap is seen from the restart on; their labels and stamps can
       differ from the reference, and so can their alerts;
     * from the first stretch of ``confirm_windows + context`` neutral windows after the
@@ -151,7 +154,7 @@ def test_a_killed_segmenter_restarts_and_the_test_states_what_is_lost(long_bag, 
     seg_index = e2e.STAGE_MODULES.index('segmenter_node')
     try:
         e2e.wait_ready(collector, 120)
-        replay = e2e.start(e2e.replay_argv(bag, RATE))
+        replay = e2e.start(e2e.replay_argv(bag, RESTART_RATE))
         procs.append(replay)
         seen = e2e.wait_records(out_file, lambda r: any(
             x['t'] >= t_kill for x in e2e.of_topic(r, 'labelled_mhstp')), 60)

@@ -140,3 +140,43 @@ def test_window_feed_events(kard_stage_model):
     assert [(m.kind, m.t) for m in feed.flush(7.0)] == [(FLUSH, 7.0)]
     assert [(m.kind, m.t) for m in feed.forget(2)] == [(FORGET, last + 5.0)]
     assert feed.forget(2) == [] and feed.flush() == []
+
+
+def test_lost_windows_end_the_run_in_progress_at_the_last_window_that_arrived(
+        kard_stage_model):
+    """A block of windows lost on the way (a restarted stage, an overflowed queue) is a gap:
+    the run in progress is decided on what arrived, not joined to the motion after it."""
+    rec, _, held_out = kard_stage_model
+    sample = next(s for s in held_out if s.label == 'bend')
+    seq = sample.skeleton
+    feed = WindowFeed(rec)
+    messages = []
+    for t, p in zip(seq.times, seq.positions, strict=True):
+        messages += feed.push(0, float(t), p)
+    windows = [m for m in messages if m.kind == WINDOW]
+    segmenter = SegmentFeed(rec)
+    verdicts = [segmenter.neutral(m.window) for m in windows]
+    moving = [i for i, v in enumerate(verdicts) if not v]
+    assert len(moving) >= 4, 'the recording has too little motion for this test'
+    cut = moving[len(moving) // 2]          # lose two windows in the middle of the action
+    kept = [i for i in range(len(windows)) if i not in (cut, cut + 1)]
+
+    whole, lossy = SegmentFeed(rec), SegmentFeed(rec)
+    whole_runs = [r for i in range(len(windows))
+                  for r in whole.feed(windows[i], verdicts[i])[0]]
+    lossy_runs, events = [], []
+    for i in kept:
+        runs, evs = lossy.feed(windows[i], verdicts[i])
+        lossy_runs += runs
+        events += evs
+    assert lossy.n_missing_windows == 2 and whole.n_missing_windows == 0
+    first = lossy_runs[0]
+    assert first.reason == 'gap'
+    assert first.t_decided == windows[cut - 1].window.t_end   # the last window that arrived
+    assert first.t_end <= windows[cut - 1].window.t_end
+    assert not any(r.reason == 'gap' for r in whole_runs)
+    assert [e.reason for e in events if e.event == 'end'][0] == 'gap'
+    # the first window of a body seen by a (re)started stage is accepted with any number
+    fresh = SegmentFeed(rec)
+    assert fresh.feed(windows[cut + 2], verdicts[cut + 2])[0] == []
+    assert fresh.n_missing_windows == 0

@@ -112,6 +112,10 @@ class SegmentFeed:
                                               min_run_windows=min_run_windows,
                                               max_run_windows=max_run_windows)
         self.n_windows = 0
+        #: windows that never arrived (gaps in a body's window numbers, see :meth:`feed`)
+        self.n_missing_windows = 0
+        #: body -> (number its next window must have, ``t_end`` of its last window)
+        self._expected: dict[int, tuple[int, float]] = {}
 
     def classify(self, win: ShortWindow) -> tuple[np.ndarray, bool]:
         """The window's stage-1 vector and the neutral SVM's verdict on it."""
@@ -127,22 +131,46 @@ class SegmentFeed:
              vec: np.ndarray | None = None) -> tuple[list[Run], list[SegmentEvent]]:
         """Feed one message; the runs it ended and the start / end events.
 
+        A window whose number shows that windows of its body were lost first ends the run
+        in progress at the last window that arrived (reason ``gap``, see :meth:`_missed`).
+
         Args:
             m: a window or a body event.
             neutral: the window's neutral verdict when known (else computed).
             vec: the window's vector when already computed (:meth:`classify`).
         """
         if m.kind == WINDOW:
-            return self.feed_window(m.body, m.window, vec, neutral=neutral)
+            missed = self._missed(m.body, m.window)
+            runs, events = self.feed_window(m.body, m.window, vec, neutral=neutral)
+            return missed + runs, [_end_event(r) for r in missed] + events
         tracker = self.tracker
         if m.kind == GAP:
             runs = tracker.gap(m.body, m.t)
+            self._expected[m.body] = (0, m.t)       # the engine numbers afresh after a gap
         elif m.kind == FORGET:
             runs = tracker.forget(m.body, m.t)
+            self._expected.pop(m.body, None)
         else:
             assert m.kind == FLUSH
             runs = tracker.flush_body(m.body, m.t)
         return runs, [_end_event(r) for r in runs]
+
+    def _missed(self, body: int, win: ShortWindow) -> list[Run]:
+        """Runs ended because windows of ``body`` before ``win`` never arrived.
+
+        The features stage numbers each body's windows 0, 1, 2, ... from its first frame
+        after a reset (a gap event says so). A window whose number is not the next one
+        means windows were lost on the way (a stage restarted, a reader queue overflowed):
+        the run in progress is then decided at the last window that arrived, as at a
+        tracking gap, instead of being joined to motion seconds later. The first window
+        seen of a body (e.g. after this stage restarted) is accepted with any number.
+        """
+        expected = self._expected.get(body)
+        self._expected[body] = (int(win.index) + 1, float(win.t_end))
+        if expected is None or int(win.index) == expected[0]:
+            return []
+        self.n_missing_windows += max(1, int(win.index) - expected[0])
+        return self.tracker.gap(body, expected[1])
 
     def feed_window(self, body: int, win: ShortWindow, vec: np.ndarray | None = None, *,
                     neutral: bool | None = None) -> tuple[list[Run], list[SegmentEvent]]:

@@ -188,7 +188,8 @@ class ClassifierNode(Node):
                 'runs_queued': self._queue.qsize(),
                 'last_decision_ms': round(self.last_decision_s * 1e3, 3),
                 'short_runs_dropped': self.decider.n_discarded_runs,
-                'short_runs_kept': self.decider.n_kept_short_runs}
+                'short_runs_kept': self.decider.n_kept_short_runs,
+                'windows_missing': self.segments.n_missing_windows}
 
 
 def main(args: list[str] | None = None) -> None:

@@ -98,6 +98,7 @@ class SegmenterNode(Node):
 
     def _diagnostic_values(self) -> dict[str, Any]:
         return {'bodies': len(self.segments.tracker.bodies), 'windows': self.segments.n_windows,
+                'windows_missing': self.segments.n_missing_windows,
                 'neutral_windows': self.n_neutral, 'run_starts': self.n_starts,
                 'run_ends': self.n_ends}
 
