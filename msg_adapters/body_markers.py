@@ -164,13 +164,16 @@ class MarkerArrayBuilder:
                    lambda: np.zeros(0, dtype=np.uint8), share_constants=True)
 
     @classmethod
-    def for_rclpy(cls) -> MarkerArrayBuilder:
-        """Builder for rclpy message objects (imports the message packages lazily)."""
+    def for_rclpy(cls, *, share_constants: bool = False) -> MarkerArrayBuilder:
+        """Builder for rclpy message objects (imports the message packages lazily).
+
+        ``share_constants`` for messages that are published and dropped (a node's output).
+        """
         classes = {}
         for t in _MARKER_TYPES:
             pkg, _, name = t.split('/')
             classes[t] = getattr(importlib.import_module(f'{pkg}.msg'), name)
-        return cls(classes, bytes)
+        return cls(classes, bytes, share_constants=share_constants)
 
     def build(self, stamp_ns: int, bodies: Mapping[int, np.ndarray], *,
               frame_id: str = 'camera_link', fill: bool = False) -> Any:

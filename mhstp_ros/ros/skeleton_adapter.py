@@ -154,7 +154,8 @@ class SkeletonAdapterNode(Node):
             raise ConfigError(f'skeleton_adapter parameters: {exc}') from None
         msg_cls = message_type(self.driver)
         topic = DRIVERS[self.driver][0]
-        self.builder = MarkerArrayBuilder.for_rclpy()
+        # published and dropped, never edited: the markers may share their constant parts
+        self.builder = MarkerArrayBuilder.for_rclpy(share_constants=True)
         self.plausibility = PlausibilityMonitor()
         self.n_frames = 0
         self.n_bodies = 0
