@@ -328,7 +328,8 @@ def test_novelty_parameter_overrides_the_model_and_refuses_a_bad_value(model_pat
     def params(novelty, quantile=-1.0):
         return [Parameter('model_path', Parameter.Type.STRING, str(model_path)),
                 Parameter('novelty', Parameter.Type.STRING, novelty),
-                Parameter('novelty_quantile', Parameter.Type.DOUBLE, quantile)]
+                Parameter('novelty_quantile', Parameter.Type.DOUBLE, quantile),
+                Parameter('danger_labels', Parameter.Type.STRING_ARRAY, [])]
 
     ctx = Context()
     rclpy.init(context=ctx)
