@@ -21,7 +21,7 @@
     joint_order: []              # kinect2 / kinect2_poses / pose_array only; [] = default order
     min_joints: 10               # fewest mapped canonical joints of a kept body
     max_bodies: 16               # most bodies kept per message
-    max_items: 1024              # most markers / poses / transforms per message
+    max_items: 1024              # most markers / poses / transforms / joint points per message
     skeleton_qos: reliable       # reliable | best_effort (drivers with the sensor-data profile)
     nite_swap_left_right: true   # nite: openni_tracker names joints as in a mirror
     nite_child_prefix: ""

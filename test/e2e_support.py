@@ -97,19 +97,23 @@ def graph_frames(bag: Path) -> list[GraphFrame]:
     """Every body frame of ``bag``'s skeleton topic after skeleton_adapter (driver azure).
 
     Each message goes through :func:`azure_markers_to_frame` with the adapter node's default
-    options, the canonical ``MarkerArray`` the node would publish, and
-    :func:`canonical_markers_to_frame` with the features node's default options; bodies
+    options, the ``skeletons`` cloud the node would publish, and
+    :func:`decode_skeleton_cloud` with the features node's default options; bodies
     either refuses are left out, as the nodes drop them.
     """
     from mhstp_ros.io import bags as bag_io
     from mhstp_ros.io.bag_format import jazzy_typestore
     from mhstp_ros.msg_adapters.adapted_frame import AdapterOptions
     from mhstp_ros.msg_adapters.azure_kinect import azure_markers_to_frame
-    from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
-    from mhstp_ros.msg_adapters.canonical import canonical_markers_to_frame
+    from mhstp_ros.msg_adapters.skeleton_cloud import (
+        CloudClasses,
+        decode_skeleton_cloud,
+        encode_skeleton_cloud,
+    )
 
     ts = jazzy_typestore()
-    builder = MarkerArrayBuilder.for_rosbags(ts)
+    classes = CloudClasses.for_rosbags(ts)
+    cloud_type = 'sensor_msgs/msg/PointCloud2'
     adapter_opts = AdapterOptions(max_bodies=16, max_items=1024)
     features_opts = AdapterOptions(max_bodies=16, max_items=1024)
     out: list[GraphFrame] = []
@@ -118,8 +122,9 @@ def graph_frames(bag: Path) -> list[GraphFrame]:
                                          options=adapter_opts)
         if not adapted.bodies or adapted.stamp_ns is None:
             continue
-        frame = canonical_markers_to_frame(builder.build(adapted.stamp_ns, adapted.bodies),
-                                           options=features_opts)
+        cloud = encode_skeleton_cloud(adapted.stamp_ns, adapted.bodies, classes)
+        received = ts.deserialize_cdr(ts.serialize_cdr(cloud, cloud_type), cloud_type)
+        frame = decode_skeleton_cloud(received, features_opts)
         out += [GraphFrame(frame.stamp_s, b, p) for b, p in frame.bodies.items()]
     return out
 

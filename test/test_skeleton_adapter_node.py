@@ -18,8 +18,8 @@ from mhstp_ros.core.skeleton import JOINT_INDEX
 from mhstp_ros.errors import ConfigError
 from mhstp_ros.io.datasets import load_dataset
 from mhstp_ros.msg_adapters.azure_kinect import K4ABT_JOINTS, K4ABT_TO_CANONICAL
-from mhstp_ros.msg_adapters.canonical import canonical_markers_to_frame
 from mhstp_ros.msg_adapters.frames import make_conversion
+from mhstp_ros.msg_adapters.skeleton_cloud import decode_skeleton_cloud
 from mhstp_ros.ros.node_support import ERROR, OK, WARN, ParameterError
 from mhstp_ros.ros.skeleton_adapter import SkeletonAdapterNode
 
@@ -76,9 +76,9 @@ def test_azure_driver_markers_come_out_canonical_with_the_source_stamp(context, 
         node.on_message(azure_message(BASE_NS + i * PERIOD_NS, {3: bend[i]}))
     assert len(sent) == 40
     for i, msg in enumerate(sent):
-        frame = canonical_markers_to_frame(msg)
-        assert frame.stamp_ns == BASE_NS + i * PERIOD_NS
-        assert {m.header.frame_id for m in msg.markers} == {'camera_link'}
+        frame = decode_skeleton_cloud(msg)
+        assert frame.stamp_ns == BASE_NS + i * PERIOD_NS and frame.rejections == []
+        assert msg.header.frame_id == 'camera_link'
         np.testing.assert_allclose(frame.bodies[3], bend[i], rtol=0, atol=1e-6)
     report = node.diag.publish()
     assert report.level == OK, report.message
@@ -93,7 +93,7 @@ def test_unknown_frame_is_an_error_for_that_body_only_and_clears(context, bend):
     # synthetic: the same joints claimed in a frame no driver publishes
     bad = azure_message(BASE_NS, {2: bend[0]}, frame='my_camera')
     node.on_message(MarkerArray(markers=good.markers + bad.markers))
-    assert len(sent) == 1 and sorted(canonical_markers_to_frame(sent[0]).bodies) == [1]
+    assert len(sent) == 1 and sorted(decode_skeleton_cloud(sent[0]).bodies) == [1]
     report = node.diag.publish()
     assert report.level == ERROR and 'unknown_frame' in report.message
     node.on_message(good)

@@ -80,7 +80,11 @@ def ros_context():
 def test_nodes_chained_in_process_decide_as_the_session(kard_stage_model, ros_context):
     from rclpy.parameter import Parameter
 
-    from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
+    from mhstp_ros.msg_adapters.skeleton_cloud import (
+        CloudClasses,
+        encode_skeleton_points,
+        skeleton_points,
+    )
     from mhstp_ros.ros.classifier_node import ClassifierNode
     from mhstp_ros.ros.features_node import FeaturesNode
     from mhstp_ros.ros.segmenter_node import SegmenterNode
@@ -99,16 +103,15 @@ def test_nodes_chained_in_process_decide_as_the_session(kard_stage_model, ros_co
         classifier.pub = _Forward(lambda m: actions.append(json.loads(m.data)))
 
         frames = _stamped(two_body_stream(held_out[:8]))
-        builder = MarkerArrayBuilder.for_rclpy()
+        classes = CloudClasses.for_rclpy()
         for i, (_, ns, body, p) in enumerate(frames):
             bodies = {body: p}
             if i % 50 == 7:
                 bodies[9] = p                 # a second body, made bad below
-            msg = builder.build(ns, bodies)
+            pts = skeleton_points(bodies)
             if 9 in bodies:
-                bad = next(m for m in msg.markers if m.id // 100 == 9)
-                bad.pose.position.y = math.nan
-            features.on_skeletons(msg)
+                pts['py'][np.flatnonzero(pts['body'] == 9)[0]] = math.nan
+            features.on_skeletons(encode_skeleton_points(ns, pts, classes))
         n_bad = sum(1 for i in range(len(frames)) if i % 50 == 7)
         report = features.diag.publish()
         assert report.values['rejected: non_finite'] == str(n_bad)
@@ -167,8 +170,8 @@ def test_body_timeout_fires_on_the_steady_clock_without_input(kard_stage_model, 
     from rclpy.parameter import Parameter
 
     from mhstp_ros.core.stage_messages import FORGET
-    from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
     from mhstp_ros.msg_adapters.short_mhstp import decode_window_message
+    from mhstp_ros.msg_adapters.skeleton_cloud import CloudClasses, encode_skeleton_cloud
     from mhstp_ros.ros.features_node import FeaturesNode
 
     rec, path, held_out = kard_stage_model
@@ -182,9 +185,9 @@ def test_body_timeout_fires_on_the_steady_clock_without_input(kard_stage_model, 
     executor.add_node(node)
     try:
         seq = held_out[0].skeleton
-        builder = MarkerArrayBuilder.for_rclpy()
+        classes = CloudClasses.for_rclpy()
         for t, p in zip(seq.times[:7], seq.positions[:7], strict=True):
-            node.on_skeletons(builder.build(int(round(t * 1e9)), {3: p}))
+            node.on_skeletons(encode_skeleton_cloud(int(round(t * 1e9)), {3: p}, classes))
         assert len(sent) == 1 and 3 in node.received_at
         deadline = time.monotonic() + 5.0
         while 3 in node.received_at and time.monotonic() < deadline:
@@ -228,9 +231,8 @@ def test_separate_processes_publish_the_core_decisions(kard_stage_model, ros_con
     from rclpy.node import Node
     from sensor_msgs.msg import PointCloud2
     from std_msgs.msg import String
-    from visualization_msgs.msg import MarkerArray
 
-    from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
+    from mhstp_ros.msg_adapters.skeleton_cloud import CloudClasses, encode_skeleton_cloud
     from mhstp_ros.online.feeds import WindowFeed
     from mhstp_ros.ros.node_support import ACTIONS_QOS, EVENTS_QOS, MHSTP_QOS, SKELETONS_QOS
 
@@ -254,7 +256,7 @@ def test_separate_processes_publish_the_core_decisions(kard_stage_model, ros_con
                              ACTIONS_QOS)
     node.create_subscription(String, 'segments',
                              lambda m: segments.append(json.loads(m.data)), EVENTS_QOS)
-    pub = node.create_publisher(MarkerArray, 'skeletons', SKELETONS_QOS)
+    pub = node.create_publisher(PointCloud2, 'skeletons', SKELETONS_QOS)
     try:
         ready = _spin_until(executor, lambda: (
             pub.get_subscription_count() >= 1
@@ -263,9 +265,9 @@ def test_separate_processes_publish_the_core_decisions(kard_stage_model, ros_con
             and node.count_publishers('actions') >= 1), 90)
         assert ready, 'the stage nodes did not connect within 90 s: ' + \
             ' | '.join(f'exit {p.poll()}' for p in procs)
-        builder = MarkerArrayBuilder.for_rclpy()
+        classes = CloudClasses.for_rclpy()
         for i, (_, ns, body, p) in enumerate(frames):
-            pub.publish(builder.build(ns, {body: p}))
+            pub.publish(encode_skeleton_cloud(ns, {body: p}, classes))
             executor.spin_once(timeout_sec=0.0)
             if i % 20 == 19:   # pace by the features node's output (a reader queue of 50)
                 assert _spin_until(executor, lambda k=i: len(windows) >= n_out[k], 30), \

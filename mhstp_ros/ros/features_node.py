@@ -1,8 +1,8 @@
 """ROS 2 node ``mhstp_features``: canonical skeletons in, short MH-STP windows out.
 
-Subscribes ``skeletons`` (canonical ``visualization_msgs/MarkerArray``, what
+Subscribes ``skeletons`` (one ``sensor_msgs/PointCloud2`` of canonical joints per frame, what
 ``skeleton_adapter`` publishes), validates each body on its own
-(:func:`~mhstp_ros.msg_adapters.canonical.canonical_markers_to_frame`: a bad body is dropped
+(:func:`~mhstp_ros.msg_adapters.skeleton_cloud.decode_skeleton_cloud`: a bad body is dropped
 and counted, the other bodies of the message kept), feeds the pure
 :class:`~mhstp_ros.online.feeds.WindowFeed` and publishes each window and body event on
 ``short_mhstp`` (``sensor_msgs/PointCloud2``, :mod:`mhstp_ros.msg_adapters.short_mhstp`). A
@@ -17,12 +17,11 @@ import time
 from typing import Any
 
 from rclpy.node import Node
-from visualization_msgs.msg import MarkerArray
 
 from mhstp_ros.errors import DataError
 from mhstp_ros.msg_adapters.adapted_frame import DEFAULT_MIN_JOINTS, AdapterOptions
-from mhstp_ros.msg_adapters.canonical import canonical_markers_to_frame
 from mhstp_ros.msg_adapters.short_mhstp import CloudClasses, encode_window_message
+from mhstp_ros.msg_adapters.skeleton_cloud import decode_skeleton_cloud
 from mhstp_ros.online.feeds import WindowFeed
 from mhstp_ros.ros.node_support import (
     MHSTP_QOS,
@@ -57,7 +56,7 @@ class FeaturesNode(Node):
                              'Most bodies per message; further bodies are rejected.',
                              range=(1, 1000))
         max_items = declare(self, 'max_items', 1024,
-                            'Most markers per message; a larger message is rejected whole.',
+                            'Most joint points per message; a larger message is rejected whole.',
                             range=(1, 1_000_000))
         self.diag = declare_diagnostics(self)
         self.diag.extra = self._diagnostic_values
@@ -72,8 +71,9 @@ class FeaturesNode(Node):
         self.n_events = 0
         self.pub = self.diag.create_publisher(
             self.classes.classes['sensor_msgs/msg/PointCloud2'], OUTPUT_TOPIC, MHSTP_QOS)
-        self.sub = self.diag.create_subscription(MarkerArray, INPUT_TOPIC, self.on_skeletons,
-                                                 SKELETONS_QOS)
+        self.sub = self.diag.create_subscription(
+            self.classes.classes['sensor_msgs/msg/PointCloud2'], INPUT_TOPIC, self.on_skeletons,
+            SKELETONS_QOS)
         self.stale_timer = steady_timer(self, min(0.25, self.body_timeout_s / 4),
                                         self.on_stale_timer)
         self.get_logger().info(
@@ -86,7 +86,7 @@ class FeaturesNode(Node):
         self.diag.received()
         with self.diag.timed():
             try:
-                frame = canonical_markers_to_frame(msg, options=self.options)
+                frame = decode_skeleton_cloud(msg, self.options)
             except (DataError, ValueError, TypeError, AttributeError) as exc:
                 self.diag.reject('malformed_message', f'{type(exc).__name__}: {exc}')
                 return

@@ -4,9 +4,9 @@ Subscribes the driver's topic (by ``driver``: ``body_tracking_data`` MarkerArray
 kinect2 and canonical, ``body_poses`` PoseArray for kinect2_poses and pose_array, ``/tf``
 TFMessage for nite), maps every body with the pure adapters of
 :mod:`mhstp_ros.msg_adapters` (joints, units and axes from ``header.frame_id`` or the
-``axes`` parameter) and publishes ``skeletons``: a ``visualization_msgs/MarkerArray`` in the
-canonical convention (``id = body*100 + joint``, Kinect v1 joints, metres, REP-103
-``camera_link``), every marker stamped with the source stamp. Each refused body is counted
+``axes`` parameter) and publishes ``skeletons``: one ``sensor_msgs/PointCloud2`` per frame
+with every body's canonical joints (Kinect v1 joints, metres, REP-103 ``camera_link``, the
+source stamp; :mod:`mhstp_ros.msg_adapters.skeleton_cloud`). Each refused body is counted
 by reason on ``/diagnostics`` (an unknown frame is ERROR), the other bodies of its message
 are kept; a skeleton that does not look human over the last second raises WARN naming the
 likely cause.
@@ -32,7 +32,6 @@ from mhstp_ros.msg_adapters.adapted_frame import (
     joint_map,
 )
 from mhstp_ros.msg_adapters.azure_kinect import azure_markers_to_frame
-from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
 from mhstp_ros.msg_adapters.canonical import canonical_markers_to_frame
 from mhstp_ros.msg_adapters.frames import AXES_PRESETS, UNITS
 from mhstp_ros.msg_adapters.kinect2 import (
@@ -43,6 +42,7 @@ from mhstp_ros.msg_adapters.kinect2 import (
 )
 from mhstp_ros.msg_adapters.nite_tf import DEFAULT_MAX_SKEW_S, NiteTfAssembler
 from mhstp_ros.msg_adapters.pose_array import pose_array_to_frame
+from mhstp_ros.msg_adapters.skeleton_cloud import CloudClasses, encode_skeleton_cloud
 from mhstp_ros.ros.node_support import (
     SKELETONS_QOS,
     WARN,
@@ -154,14 +154,12 @@ class SkeletonAdapterNode(Node):
             raise ConfigError(f'skeleton_adapter parameters: {exc}') from None
         msg_cls = message_type(self.driver)
         topic = DRIVERS[self.driver][0]
-        # published and dropped, never edited: the markers may share their constant parts
-        self.builder = MarkerArrayBuilder.for_rclpy(share_constants=True)
+        self.classes = CloudClasses.for_rclpy()
         self.plausibility = PlausibilityMonitor()
         self.n_frames = 0
         self.n_bodies = 0
-        self.pub = self.diag.create_publisher(self.builder.classes['visualization_msgs/msg/'
-                                                                   'MarkerArray'],
-                                              OUTPUT_TOPIC, SKELETONS_QOS)
+        self.pub = self.diag.create_publisher(
+            self.classes.classes['sensor_msgs/msg/PointCloud2'], OUTPUT_TOPIC, SKELETONS_QOS)
         self.sub = self.diag.create_subscription(msg_cls, topic, self.on_message, input_qos)
         self.get_logger().info(
             f'driver {self.driver}: {self.sub.topic_name} -> {self.pub.topic_name} '
@@ -208,9 +206,9 @@ class SkeletonAdapterNode(Node):
         if not frame.bodies or frame.stamp_ns is None:
             return
         try:
-            out = self.builder.build(frame.stamp_ns, frame.bodies)
-        except ValueError as exc:  # a negative stamp
-            self.diag.reject('bad_stamp', str(exc))
+            out = encode_skeleton_cloud(frame.stamp_ns, frame.bodies, self.classes)
+        except DataError as exc:  # a stamp or body id the cloud cannot hold
+            self.diag.reject('unencodable', str(exc))
             return
         self.pub.publish(out)
         self.diag.published()
