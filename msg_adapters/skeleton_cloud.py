@@ -5,10 +5,10 @@ decodes it: one point per present canonical joint of every body, built and parse
 numpy record array (a ``MarkerArray`` with a full ``Marker`` per joint costs far more to
 build, publish and read in rclpy). RViz shows the cloud as the skeletons' joints.
 
-Layout: ``height`` 1, ``width`` = points, little endian, ``is_dense`` True, ``point_step``
-:data:`POINT_STEP` (48 bytes, every field naturally aligned), ``header.stamp`` = the source
-stamp (nanoseconds exact), ``header.frame_id`` :data:`FRAME_ID` (REP-103, metres, the
-internal frame). Fields (byte offset, type):
+Layout: ``height`` 1, ``width`` = points, little endian, ``is_dense`` (every point finite),
+``point_step`` :data:`POINT_STEP` (48 bytes, every field naturally aligned),
+``header.stamp`` = the source stamp (nanoseconds exact), ``header.frame_id`` :data:`FRAME_ID`
+(REP-103, metres, the internal frame). Fields (byte offset, type):
 
 ==========  ==========  =======  ===============================================================
 field       offset      type     meaning
@@ -141,7 +141,9 @@ def encode_skeleton_points(stamp_ns: int, points: np.ndarray, classes: CloudClas
         header=header, height=1, width=len(pts),
         fields=[field_cls(name=n, offset=o, datatype=d, count=1) for n, o, d in FIELDS],
         is_bigendian=False, point_step=POINT_STEP, row_step=POINT_STEP * len(pts),
-        data=classes.to_data(pts.tobytes()), is_dense=True)
+        data=classes.to_data(pts.tobytes()),
+        is_dense=bool(np.isfinite(pts['px']).all() and np.isfinite(pts['py']).all()
+                      and np.isfinite(pts['pz']).all()))
 
 
 def encode_skeleton_cloud(stamp_ns: int, bodies: Mapping[int, np.ndarray],
