@@ -27,7 +27,7 @@ from mhstp_ros.ros.node_support import (
     skeleton_qos,
     steady_timer,
 )
-from mhstp_ros.ros.period_stats import PeriodStats, SequenceGaps
+from mhstp_ros.ros.period_stats import PeriodStats
 
 
 @pytest.fixture
@@ -259,45 +259,4 @@ def test_incompatible_qos_is_an_error_until_the_peer_is_gone(context):
     assert report.level == OK
     executor.shutdown()
     peer.destroy_node()
-    node.destroy_node()
-
-
-def test_sequence_gaps_count_missing_numbers_and_restart_on_a_new_publisher():
-    gaps = SequenceGaps()
-    assert [gaps.see(n) for n in (1, 2, 5, 6, 9)] == [0, 0, 2, 0, 2]
-    assert gaps.see(1) == 0          # a restarted publisher numbers from 1 again
-    assert gaps.see(3) == 1
-    assert gaps.see(None) == 0 and gaps.see(4) == 0
-
-
-def test_a_reader_queue_overflow_is_counted_as_dropped_frames(context):
-    """Messages a full subscription queue discarded show as dropped on /diagnostics."""
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.qos import QoSProfile
-    from std_msgs.msg import String
-
-    node = Node('overflow', context=context)
-    diag = NodeDiagnostics(node, period_s=60.0, no_input_warn_s=0.0)
-    got: list[str] = []
-    diag.create_subscription(String, 'overflow_topic', lambda m: got.append(m.data),
-                             QoSProfile(depth=1))
-    pub = node.create_publisher(String, 'overflow_topic', QoSProfile(depth=100))
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    deadline = time.monotonic() + 10
-    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
-    pub.publish(String(data='0'))     # the first message a reader sees sets its baseline
-    while not got and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
-    for i in range(1, 20):            # nobody takes them: the depth-1 queue keeps the last
-        pub.publish(String(data=str(i)))
-    time.sleep(0.5)
-    deadline = time.monotonic() + 5
-    while '19' not in got and time.monotonic() < deadline:
-        executor.spin_once(timeout_sec=0.05)
-    assert '19' in got and len(got) < 20
-    assert diag.stats.totals['dropped'] == 20 - len(got)
-    executor.shutdown()
-    diag.destroy()
     node.destroy_node()

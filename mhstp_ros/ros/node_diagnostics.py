@@ -5,9 +5,8 @@ The node records what happens (:meth:`NodeDiagnostics.received`, ``published``,
 publishes one :class:`diagnostic_msgs.msg.DiagnosticStatus` per period (see
 :mod:`mhstp_ros.ros.period_stats` for the levels). Subscriptions and publishers created
 through :meth:`NodeDiagnostics.create_subscription` / ``create_publisher`` report an
-incompatible-QoS peer as ERROR until that peer is gone, and lost messages as dropped frames:
-those the RMW reports, and gaps in the publisher's sequence numbers (a reader queue that
-overflowed because processing fell behind).
+incompatible-QoS peer as ERROR until that peer is gone, and lost messages (where the RMW
+reports them) as dropped frames.
 """
 
 from __future__ import annotations
@@ -27,7 +26,7 @@ from rclpy.event_handler import (
 from rclpy.node import Node
 from rclpy.qos import QoSCompatibility, QoSProfile, qos_check_compatible, qos_policy_name_from_kind
 
-from mhstp_ros.ros.period_stats import ERROR, OK, WARN, PeriodReport, PeriodStats, SequenceGaps
+from mhstp_ros.ros.period_stats import ERROR, OK, WARN, PeriodReport, PeriodStats
 from mhstp_ros.ros.timers import steady_timer
 
 __all__ = ['ERROR', 'OK', 'WARN', 'NodeDiagnostics']
@@ -119,25 +118,14 @@ class NodeDiagnostics:
         def on_lost(event: Any) -> None:
             self.dropped(int(event.total_count_change))
 
-        gaps = SequenceGaps()
-
-        def on_message(msg: Any, info: Any) -> None:
-            # a reader whose queue overflows (a slow callback) loses samples without a
-            # message-lost event: the publisher's sequence numbers show the gap
-            missing = gaps.see(info.get('publication_sequence_number')
-                               if isinstance(info, dict) else None)
-            if missing:
-                self.dropped(missing)
-            callback(msg)
-
         try:
             events = SubscriptionEventCallbacks(incompatible_qos=on_incompatible,
                                                 message_lost=on_lost)
-            sub = self.node.create_subscription(msg_type, topic, on_message, qos,
+            sub = self.node.create_subscription(msg_type, topic, callback, qos,
                                                 event_callbacks=events, **kwargs)
         except UnsupportedEventTypeError:  # an RMW without message-lost events
             events = SubscriptionEventCallbacks(incompatible_qos=on_incompatible)
-            sub = self.node.create_subscription(msg_type, topic, on_message, qos,
+            sub = self.node.create_subscription(msg_type, topic, callback, qos,
                                                 event_callbacks=events, **kwargs)
         holder.append(sub)
         return sub

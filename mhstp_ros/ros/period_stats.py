@@ -152,25 +152,3 @@ def _percentiles_ms(times: list[float]) -> list[str]:
     if not times:
         return ['n/a'] * len(PERCENTILES)
     return [f'{v * 1e3:.3f}' for v in np.percentile(np.asarray(times), PERCENTILES)]
-
-
-class SequenceGaps:
-    """Messages missing between consecutive publication sequence numbers of one topic.
-
-    DDS numbers each publisher's samples 1, 2, 3, ...; a reader that sees 7 after 4 lost two
-    (its queue overflowed, or the samples were dropped on the way). A number that does not
-    grow (a restarted or a second publisher) starts counting afresh instead of counting a gap:
-    with several publishers on one topic, gaps between them are not reported.
-    """
-
-    def __init__(self) -> None:
-        self._last: int | None = None
-
-    def see(self, sequence_number: int | None) -> int:
-        """Record one received message; returns how many were missing just before it."""
-        if sequence_number is None or sequence_number <= 0:
-            return 0
-        last, self._last = self._last, int(sequence_number)
-        if last is None or sequence_number <= last:
-            return 0
-        return int(sequence_number) - last - 1
