@@ -50,8 +50,7 @@ GAP_S = 1.0
 #: stamp, so the decisions do not change as long as no frame is lost on the way).
 RATE = 2.0
 #: Replay speed of the composed graph: real time. All five stages share one interpreter
-#: there, and faster than real time on a loaded 2-core machine its skeleton subscriptions
-#: (reliable, keep last 50) fell behind and lost frames without a diagnostics report.
+#: there, so it keeps up with less than the separate graph does.
 COMPOSED_RATE = 1.0
 #: Fields of an action that must equal the reference's.
 ACTION_KEY = ('body', 'label', 'stage', 't_start', 't_end', 't_decided', 'reason')

@@ -169,7 +169,7 @@ def test_graph_publishes_actions_and_alerts_and_survives_bad_input(
                 pub.publish(builder.build(int((t + t_offset) * 1e9), {0: pos}))
                 n_sent += 1
                 executor.spin_once(timeout_sec=0.0)
-                time.sleep(0.01)  # 100 Hz, three times a driver's rate
+                time.sleep(1 / 30)  # a driver's rate
             if k == 1:  # malformed: a joint index that does not exist, then a NaN position
                 bad = MarkerArray(markers=[Marker(id=57)])
                 bad.markers[0].header.frame_id = 'camera_link'

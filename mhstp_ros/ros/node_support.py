@@ -57,7 +57,7 @@ def declare_diagnostics(node: Node, *, no_input_warn_s: float = 5.0) -> NodeDiag
     return NodeDiagnostics(node, period_s=period, no_input_warn_s=silent)
 
 
-def declare_skeleton_qos(node: Node, depth: int = 50) -> QoSProfile:
+def declare_skeleton_qos(node: Node, depth: int = 600) -> QoSProfile:
     """Declare ``skeleton_qos`` and return the driver-side subscription QoS (``depth``)."""
     name = declare(node, 'skeleton_qos', 'reliable',
                    'Reliability of the driver skeleton subscription: reliable (matches '

@@ -2,8 +2,8 @@
 
 | topic | reliability | durability | depth |
 |---|---|---|---|
-| driver skeletons (subscribed) | parameter ``skeleton_qos`` | volatile | 50 |
-| ``skeletons`` | reliable | volatile | 50 |
+| driver skeletons (subscribed) | parameter ``skeleton_qos`` | volatile | 600 |
+| ``skeletons`` | reliable | volatile | 600 |
 | ``short_mhstp``, ``labelled_mhstp`` | reliable | volatile | 200 |
 | ``segments``, ``actions`` | reliable | volatile | 100 |
 | ``alerts`` | reliable | transient local | 100 |
@@ -11,6 +11,10 @@
 A best-effort subscription accepts reliable and best-effort publishers; a reliable one
 accepts only reliable publishers, which is why the driver side is a parameter (drivers that
 publish with the sensor-data profile are best effort).
+
+The skeleton queues hold 20 s of a 30 Hz stream: DDS fills a reader's queue on its own
+threads, so a callback that is held up for a while (a stage-2 decision holding the
+interpreter in the composed graph, a loaded machine) delays frames instead of losing them.
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ def _profile(depth: int, *, reliable: bool = True, latched: bool = False) -> QoS
 
 
 #: Canonical skeletons between the adapter and the features node.
-SKELETONS_QOS = _profile(50)
+SKELETONS_QOS = _profile(600)
 #: Short MH-STP windows (``short_mhstp``, ``labelled_mhstp``): one message per body per window.
 MHSTP_QOS = _profile(200)
 #: ``segments`` and ``actions``: reliable, volatile; a late joiner has missed nothing it needs.
@@ -41,7 +45,7 @@ ACTIONS_QOS = EVENTS_QOS
 ALERTS_QOS = _profile(100, latched=True)
 
 
-def skeleton_qos(name: str, depth: int = 50) -> QoSProfile:
+def skeleton_qos(name: str, depth: int = 600) -> QoSProfile:
     """The driver-side subscription QoS for a ``skeleton_qos`` parameter value.
 
     Raises:
