@@ -92,7 +92,7 @@ def test_declare_refuses_with_one_line_naming_what_is_wrong(context, name, given
 def test_skeleton_qos_maps_names_to_reliability():
     assert skeleton_qos('reliable').reliability == ReliabilityPolicy.RELIABLE
     assert skeleton_qos('best_effort').reliability == ReliabilityPolicy.BEST_EFFORT
-    assert skeleton_qos('best_effort').depth == 50
+    assert skeleton_qos('best_effort').depth == 600   # 20 s of a 30 Hz stream
     with pytest.raises(ParameterError, match='skeleton_qos'):
         skeleton_qos('sensor_data')
 
