@@ -222,34 +222,47 @@ def encode_window_message(m: WindowMessage, classes: CloudClasses) -> Any:
         data=classes.to_data(pts.tobytes()), is_dense=False)
 
 
-def _cloud_points(msg: Any) -> np.ndarray:
-    """The points of a cloud after checking its layout (``DataError`` names the problem)."""
+def read_points(msg: Any, *, layout: str, fields: Sequence[tuple[str, int, int]],
+                point_step: int, dtype: np.dtype, allow_empty: bool = False) -> np.ndarray:
+    """The points of a 1 x N cloud after checking it has ``layout``'s fields and sizes.
+
+    Shared by the ``short_mhstp`` and ``skeletons`` codecs; ``allow_empty`` accepts a
+    cloud without points (1 x 0 or 0 x 0). Raises :class:`DataError` naming what does not match.
+    """
     try:
-        fields = sorted(((str(f.name), int(f.offset), int(f.datatype), int(f.count))
-                         for f in msg.fields), key=lambda f: f[1])
+        have_fields = sorted(((str(f.name), int(f.offset), int(f.datatype), int(f.count))
+                              for f in msg.fields), key=lambda f: f[1])
         height, width = int(msg.height), int(msg.width)
         step, row = int(msg.point_step), int(msg.row_step)
         big = bool(msg.is_bigendian)
         data = msg.data
     except (AttributeError, TypeError, ValueError) as exc:
         raise DataError(f'not a PointCloud2: {exc}') from None
-    expected = [(n, o, d, 1) for n, o, d in FIELDS]
-    if fields != expected:
-        have = ', '.join(f'{n}@{o}:{d}x{k}' for n, o, d, k in fields) or 'none'
-        raise DataError(f'fields do not match the short_mhstp layout (have {have})')
+    if have_fields != [(n, o, d, 1) for n, o, d in fields]:
+        have = ', '.join(f'{n}@{o}:{d}x{k}' for n, o, d, k in have_fields) or 'none'
+        raise DataError(f'fields do not match the {layout} layout (have {have})')
     if big:
-        raise DataError('big-endian cloud; short_mhstp is little endian')
-    if height != 1 or width < 1:
-        raise DataError(f'cloud of {height} x {width} points; short_mhstp is 1 x N, N >= 1')
-    if step != POINT_STEP or row != POINT_STEP * width:
-        raise DataError(f'point_step {step} / row_step {row}; need {POINT_STEP} / '
-                        f'{POINT_STEP * width}')
+        raise DataError(f'big-endian cloud; {layout} is little endian')
+    if allow_empty:
+        if height != 1 and not (height == 0 and width == 0):
+            raise DataError(f'cloud of {height} x {width} points; {layout} is 1 x N')
+    elif height != 1 or width < 1:
+        raise DataError(f'cloud of {height} x {width} points; {layout} is 1 x N, N >= 1')
+    if step != point_step or row != point_step * width:
+        raise DataError(f'point_step {step} / row_step {row}; need {point_step} / '
+                        f'{point_step * width}')
     buf = data if isinstance(data, (bytes, bytearray, memoryview, np.ndarray, array.array)) \
         else bytes(data)
     raw = np.frombuffer(buf, dtype=np.uint8)
     if raw.size != row:
         raise DataError(f'data holds {raw.size} bytes; {width} points need {row}')
-    return raw.view(POINT_DTYPE)
+    return raw.view(dtype)
+
+
+def _cloud_points(msg: Any) -> np.ndarray:
+    """The points of a ``short_mhstp`` cloud (``DataError`` names what is wrong)."""
+    return read_points(msg, layout='short_mhstp', fields=FIELDS, point_step=POINT_STEP,
+                       dtype=POINT_DTYPE)
 
 
 def decode_window_message(msg: Any, grid_shapes: Sequence[tuple[int, int, int]]

@@ -31,7 +31,6 @@ whole message), and refuses a cloud whose fields or sizes do not match the layou
 
 from __future__ import annotations
 
-import array
 from collections.abc import Mapping
 from typing import Any
 
@@ -54,7 +53,7 @@ from mhstp_ros.msg_adapters.adapted_frame import (
     refuse_message,
     stamp_to_ns,
 )
-from mhstp_ros.msg_adapters.short_mhstp import CloudClasses
+from mhstp_ros.msg_adapters.short_mhstp import CloudClasses, read_points
 
 __all__ = ['FIELDS', 'FRAME_ID', 'POINT_DTYPE', 'POINT_STEP', 'CloudClasses',
            'decode_skeleton_cloud', 'encode_skeleton_cloud', 'encode_skeleton_points',
@@ -76,7 +75,6 @@ POINT_STEP = 48
 #: The numpy record of one point.
 POINT_DTYPE = np.dtype({'names': [f[0] for f in FIELDS], 'formats': [_NP[f[2]] for f in FIELDS],
                         'offsets': [f[1] for f in FIELDS], 'itemsize': POINT_STEP})
-_EXPECTED_FIELDS = [(n, o, d, 1) for n, o, d in FIELDS]
 _MAX_U32 = 0xFFFFFFFF
 #: ``builtin_interfaces/Time.sec`` is an int32.
 _MAX_STAMP_NS = (2**31) * 1_000_000_000 - 1
@@ -158,32 +156,9 @@ def encode_skeleton_cloud(stamp_ns: int, bodies: Mapping[int, np.ndarray],
 
 
 def _cloud_points(msg: Any) -> np.ndarray:
-    """The points of a cloud after checking its layout (``DataError`` names the problem)."""
-    try:
-        fields = sorted(((str(f.name), int(f.offset), int(f.datatype), int(f.count))
-                         for f in msg.fields), key=lambda f: f[1])
-        height, width = int(msg.height), int(msg.width)
-        step, row = int(msg.point_step), int(msg.row_step)
-        big = bool(msg.is_bigendian)
-        data = msg.data
-    except (AttributeError, TypeError, ValueError) as exc:
-        raise DataError(f'not a PointCloud2: {exc}') from None
-    if fields != _EXPECTED_FIELDS:
-        have = ', '.join(f'{n}@{o}:{d}x{k}' for n, o, d, k in fields) or 'none'
-        raise DataError(f'fields do not match the skeletons layout (have {have})')
-    if big:
-        raise DataError('big-endian cloud; skeletons is little endian')
-    if height != 1 and not (height == 0 and width == 0):
-        raise DataError(f'cloud of {height} x {width} points; skeletons is 1 x N')
-    if step != POINT_STEP or row != POINT_STEP * width:
-        raise DataError(f'point_step {step} / row_step {row}; need {POINT_STEP} / '
-                        f'{POINT_STEP * width}')
-    buf = data if isinstance(data, (bytes, bytearray, memoryview, np.ndarray, array.array)) \
-        else bytes(data)
-    raw = np.frombuffer(buf, dtype=np.uint8)
-    if raw.size != row:
-        raise DataError(f'data holds {raw.size} bytes; {width} points need {row}')
-    return raw.view(POINT_DTYPE)
+    """The points of a ``skeletons`` cloud (``DataError`` names what is wrong)."""
+    return read_points(msg, layout='skeletons', fields=FIELDS, point_step=POINT_STEP,
+                       dtype=POINT_DTYPE, allow_empty=True)
 
 
 def _runs(body: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
