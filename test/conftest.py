@@ -17,6 +17,18 @@ from mhstp_ros.ros import discovery as ros_env
 ros_env.isolate()
 
 
+@pytest.fixture
+def ros_context():
+    """A private, initialised rclpy context for in-process nodes, shut down afterwards."""
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
 @pytest.fixture(scope='session')
 def datasets() -> Path:
     """Root of the real datasets; fails in CI and skips elsewhere when they are absent."""

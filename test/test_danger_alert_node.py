@@ -9,8 +9,6 @@ from __future__ import annotations
 import json
 
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
@@ -18,14 +16,6 @@ from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.ros import danger_alert_node
 from mhstp_ros.ros.danger_alert_node import DangerAlertNode, parse_action
 from mhstp_ros.ros.node_support import OK, WARN, ParameterError
-
-
-@pytest.fixture
-def context():
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 def make_node(context, *params: Parameter) -> tuple[DangerAlertNode, list]:
@@ -44,27 +34,27 @@ def action(label: str, **extra) -> String:
                                    't_end': 2.5, 'confidence': 0.9, **extra}))
 
 
-def test_refuses_to_start_without_danger_labels(context):
+def test_refuses_to_start_without_danger_labels(ros_context):
     with pytest.raises(ConfigError, match='danger_labels is not set') as info:
-        DangerAlertNode(context=context)
+        DangerAlertNode(context=ros_context)
     assert '\n' not in str(info.value)
 
 
-def test_danger_labels_must_be_a_list(context):
+def test_danger_labels_must_be_a_list(ros_context):
     with pytest.raises(ParameterError, match="danger_labels:='bend'"):
-        DangerAlertNode(context=context, parameter_overrides=[
+        DangerAlertNode(context=ros_context, parameter_overrides=[
             Parameter('danger_labels', value='bend')])
 
 
-def test_an_explicit_empty_list_runs_without_alerts(context):
-    node, sent = make_node(context, labels())
+def test_an_explicit_empty_list_runs_without_alerts(ros_context):
+    node, sent = make_node(ros_context, labels())
     node.on_action(action('bend'))
     assert sent == [] and node.policy.danger_labels == frozenset()
     node.destroy_node()
 
 
-def test_danger_actions_become_alerts_once_each(context):
-    node, sent = make_node(context, labels('bend', 'sit_down'))
+def test_danger_actions_become_alerts_once_each(ros_context):
+    node, sent = make_node(ros_context, labels('bend', 'sit_down'))
     for label in ('walk', 'bend', 'drink', 'sit_down', 'bend'):
         node.on_action(action(label))
     got = [json.loads(m.data) for m in sent]
@@ -75,20 +65,20 @@ def test_danger_actions_become_alerts_once_each(context):
     node.destroy_node()
 
 
-def test_unknown_alerts_when_asked_or_when_the_rejected_class_is_dangerous(context):
-    node, sent = make_node(context, labels('bend'))
+def test_unknown_alerts_when_asked_or_when_the_rejected_class_is_dangerous(ros_context):
+    node, sent = make_node(ros_context, labels('bend'))
     node.on_action(action('unknown', rejected_label='walk'))
     node.on_action(action('unknown', rejected_label='bend'))
     assert [json.loads(m.data)['rejected_label'] for m in sent] == ['bend']
     node.destroy_node()
-    node, sent = make_node(context, labels(), Parameter('alert_on_unknown', value=True))
+    node, sent = make_node(ros_context, labels(), Parameter('alert_on_unknown', value=True))
     node.on_action(action('unknown'))
     assert len(sent) == 1
     node.destroy_node()
 
 
-def test_malformed_actions_are_counted_by_reason_and_the_node_keeps_serving(context):
-    node, sent = make_node(context, labels('bend'))
+def test_malformed_actions_are_counted_by_reason_and_the_node_keeps_serving(ros_context):
+    node, sent = make_node(ros_context, labels('bend'))
     for text in ('{not json', '[1, 2]', '{"schema": 1}', '{"schema": 7, "label": "bend"}'):
         node.on_action(String(data=text))
     node.on_action(action('bend'))
@@ -106,14 +96,14 @@ def test_parse_action_keeps_the_fields():
     assert reason == '' and got['label'] == 'bend'
 
 
-def test_labels_are_checked_against_the_model_classes(context, monkeypatch):
+def test_labels_are_checked_against_the_model_classes(ros_context, monkeypatch):
     monkeypatch.setattr(danger_alert_node, 'model_classes', lambda path: ['bend', 'walk'])
     with pytest.raises(ConfigError, match="'bnd'"):
-        DangerAlertNode(context=context, parameter_overrides=[
+        DangerAlertNode(context=ros_context, parameter_overrides=[
             labels('bnd'), Parameter('model_path', value='m.npz')])
 
 
-def test_a_missing_model_file_is_a_model_error(context, tmp_path):
+def test_a_missing_model_file_is_a_model_error(ros_context, tmp_path):
     with pytest.raises(ModelError, match='not found'):
-        DangerAlertNode(context=context, parameter_overrides=[
+        DangerAlertNode(context=ros_context, parameter_overrides=[
             labels('bend'), Parameter('model_path', value=str(tmp_path / 'none.npz'))])

@@ -9,7 +9,6 @@ import textwrap
 import time
 
 import pytest
-import rclpy
 from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.node import Node
@@ -30,14 +29,6 @@ from mhstp_ros.ros.node_support import (
 from mhstp_ros.ros.period_stats import PeriodStats
 
 
-@pytest.fixture
-def context():
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
 def _node(context: Context, **overrides) -> Node:
     params = [Parameter(k, value=v) for k, v in overrides.items()]
     return Node('probe', context=context, parameter_overrides=params)
@@ -50,8 +41,8 @@ def test_parameter_error_is_a_config_error_naming_name_value_and_allowed():
                         'expected a float in [0.1, 60.0]')
 
 
-def test_declare_returns_the_given_value_when_allowed(context):
-    node = _node(context, body_timeout_s=5.0, driver='nite', labels=['bend'])
+def test_declare_returns_the_given_value_when_allowed(ros_context):
+    node = _node(ros_context, body_timeout_s=5.0, driver='nite', labels=['bend'])
     assert declare(node, 'body_timeout_s', 2.0, 'timeout (s)', range=(0.1, 60.0)) == 5.0
     assert declare(node, 'driver', 'azure', 'driver', choices=('azure', 'nite')) == 'nite'
     assert list(declare(node, 'labels', ['x'], 'labels')) == ['bend']
@@ -79,9 +70,9 @@ def test_declare_returns_the_given_value_when_allowed(context):
     ('modes', ['a', 'z'], ['a'], {'choices': ('a', 'b')},
      "parameter modes:=['a', 'z'] is not allowed; expected a list of strings from a | b"),
 ])
-def test_declare_refuses_with_one_line_naming_what_is_wrong(context, name, given, default,
+def test_declare_refuses_with_one_line_naming_what_is_wrong(ros_context, name, given, default,
                                                             kwargs, expected):
-    node = _node(context, **{name: given})
+    node = _node(ros_context, **{name: given})
     with pytest.raises(ParameterError) as info:
         declare(node, name, default, 'doc', **kwargs)
     assert str(info.value) == expected
@@ -155,8 +146,8 @@ def test_rates_dropped_frames_and_percentiles_cover_one_period():
     assert empty.values['dropped_frames'] == '0'
 
 
-def test_node_diagnostics_status_is_named_by_the_fully_qualified_node_name(context):
-    node = Node('adapter', namespace='/robot1', context=context)
+def test_node_diagnostics_status_is_named_by_the_fully_qualified_node_name(ros_context):
+    node = Node('adapter', namespace='/robot1', context=ros_context)
     diag = NodeDiagnostics(node, period_s=1.0, no_input_warn_s=0.0,
                            extra=lambda: {'bodies': 2})
     diag.received()
@@ -171,8 +162,8 @@ def test_node_diagnostics_status_is_named_by_the_fully_qualified_node_name(conte
     node.destroy_node()
 
 
-def test_steady_timer_runs_on_the_steady_clock(context):
-    node = Node('timers', context=context,
+def test_steady_timer_runs_on_the_steady_clock(ros_context):
+    node = Node('timers', context=ros_context,
                 parameter_overrides=[Parameter('use_sim_time', value=True)])
     timer = steady_timer(node, 0.5, lambda: None)
     assert timer.clock.clock_type == ClockType.STEADY_TIME
@@ -210,16 +201,16 @@ def test_parameter_error_is_one_line_on_stderr_with_exit_code_2():
     assert 'Forget a body after this long (s).' in helped.stdout
 
 
-def test_steady_timer_fires_under_sim_time_without_a_clock(context):
+def test_steady_timer_fires_under_sim_time_without_a_clock(ros_context):
     """use_sim_time and no /clock publisher (a paused bag): the ROS clock stands still."""
     from rclpy.executors import SingleThreadedExecutor
 
-    node = Node('paused', context=context,
+    node = Node('paused', context=ros_context,
                 parameter_overrides=[Parameter('use_sim_time', value=True)])
     fired = []
     steady_timer(node, 0.05, lambda: fired.append(1))
     ros_timer = node.create_timer(0.05, lambda: fired.append(0))
-    executor = SingleThreadedExecutor(context=context)
+    executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
     deadline = time.monotonic() + 0.6
     while time.monotonic() < deadline:
@@ -230,16 +221,16 @@ def test_steady_timer_fires_under_sim_time_without_a_clock(context):
     node.destroy_node()
 
 
-def test_incompatible_qos_is_an_error_until_the_peer_is_gone(context):
+def test_incompatible_qos_is_an_error_until_the_peer_is_gone(ros_context):
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import String
 
-    node = Node('reader', context=context)
+    node = Node('reader', context=ros_context)
     diag = NodeDiagnostics(node, period_s=10.0, no_input_warn_s=0.0)
     diag.create_subscription(String, 'chatter', lambda m: None, skeleton_qos('reliable'))
-    peer = Node('writer', context=context)
+    peer = Node('writer', context=ros_context)
     pub = peer.create_publisher(String, 'chatter', skeleton_qos('best_effort'))
-    executor = SingleThreadedExecutor(context=context)
+    executor = SingleThreadedExecutor(context=ros_context)
     executor.add_node(node)
     executor.add_node(peer)
     report = None

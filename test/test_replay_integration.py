@@ -215,17 +215,6 @@ def test_replay_node_rejects_bad_parameter_one_line(tmp_path):
 
 
 # -- in-process node construction with a private context (no child processes) -----------
-@pytest.fixture
-def context():
-    import rclpy
-    from rclpy.context import Context
-
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
-
-
 def _node(context, **params):
     from rclpy.parameter import Parameter
 
@@ -235,28 +224,28 @@ def _node(context, **params):
                       parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
 
 
-def test_node_parameter_validation(context, tmp_path):
+def test_node_parameter_validation(ros_context, tmp_path):
     bag = tmp_path / 'b'
     from test_bag_io import synthetic_dataset  # synthetic: validation only
 
     bag_io.write_skeleton_bag(synthetic_dataset(), bag)
     with pytest.raises(ConfigError, match='bag_path is required'):
-        _node(context)
+        _node(ros_context)
     with pytest.raises(ConfigError, match='out of range'):
-        _node(context, bag_path=str(bag), rate=0.0)
+        _node(ros_context, bag_path=str(bag), rate=0.0)
     with pytest.raises(ConfigError, match='out of range'):
-        _node(context, bag_path=str(bag), start_offset=-1.0)
+        _node(ros_context, bag_path=str(bag), start_offset=-1.0)
     with pytest.raises(ConfigError, match='beyond the end of the bag'):
-        _node(context, bag_path=str(bag), start_offset=1000.0)
+        _node(ros_context, bag_path=str(bag), start_offset=1000.0)
     with pytest.raises(ConfigError, match='out of range'):
-        _node(context, bag_path=str(bag), wait_for_subscribers=-1)
+        _node(ros_context, bag_path=str(bag), wait_for_subscribers=-1)
     with pytest.raises(ConfigError, match='invalid parameter'):
-        _node(context, bag_path=str(bag), rate='fast')
+        _node(ros_context, bag_path=str(bag), rate='fast')
     with pytest.raises(DataError, match='not in the bag'):
-        _node(context, bag_path=str(bag), topics=['/nope'])
+        _node(ros_context, bag_path=str(bag), topics=['/nope'])
     with pytest.raises(DataError, match='no such bag'):
-        _node(context, bag_path=str(tmp_path / 'absent'))
-    node = _node(context, bag_path=str(bag), rate=2.5)
+        _node(ros_context, bag_path=str(tmp_path / 'absent'))
+    node = _node(ros_context, bag_path=str(bag), rate=2.5)
     try:
         assert node.rate == 2.5 and not node.loop
         qos = {t.name: t.qos for t in node.topics}
@@ -274,7 +263,7 @@ def test_node_parameter_validation(context, tmp_path):
         node.destroy_node()
 
 
-def test_config_yaml_matches_declared_parameters(context, tmp_path):
+def test_config_yaml_matches_declared_parameters(ros_context, tmp_path):
     """config/replay.yaml: keyed for any node name, every key declared, defaults as the node's."""
     import yaml
     from rclpy.parameter import Parameter
@@ -287,7 +276,7 @@ def test_config_yaml_matches_declared_parameters(context, tmp_path):
     values = params['/**']['ros__parameters']      # wildcard: renamed nodes get it too
     bag = tmp_path / 'b'
     bag_io.write_skeleton_bag(synthetic_dataset(), bag)
-    node = ReplayNode(context=context,
+    node = ReplayNode(context=ros_context,
                       parameter_overrides=[Parameter('bag_path', value=str(bag))])
     try:
         declared = {name: node.get_parameter(name).value
@@ -356,7 +345,7 @@ def test_replay_node_with_params_file(tmp_path):
     assert f'end of bag: {n} messages published' in log
 
 
-def test_shutdown_racing_a_publish_is_an_interruption(context, tmp_path, monkeypatch):
+def test_shutdown_racing_a_publish_is_an_interruption(ros_context, tmp_path, monkeypatch):
     """Regression: SIGINT landing between the context check and ``publish`` (the signal
     handler shuts the context down) escaped as ``RCLError: publisher's context is invalid``
     with a traceback and exit 1. Reproduced deterministically: the first publish shuts the
@@ -369,11 +358,11 @@ def test_shutdown_racing_a_publish_is_an_interruption(context, tmp_path, monkeyp
 
     bag = tmp_path / 'b'
     bag_io.write_skeleton_bag(synthetic_dataset(), bag)
-    node = _node(context, bag_path=str(bag), rate=100.0)
+    node = _node(ros_context, bag_path=str(bag), rate=100.0)
     real_publish = Publisher.publish
 
     def publish_after_shutdown(self, msg):
-        rclpy.try_shutdown(context=context)
+        rclpy.try_shutdown(context=ros_context)
         return real_publish(self, msg)
 
     monkeypatch.setattr(Publisher, 'publish', publish_after_shutdown)

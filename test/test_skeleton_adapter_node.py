@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import rclpy
-from rclpy.context import Context
 from rclpy.parameter import Parameter
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -26,14 +24,6 @@ from mhstp_ros.ros.skeleton_adapter import SkeletonAdapterNode
 BASE_NS = 1_700_000_000_123_456_789
 PERIOD_NS = 33_333_333
 OPTICAL = make_conversion('optical')
-
-
-@pytest.fixture
-def context():
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
 
 
 @pytest.fixture(scope='module')
@@ -70,8 +60,8 @@ def make_node(context, **params) -> tuple[SkeletonAdapterNode, list]:
 
 
 @pytest.mark.dataset
-def test_azure_driver_markers_come_out_canonical_with_the_source_stamp(context, bend):
-    node, sent = make_node(context, driver='azure')
+def test_azure_driver_markers_come_out_canonical_with_the_source_stamp(ros_context, bend):
+    node, sent = make_node(ros_context, driver='azure')
     for i in range(40):
         node.on_message(azure_message(BASE_NS + i * PERIOD_NS, {3: bend[i]}))
     assert len(sent) == 40
@@ -87,8 +77,8 @@ def test_azure_driver_markers_come_out_canonical_with_the_source_stamp(context, 
 
 
 @pytest.mark.dataset
-def test_unknown_frame_is_an_error_for_that_body_only_and_clears(context, bend):
-    node, sent = make_node(context, driver='azure')
+def test_unknown_frame_is_an_error_for_that_body_only_and_clears(ros_context, bend):
+    node, sent = make_node(ros_context, driver='azure')
     good = azure_message(BASE_NS, {1: bend[0]})
     # synthetic: the same joints claimed in a frame no driver publishes
     bad = azure_message(BASE_NS, {2: bend[0]}, frame='my_camera')
@@ -102,9 +92,9 @@ def test_unknown_frame_is_an_error_for_that_body_only_and_clears(context, bend):
 
 
 @pytest.mark.dataset
-def test_wrong_axes_warn_within_a_second_naming_the_cause(context, bend):
+def test_wrong_axes_warn_within_a_second_naming_the_cause(ros_context, bend):
     # The optical frame read as REP-103 (an explicit, wrong `axes`).
-    node, sent = make_node(context, driver='azure', axes='rep103')
+    node, sent = make_node(ros_context, driver='azure', axes='rep103')
     for i in range(20):  # 0.63 s of frames
         node.on_message(azure_message(BASE_NS + i * PERIOD_NS, {0: bend[i]}))
     report = node.diag.publish()
@@ -113,14 +103,14 @@ def test_wrong_axes_warn_within_a_second_naming_the_cause(context, bend):
     node.destroy_node()
 
 
-def test_nite_without_tf2_msgs_refuses_with_one_line(context):
+def test_nite_without_tf2_msgs_refuses_with_one_line(ros_context):
     try:
         import tf2_msgs  # noqa: F401
         pytest.skip('tf2_msgs is installed here (a sourced ROS 2)')
     except ImportError:
         pass
     with pytest.raises(ConfigError) as info:
-        SkeletonAdapterNode(context=context, parameter_overrides=[
+        SkeletonAdapterNode(context=ros_context, parameter_overrides=[
             Parameter('driver', value='nite')])
     assert 'tf2_msgs, which is not installed' in str(info.value) and 'rosbags' in str(info.value)
     assert '\n' not in str(info.value)
@@ -135,9 +125,9 @@ def test_nite_without_tf2_msgs_refuses_with_one_line(context):
     ({'min_joints': 30}, 'min_joints:=30'),
     ({'skeleton_qos': 'sensor'}, 'skeleton_qos'),
 ])
-def test_bad_parameters_are_one_line_config_errors(context, params, match):
+def test_bad_parameters_are_one_line_config_errors(ros_context, params, match):
     with pytest.raises(ConfigError, match=match) as info:
-        SkeletonAdapterNode(context=context, parameter_overrides=[
+        SkeletonAdapterNode(context=ros_context, parameter_overrides=[
             Parameter(k, value=v) for k, v in params.items()])
     assert '\n' not in str(info.value)
     if 'joint_order' not in params and 'axes' not in params:

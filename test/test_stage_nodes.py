@@ -66,17 +66,6 @@ def _key(d) -> tuple:
             get('t_decided'), get('reason'))
 
 
-@pytest.fixture()
-def ros_context():
-    import rclpy
-    from rclpy.context import Context
-
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.shutdown(context=ctx)
-
-
 def test_nodes_chained_in_process_decide_as_the_session(kard_stage_model, ros_context):
     from rclpy.parameter import Parameter
 
