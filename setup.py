@@ -34,6 +34,7 @@ setup(
             'action_classifier = mhstp_ros.ros.classifier_node:main',
             'danger_alert = mhstp_ros.ros.danger_alert_node:main',
             'mhstp_pipeline = mhstp_ros.ros.pipeline:main',
+            'scene_visualizer = mhstp_ros.ros.visualizer_node:main',
         ],
     },
 )

@@ -23,7 +23,7 @@ import pytest
 
 from mhstp_ros.cli.main import main as cli_main
 from mhstp_ros.errors import ConfigError
-from mhstp_ros.ros.graph import COMPOSED, STAGES, child_specs
+from mhstp_ros.ros.graph import COMPOSED, STAGES, VISUALIZER, child_specs
 from mhstp_ros.ros.supervisor import ChildSpec, Supervisor
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -226,6 +226,9 @@ def test_child_specs_of_the_graph(tmp_path):
     composed = child_specs(model=model, composed=True, python='py')
     assert [s.name for s in composed] == [COMPOSED.executable]
     assert 'driver:=azure' in composed[0].argv and '--params-file' not in composed[0].argv
+    shown = child_specs(model=model, composed=True, python='py', visualize=True)
+    assert [s.name for s in shown] == [COMPOSED.executable, VISUALIZER.executable]
+    assert not any(a.startswith(('model_path:=', 'driver:=')) for a in shown[1].argv)
     for kw, match in [({'model': tmp_path / 'nope'}, 'does not exist'),
                       ({'model': model, 'driver': 'kinect'}, 'driver must be one of'),
                       ({'model': model, 'params_file': tmp_path / 'x'}, 'parameter file'),
@@ -240,7 +243,7 @@ def test_entry_points_match_setup_py():
                    if isinstance(node, ast.Call) for kw in node.keywords
                    if kw.arg == 'entry_points')
     declared = dict(s.replace(' ', '').split('=') for s in scripts)
-    for stage in (*STAGES, COMPOSED):
+    for stage in (*STAGES, COMPOSED, VISUALIZER):
         assert declared[stage.executable] == stage.entry_point
 
 

@@ -59,6 +59,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument('--params-file', metavar='F',
                    help='ROS parameter file for every node (default: the packaged '
                         f'config/{PARAMS_NAME} when installed)')
+    p.add_argument('--visualize', action='store_true',
+                   help='also start scene_visualizer: skeletons and decisions as RViz markers '
+                        'on scene_markers')
     p.add_argument('--isolated', action='store_true',
                    help='loopback-only discovery and a private ROS_DOMAIN_ID')
     p.add_argument('--ns', metavar='NS', help='namespace of every node (e.g. /robot1)')
@@ -82,7 +85,8 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f'--stop-timeout must be > 0 s, got {args.stop_timeout}')
     params = args.params_file if args.params_file is not None else default_params_file()
     specs = child_specs(model=args.model, driver=args.driver, composed=args.composed,
-                        params_file=params, namespace=args.ns, python=sys.executable)
+                        params_file=params, namespace=args.ns, python=sys.executable,
+                        visualize=args.visualize)
     env = dict(os.environ)
     if args.isolated:
         discovery.isolate(env)

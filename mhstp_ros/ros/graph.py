@@ -44,6 +44,8 @@ STAGES: tuple[Stage, ...] = (
 )
 #: All five node classes in one process (one executor).
 COMPOSED = Stage('mhstp_pipeline', 'mhstp_ros.ros.pipeline:main', True, True)
+#: The optional RViz markers node (``--visualize``), its own process in either way of running.
+VISUALIZER = Stage('scene_visualizer', 'mhstp_ros.ros.visualizer_node:main', False)
 
 
 def python_command(stage: Stage, python: str) -> list[str]:
@@ -85,7 +87,8 @@ def check_namespace(namespace: str | None) -> str | None:
 
 def child_specs(*, model: str | Path, driver: str = 'azure', composed: bool = False,
                 params_file: str | Path | None = None, namespace: str | None = None,
-                python: str, extra_ros_args: Sequence[str] = ()) -> list[ChildSpec]:
+                python: str, extra_ros_args: Sequence[str] = (),
+                visualize: bool = False) -> list[ChildSpec]:
     """The children of one bringup, upstream first.
 
     Args:
@@ -96,6 +99,7 @@ def child_specs(*, model: str | Path, driver: str = 'azure', composed: bool = Fa
         namespace: namespace of every node (``-r __ns:=``).
         python: the interpreter the children run with.
         extra_ros_args: more ROS arguments for every child (e.g. ``-p use_sim_time:=true``).
+        visualize: also start ``scene_visualizer`` (RViz markers on ``scene_markers``).
 
     Raises:
         ConfigError: a missing model or parameter file, an unknown driver, a bad namespace.
@@ -111,7 +115,7 @@ def child_specs(*, model: str | Path, driver: str = 'azure', composed: bool = Fa
         if not pfile.is_file():
             raise ConfigError(f'parameter file {pfile} does not exist')
     ns = check_namespace(namespace)
-    stages = (COMPOSED,) if composed else STAGES
+    stages = ((COMPOSED,) if composed else STAGES) + ((VISUALIZER,) if visualize else ())
     return [ChildSpec(s.executable, tuple(
         python_command(s, python) + ros_arguments(s, model=model, driver=driver,
                                                   params_file=pfile, namespace=ns,
