@@ -7,6 +7,7 @@ slice of MSR Action3D and KARD.
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -137,15 +138,46 @@ def test_synthetic_unlabelled_sequence_and_empty_interval(tmp_path):
     assert 'labels.csv:2' in ds.excluded['a@0.4-0.6']
 
 
-@pytest.mark.parametrize('interval', ['5,6', '-3,-2', '5,', ',-1'])
-def test_synthetic_interval_outside_the_sequence_is_an_error(tmp_path, interval):
-    # Regression: an interval missing the recording entirely (e.g. start_s/end_s in ms, or
-    # another time origin) was only a warning and the sample vanished from the evaluation.
+@pytest.mark.parametrize('interval', ['5,6', '-3,-2', '5,', ',-1', '1.5,1.5'])
+def test_synthetic_row_outside_the_sequence_is_skipped_naming_it(tmp_path, interval, caplog):
     seq = 'time_s,head.x,head.y,head.z\n0,2,0,1.7\n1,2,0,1.7\n'
-    root = _make(tmp_path, {'a': seq}, f'a,wave,1,1,,0,1\na,wave,1,2,,{interval}\n')
-    with pytest.raises(DataError, match=r"labels\.csv:3: interval .* lies outside sequence 'a' "
-                                        r'\(its time_s spans 0\.0\.\.1\.0 s\)'):
+    root = _make(tmp_path, {'a': seq}, f'a,wave,1,1,,0,1\na,wave,1,2,,{interval}\n'
+                                       'a,wave,1,3,,0.5,1\n')
+    ds = load_dataset(str(root))
+    assert [s.instance for s in ds.samples] == ['1', '3']
+    (reason,) = ds.excluded.values()
+    assert re.match(r'labels\.csv:3: (interval|point) .* lies outside the sequence \(its '
+                    r'time_s spans 0\.0\.\.1\.0 s\)', reason)
+    assert 'labels.csv:3' in caplog.text
+
+
+def test_synthetic_labels_mostly_outside_are_an_error(tmp_path):
+    # Regression: labels in ms (or another time origin) missing every recording made the
+    # samples vanish from the evaluation with only warnings.
+    seq = 'time_s,head.x,head.y,head.z\n0,2,0,1.7\n1,2,0,1.7\n'
+    root = _make(tmp_path, {'a': seq}, 'a,wave,1,1,,0,1\na,wave,1,2,,500,900\n'
+                                       'a,wave,1,3,,1000,1500\n')
+    with pytest.raises(DataError, match=r'2 of 3 labels\.csv rows lie outside their sequences'):
         load_dataset(str(root))
+
+
+def test_synthetic_action_points_keep_a_tracked_frame_nearby(tmp_path):
+    seq = 'time_s,head.x,head.y,head.z\n0,2,0,1.7\n0.5,,,\n1,2,0,1.7\n'
+    root = _make(tmp_path, {'a': seq}, 'a,wave,1,1,,0.95,0.95\na,wave,1,2,,0.5,0.5\n')
+    ds = load_dataset(str(root))
+    (point,) = ds.samples
+    assert point.start_s == point.end_s == 0.95 and point.instance == '1'
+    assert ds.excluded == {'a@0.5-0.5': 'labels.csv:3: no frame with a valid joint in the '
+                                        'point (+-0.1 s)'}
+
+
+def test_msrc12_action_points_load_and_untracked_ones_are_named(datasets):
+    ds = load_dataset(str(datasets / 'MSRC-12'))
+    assert len(ds.recordings) == 197 and len(ds.samples) > 1900
+    assert all(s.start_s == s.end_s for s in ds.samples)             # action points only
+    # the dataset README: some points fall in frames without a skeleton
+    assert ds.excluded and all(re.match(r'labels\.csv:\d+: ', v) for v in ds.excluded.values())
+    assert any(v.startswith('labels.csv:1134: point') for v in ds.excluded.values())
 
 
 # ---- bad input (synthetic) --------------------------------------------------------------------

@@ -242,13 +242,10 @@ def test_development_split_on_real_data(datasets, spec):
 
 @pytest.mark.dataset
 def test_development_subjects_of_msrc12(datasets):
-    # The MSRC-12 copy is read from its labels.csv only: some of its action points lie
-    # before the first frame of their recording, which the skeleton-csv reader refuses.
-    import csv
-    import json
-    root = datasets / 'MSRC-12'
-    name = json.loads((root / 'dataset.json').read_text())['name']
-    with open(root / 'labels.csv', newline='') as f:
-        subjects = sorted({row['subject'] for row in csv.DictReader(f)}, key=natural_key)
-    assert list(DEVELOPMENT_SUBJECTS[name]) == list(map(tuple, development_subjects(
+    from mhstp_ros.io.datasets import load_dataset
+
+    ds = load_dataset(str(datasets / 'MSRC-12'))
+    subjects = sorted({s.subject for s in ds.samples}, key=natural_key)
+    assert len(subjects) == 10
+    assert list(DEVELOPMENT_SUBJECTS[ds.name]) == list(map(tuple, development_subjects(
         subjects[::2])))

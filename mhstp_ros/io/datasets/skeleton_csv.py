@@ -56,6 +56,8 @@ log = logging.getLogger('mhstp_ros.io.datasets')
 FORMAT = 'skeleton-csv'
 VERSION = 1
 LABEL_COLUMNS = ('sequence', 'label', 'subject', 'instance', 'view', 'start_s', 'end_s')
+#: An action point (``start_s = end_s``) is kept when a tracked frame lies this close (s).
+POINT_TOLERANCE_S = 0.1
 _AXES = ('x', 'y', 'z')
 _EMPTY_FIELD = re.compile(r'(^|,)(?=,|$)', re.MULTILINE)
 _SEP_BLANKS = re.compile(r'[ \t]*,[ \t]*')
@@ -393,19 +395,25 @@ def _acting_body(bodies: dict[int, SkeletonSequence], start: float | None,
     return body, n
 
 
-def _check_interval(bodies: dict[int, SkeletonSequence], start: float | None,
-                    end: float | None, seq_id: str, path: Path, lineno: int) -> None:
-    """Reject an interval that misses the recording's time span entirely.
-
-    That is a labelling error (wrong time origin or unit), not missing tracking.
-    """
+def _outside(bodies: dict[int, SkeletonSequence], start: float | None,
+             end: float | None) -> str:
+    """Why an interval or point misses the recording's time span entirely ('' if it does not)."""
     spans = [(float(s.times[0]), float(s.times[-1])) for s in bodies.values() if len(s)]
     if not spans:
-        return   # an empty recording: excluded below like any interval without frames
+        return ''   # an empty recording: excluded below like any interval without frames
     lo, hi = min(a for a, _ in spans), max(b for _, b in spans)
     if (start is not None and start > hi) or (end is not None and end < lo):
-        raise DataError(f'interval {start!r}..{end!r} s lies outside sequence {seq_id!r} '
-                        f'(its time_s spans {lo!r}..{hi!r} s)', path, lineno)
+        what = 'point' if start is not None and start == end else 'interval'
+        return f'{what} {start!r}..{end!r} s lies outside the sequence (its time_s spans ' \
+               f'{lo!r}..{hi!r} s)'
+    return ''
+
+
+def _search_span(start: float | None, end: float | None) -> tuple[float | None, float | None]:
+    """Where tracked frames of a row are looked for: the interval, or around a point."""
+    if start is not None and start == end:
+        return start - POINT_TOLERANCE_S, end + POINT_TOLERANCE_S
+    return start, end
 
 
 def _facing_away_fraction(samples: list[Sample]) -> tuple[float, int]:
@@ -436,9 +444,13 @@ def read_skeleton_csv(root: str | Path, *, progress: bool = False) -> Dataset:
     becomes one :class:`Sample` whose skeleton is the acting body's whole sequence (the
     row's ``body`` cell if labels.csv has that extension column, else :func:`_acting_body`)
     and whose ``start_s``/``end_s`` are the row's
-    interval (``None`` for a pre-segmented sequence). A row whose interval holds no valid
-    frame of any body is left out and listed in ``Dataset.excluded`` under
-    ``'<sequence>@<start_s>-<end_s>'`` (or the sequence id) with the reason.
+    interval (``None`` for a pre-segmented sequence; equal for an action point). A row whose
+    interval holds no valid frame of any body (a point: none within
+    :data:`POINT_TOLERANCE_S`), or that lies outside its sequence's time span, is left out
+    with a warning naming the row and listed in ``Dataset.excluded`` under
+    ``'<sequence>@<start_s>-<end_s>'`` (or the sequence id) with the reason, as the contract
+    says. When more than half of the rows lie outside their sequences, the labels are in
+    another unit or time origin than ``time_s``: that is a :class:`DataError`.
     """
     root = Path(root)
     if not root.is_dir():
@@ -460,21 +472,30 @@ def read_skeleton_csv(root: str | Path, *, progress: bool = False) -> Dataset:
                   for f in it}
     samples: list[Sample] = []
     excluded: dict[str, str] = {}
+    outside = 0
     for lineno, rec in labels:
         seq_id, start, end = rec['sequence'], rec['start_s'], rec['end_s']
-        _check_interval(recordings[seq_id], start, end, seq_id, labels_path, lineno)
+        key = seq_id if start is None and end is None else f'{seq_id}@{start}-{end}'
         bodies = recordings[seq_id]
+        why = _outside(bodies, start, end)
+        if why:
+            outside += 1
+            excluded[key] = f'labels.csv:{lineno}: {why}'
+            log.warning('%s: excluded %s (%s)', meta['name'], key, excluded[key])
+            continue
+        lo, hi = _search_span(start, end)
         if rec['body'] is None:
-            body, n = _acting_body(bodies, start, end)
+            body, n = _acting_body(bodies, lo, hi)
         else:   # the labels row names the acting body (extension column)
             if rec['body'] not in bodies:
                 raise DataError(f'body {rec["body"]} is not in sequence {seq_id!r} (it has '
                                 f'{", ".join(map(str, sorted(bodies))) or "no rows"})',
                                 labels_path, lineno)
-            body, n = _acting_body({rec['body']: bodies[rec['body']]}, start, end)
+            body, n = _acting_body({rec['body']: bodies[rec['body']]}, lo, hi)
         if body is None:
-            key = seq_id if start is None and end is None else f'{seq_id}@{start}-{end}'
-            reason = f'labels.csv:{lineno}: no frame with a valid joint in the interval'
+            what = 'point' if start is not None and start == end else 'interval'
+            reason = f'labels.csv:{lineno}: no frame with a valid joint in the {what}' + (
+                f' (+-{POINT_TOLERANCE_S} s)' if what == 'point' else '')
             excluded[key] = reason
             log.warning('%s: excluded %s (%s)', meta['name'], key, reason)
             continue
@@ -482,6 +503,11 @@ def read_skeleton_csv(root: str | Path, *, progress: bool = False) -> Dataset:
                               skeleton=recordings[seq_id][body],
                               subject=rec.get('subject', ''), instance=rec.get('instance', ''),
                               view=rec.get('view', ''), start_s=start, end_s=end))
+    if labels and outside * 2 > len(labels):
+        raise DataError(f'{outside} of {len(labels)} labels.csv rows lie outside their '
+                        "sequences' time span: start_s/end_s are probably in another unit "
+                        f'(ms?) or time origin than time_s; first: '
+                        f'{next(v for v in excluded.values() if "outside" in v)}', labels_path)
     no_subject = sum(1 for s in samples if not s.subject)
     if 0 < no_subject < len(samples):
         # cross-subject splits group them as one subject '': say so, it is rarely meant
