@@ -19,6 +19,7 @@ from mhstp_ros.core.skeleton import Dataset
 from mhstp_ros.errors import ConfigError
 from mhstp_ros.io.datasets import load_dataset
 from mhstp_ros.online.config import MODES
+from mhstp_ros.online.streams import parse_gap
 
 
 def register(eval_subparsers: argparse._SubParsersAction) -> None:
@@ -49,8 +50,9 @@ def register(eval_subparsers: argparse._SubParsersAction) -> None:
                         'split and report how well novelty rejection finds them (AUROC of '
                         'the familiarity; rejected novel / known samples at quantiles 0.01 '
                         '0.05 0.1 0.2); 0 = off')
-    p.add_argument('--gap-s', type=float, default=1.0,
-                   help='neutral gap between concatenated test samples (s)')
+    p.add_argument('--gap-s', type=parse_gap, default=1.0, metavar='S|LO:HI',
+                   help='neutral gap between concatenated test samples: seconds (0: none), '
+                        'or a range drawn per gap, e.g. 0:2')
     p.add_argument('--labels-only', nargs='+', metavar='LABEL',
                    help='evaluate only these action labels')
     p.add_argument('--json', metavar='OUT', help='write the results as JSON')
@@ -123,8 +125,10 @@ def run(args: argparse.Namespace) -> int:
         streams = ev.evaluate_streams(dataset, args.protocol, cfg, repeats=args.repeats,
                                       seed=seed, gap_s=args.gap_s,
                                       progress=progress)
-        print(f'continuous streams (test samples concatenated with {args.gap_s:g} s neutral '
-              'gaps, or skeleton-csv recordings):')
+        gap = (f'{args.gap_s[0]:g}-{args.gap_s[1]:g} s random' if isinstance(args.gap_s, tuple)
+               else f'{args.gap_s:g} s')
+        print(f'continuous streams (test samples concatenated with {gap} neutral gaps, or '
+              'skeleton-csv recordings):')
         print(ev.format_streams(streams))
     if args.novel_classes:
         novelty = ev.evaluate_novelty(dataset, args.protocol, cfg, args.novel_classes,

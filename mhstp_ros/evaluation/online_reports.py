@@ -104,8 +104,13 @@ def format_streams(results: Sequence[StreamResult]) -> str:
         lines.append('  F1 vs latency tolerance: ' + '  '.join(
             f'{"inf" if math.isinf(t) else f"{t:g}s"}: {r.macro(t)["f1"]:.3f}'
             for t in TOLERANCES_S))
-        lines.append(f'  latency (decision - true end) p05 {q["p05"]:+.2f} s  '
-                     f'p50 {q["p50"]:+.2f} s  p95 {q["p95"]:+.2f} s')
+        lines.append(f'  latency (decision - true end, or - action point) p05 '
+                     f'{q["p05"]:+.2f} s  p50 {q["p50"]:+.2f} s  p95 {q["p95"]:+.2f} s')
+        counting = r.counting()
+        if counting:
+            lines.append(f'  repetition counting on {counting["streams"]:.0f} action-point '
+                         f'streams: detected / true {counting["ratio"]:.3f}, '
+                         f'{100 * counting["within_10pct"]:.0f} % of streams within 10 %')
         dq = r.delay_quantiles()
         lines.append(f'  decision delay after the run\'s last window p50 {dq["p50"]:.3f} s  '
                      f'p95 {dq["p95"]:.3f} s  max {dq["max"]:.3f} s')
@@ -170,7 +175,7 @@ def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult]
             'decision_delay_s': r.delay_quantiles(),
             'n_truth': r.n_truth, 'n_decisions': r.n_decisions, 'n_unknown': r.n_unknown,
             'n_frames': r.n_frames, 'push_cost_us': r.push_cost_us(),
-            'per_class': r.per_class()})
+            'counting': r.counting() or None, 'per_class': r.per_class()})
     doc = {'protocol': protocol, 'results': _finite(res), 'params': params}
     if neutral:
         doc['neutral'] = _finite([{'labels': r.method, 'cv_accuracy': r.cv_accuracy,

@@ -1,14 +1,19 @@
 """Online evaluation on continuous streams: detections, latency and per-frame cost.
 
 The test samples of each test subject are concatenated into one continuous stream with
-``gap_s`` of neutral hold between them (or, for a skeleton-csv dataset with
-``start_s``/``end_s``, the test subjects' whole recordings), fed frame by frame through a
+``gap_s`` of neutral hold between them (a fixed time, 0, or drawn from a range per gap),
+or, for a skeleton-csv dataset with ``start_s``/``end_s``, the test subjects' whole
+recordings; they are fed frame by frame through a
 :class:`~mhstp_ros.online.session.RecognitionSession`. A decision *detects* a true action
 instance when the labels agree, their time spans overlap and the instance is not detected
 yet (:func:`~mhstp_ros.online.streams.match_decisions`); latency is the decision time minus
-the instance's true end. Per-class precision/recall/F1, F1 as a function of the latency
-tolerance (Action Points, Nowozin & Shotton 2012) and the latency distribution are
-reported. ``unknown`` decisions are counted, never matched.
+the instance's true end. Recordings annotated with action points (``start_s = end_s``, e.g.
+MSRC-12) are matched by decision time instead: within :data:`POINT_WINDOW_S` of the point,
+closest first (:func:`~mhstp_ros.online.streams.match_action_points`), latency = decision
+time minus the point, and repetition counting (decisions / points) is reported. Per-class
+precision/recall/F1, F1 as a function of the latency tolerance (Action Points, Nowozin &
+Shotton 2012) and the latency distribution are reported. ``unknown`` decisions are counted,
+never matched.
 """
 
 from __future__ import annotations
@@ -26,13 +31,22 @@ from mhstp_ros.evaluation.protocols import split_jobs
 from mhstp_ros.online.config import OnlineConfig
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.recognizer import OnlineRecognizer
-from mhstp_ros.online.streams import Stream, concatenate_samples, match_decisions
+from mhstp_ros.online.streams import (
+    Stream,
+    concatenate_samples,
+    is_point,
+    match_action_points,
+    match_decisions,
+)
 
 __all__ = ['TOLERANCES_S', 'StreamResult', 'build_test_streams', 'evaluate_streams',
            'run_stream']
 
 #: Latency tolerances (s) at which the stream F1 is reported (``inf``: any latency).
 TOLERANCES_S = (0.25, 0.5, 1.0, 2.0, math.inf)
+#: An action point is matched by a decision at most this far from it (s); the F1 at a
+#: tolerance counts only the matches within it.
+POINT_WINDOW_S = 2.0
 
 
 def run_stream(rec: OnlineRecognizer, stream: Stream, body: int = 0
@@ -66,6 +80,9 @@ class StreamResult:
     fn: dict = field(default_factory=dict)
     latencies: list[float] = field(default_factory=list)
     latency_by_label: list[str] = field(default_factory=list)
+    latency_of_point: list[bool] = field(default_factory=list)
+    #: per stream of action points: (decisions naming its labels, true points)
+    counts: list[tuple[int, int]] = field(default_factory=list)
     decision_delays: list[float] = field(default_factory=list)
     n_unknown: int = 0
     n_decisions: int = 0
@@ -75,8 +92,14 @@ class StreamResult:
     fold_f1: list[float] = field(default_factory=list)
 
     def add(self, decisions, truth, cost) -> None:
-        """Count one stream."""
-        matches, false_pos, missed = match_decisions(decisions, truth)
+        """Count one stream (intervals, or action points within :data:`POINT_WINDOW_S`)."""
+        points = bool(truth) and all(is_point(t) for t in truth)
+        if points:
+            matches, false_pos, missed = match_action_points(decisions, truth, POINT_WINDOW_S)
+            labels = {t[0] for t in truth}
+            self.counts.append((sum(d.label in labels for d in decisions), len(truth)))
+        else:
+            matches, false_pos, missed = match_decisions(decisions, truth)
         for lab in {t[0] for t in truth} | {d.label for d in decisions if d.label != UNKNOWN}:
             if lab not in self.labels:
                 self.labels.append(lab)
@@ -85,6 +108,7 @@ class StreamResult:
             self.tp[lab] = self.tp.get(lab, 0) + 1
             self.latencies.append(lat)
             self.latency_by_label.append(lab)
+            self.latency_of_point.append(points)
         for i in false_pos:
             lab = decisions[i].label
             if lab == UNKNOWN:
@@ -101,10 +125,14 @@ class StreamResult:
         self.push_seconds.append(cost)
 
     def per_class(self, tolerance: float = math.inf) -> dict[str, dict[str, float]]:
-        """Precision/recall/F1 per class; detections later than ``tolerance`` s are misses."""
+        """Precision/recall/F1 per class; detections later than ``tolerance`` s are misses.
+
+        For action points, decisions more than ``tolerance`` s before the point miss too.
+        """
         late = {}
-        for lat, lab in zip(self.latencies, self.latency_by_label, strict=True):
-            if lat > tolerance:
+        for lat, lab, point in zip(self.latencies, self.latency_by_label,
+                                   self.latency_of_point, strict=True):
+            if lat > tolerance or (point and lat < -tolerance):
                 late[lab] = late.get(lab, 0) + 1
         out = {}
         for lab in sorted(self.labels):
@@ -123,6 +151,19 @@ class StreamResult:
         if not pc:
             return {'precision': float('nan'), 'recall': float('nan'), 'f1': float('nan')}
         return {k: float(np.mean([v[k] for v in pc])) for k in ('precision', 'recall', 'f1')}
+
+    def counting(self) -> dict[str, float]:
+        """Repetition counting on action-point streams: detected / true repetitions.
+
+        ``ratio``: over all streams; ``within_10pct``: share of streams counted within 10 %.
+        Empty without action-point streams.
+        """
+        if not self.counts:
+            return {}
+        got, true = np.array(self.counts, dtype=float).T
+        ok = np.abs(got - true) <= 0.1 * true
+        return {'ratio': float(got.sum() / max(true.sum(), 1.0)),
+                'within_10pct': float(ok.mean()), 'streams': float(len(true))}
 
     def latency_quantiles(self) -> dict[str, float]:
         """Latency percentiles (s) of the detected instances."""
@@ -151,8 +192,8 @@ class StreamResult:
                 'p99': float(np.percentile(c, 99))}
 
 
-def build_test_streams(dataset: Dataset, test_idx: Sequence[int], *, gap_s: float, seed: int
-                 ) -> list[Stream]:
+def build_test_streams(dataset: Dataset, test_idx: Sequence[int], *,
+                       gap_s: float | tuple[float, float], seed: int) -> list[Stream]:
     """The continuous test streams of a split (see the module docstring)."""
     samples = [dataset.samples[i] for i in test_idx]
     if any(s.start_s is not None or s.end_s is not None for s in samples):
@@ -178,12 +219,14 @@ def build_test_streams(dataset: Dataset, test_idx: Sequence[int], *, gap_s: floa
         group = by_subject[subj]
         order = rng.permutation(len(group))
         out.append(concatenate_samples([group[i] for i in order], gap_s=gap_s,
-                                       fps=dataset.nominal_fps, name=f'subject {subj}'))
+                                       fps=dataset.nominal_fps, name=f'subject {subj}',
+                                       rng=rng))
     return out
 
 
 def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
-                     repeats: int = 1, seed: int = 0, gap_s: float = 1.0, mhstp_config=None,
+                     repeats: int = 1, seed: int = 0,
+                     gap_s: float | tuple[float, float] = 1.0, mhstp_config=None,
                      progress=None) -> list[StreamResult]:
     """Continuous-stream detection under ``protocol`` (cross-subject splits only)."""
     out = []

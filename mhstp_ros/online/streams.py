@@ -6,6 +6,7 @@ them, so both live below either user.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -15,7 +16,8 @@ from mhstp_ros.core.skeleton import Sample, SkeletonSequence
 from mhstp_ros.errors import ConfigError
 from mhstp_ros.online.decision import Decision
 
-__all__ = ['Stream', 'concatenate_samples', 'match_decisions']
+__all__ = ['Stream', 'concatenate_samples', 'is_point', 'match_action_points', 'match_decisions',
+           'parse_gap']
 
 
 # ----------------------------------------------------------------------------- streams
@@ -28,15 +30,37 @@ class Stream:
     truth: list[tuple[str, float, float]]
 
 
-def concatenate_samples(samples: Sequence[Sample], *, gap_s: float = 1.0,
-                        fps: float = 30.0, name: str = 'stream') -> Stream:
+def parse_gap(text: str | float) -> float | tuple[float, float]:
+    """A gap setting: seconds (``'1'``, ``1.0``) or a random range ``'LO:HI'`` (``'0:2'``)."""
+    try:
+        if isinstance(text, str) and ':' in text:
+            lo, hi = (float(v) for v in text.split(':', 1))
+            if not (0 <= lo <= hi and math.isfinite(hi)):
+                raise ValueError
+            return lo, hi
+        value = float(text)
+        if not (value >= 0 and math.isfinite(value)):
+            raise ValueError
+        return value
+    except ValueError:
+        raise ConfigError(f'gap {text!r} is not seconds >= 0 or a range LO:HI with '
+                          '0 <= LO <= HI') from None
+
+
+def concatenate_samples(samples: Sequence[Sample], *,
+                        gap_s: float | tuple[float, float] = 1.0, fps: float = 30.0,
+                        name: str = 'stream', rng: np.random.Generator | None = None) -> Stream:
     """Samples one after the other with ``gap_s`` of neutral pose between them.
 
     The gap holds the previous sample's last valid frame for the first 40 % of the gap,
     moves linearly to the next sample's first valid frame over the middle 20 % and holds that
-    for the rest (clips of KARD / UTD-MHAD start and end at rest). Each sample keeps its own
-    frame timing; the true instance is the sample's whole clip.
+    for the rest (clips of KARD / UTD-MHAD start and end at rest). ``gap_s = 0``: the next
+    sample starts one frame after the last (no transition is made up); ``(lo, hi)``: each
+    gap is drawn uniformly from that range with ``rng``. Each sample keeps its own frame
+    timing; the true instance is the sample's whole clip.
     """
+    if isinstance(gap_s, tuple) and rng is None:
+        raise ConfigError('random gaps need an rng')
     times, pos, truth = [], [], []
     t = 0.0
     dt = 1.0 / fps
@@ -48,14 +72,15 @@ def concatenate_samples(samples: Sequence[Sample], *, gap_s: float = 1.0,
             continue
         p = seq.positions[ok]
         ts = seq.times[ok] - seq.times[ok][0]
-        if prev_last is not None:
-            n_gap = max(int(round(gap_s * fps)), 1)
+        gap = float(rng.uniform(*gap_s)) if isinstance(gap_s, tuple) else float(gap_s)
+        n_gap = int(round(gap * fps))
+        if prev_last is not None and n_gap > 0:
             a = np.clip((np.arange(1, n_gap + 1) / n_gap - 0.4) / 0.2, 0.0, 1.0)
-            gap = (1 - a)[:, None, None] * prev_last[None] + a[:, None, None] * p[0][None]
-            gap = np.where(np.isfinite(gap), gap, np.where(a[:, None, None] < 0.5,
-                                                           prev_last[None], p[0][None]))
+            hold = (1 - a)[:, None, None] * prev_last[None] + a[:, None, None] * p[0][None]
+            hold = np.where(np.isfinite(hold), hold, np.where(a[:, None, None] < 0.5,
+                                                              prev_last[None], p[0][None]))
             times.append(t + dt * np.arange(1, n_gap + 1))
-            pos.append(gap)
+            pos.append(hold)
             t = times[-1][-1]
         start = t + dt if times else 0.0
         times.append(start + ts)
@@ -66,6 +91,35 @@ def concatenate_samples(samples: Sequence[Sample], *, gap_s: float = 1.0,
     if not times:
         raise ConfigError(f'{name}: no sample with a valid frame to build a stream from')
     return Stream(name, SkeletonSequence(np.concatenate(times), np.concatenate(pos)), truth)
+
+
+def is_point(instance: tuple[str, float, float]) -> bool:
+    """Whether a true instance ``(label, start, end)`` is an action point (start = end)."""
+    return instance[1] == instance[2]
+
+
+def match_action_points(decisions: Sequence[Decision], points: Sequence[tuple[str, float, float]],
+                        tolerance_s: float) -> tuple[list[tuple[int, int, float]], list[int],
+                                                     list[int]]:
+    """One-to-one matching of decisions to action points (Nowozin & Shotton 2012).
+
+    A decision matches a point of the same label when it is decided within ``tolerance_s``
+    of it; pairs are taken closest first. Returns ``(matches, unmatched_decisions,
+    unmatched_points)``, matches as ``(decision index, point index, t_decided - point)``.
+    """
+    pairs = sorted((abs(d.t_decided - pt[1]), i, j)
+                   for i, d in enumerate(decisions) for j, pt in enumerate(points)
+                   if d.label == pt[0] and abs(d.t_decided - pt[1]) <= tolerance_s)
+    used_d, used_p, matches = set(), set(), []
+    for _, i, j in pairs:
+        if i in used_d or j in used_p:
+            continue
+        used_d.add(i)
+        used_p.add(j)
+        matches.append((i, j, float(decisions[i].t_decided - points[j][1])))
+    matches.sort()
+    return (matches, [i for i in range(len(decisions)) if i not in used_d],
+            [j for j in range(len(points)) if j not in used_p])
 
 
 def match_decisions(decisions: Sequence[Decision], truth: Sequence[tuple[str, float, float]]
