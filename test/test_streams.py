@@ -50,7 +50,7 @@ def test_gap_zero_puts_the_clips_back_to_back(clips):
     assert len(stream.sequence) == sum(frames)                  # no frame made up
     starts = [a for _, a, _ in stream.truth]
     ends = [b for _, _, b in stream.truth]
-    assert all(0 < s - e <= 1 / 30 + 1e-9 for e, s in zip(ends, starts[1:]))
+    assert all(0 < s - e <= 1 / 30 + 1e-9 for e, s in zip(ends, starts[1:], strict=False))
     assert np.all(np.diff(stream.sequence.times) > 0)
 
 
@@ -58,7 +58,7 @@ def test_random_gaps_are_drawn_per_gap_and_reproducible(clips):
     a = concatenate_samples(clips, gap_s=(0.0, 2.0), rng=np.random.default_rng(3))
     b = concatenate_samples(clips, gap_s=(0.0, 2.0), rng=np.random.default_rng(3))
     assert np.array_equal(a.sequence.times, b.sequence.times)
-    gaps = [s - e for (_, _, e), (_, s, _) in zip(a.truth, a.truth[1:])]
+    gaps = [s - e for (_, _, e), (_, s, _) in zip(a.truth, a.truth[1:], strict=False)]
     assert all(0 < g <= 2.0 + 1 / 30 + 1e-9 for g in gaps) and len(set(np.round(gaps, 3))) > 1
     with pytest.raises(ConfigError, match='random gaps need an rng'):
         concatenate_samples(clips, gap_s=(0.0, 2.0))
