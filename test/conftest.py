@@ -17,6 +17,15 @@ from mhstp_ros.ros import discovery as ros_env
 ros_env.isolate()
 
 
+@pytest.fixture(autouse=True)
+def private_state_dir(tmp_path, monkeypatch):
+    """Each test's own ``XDG_STATE_HOME`` (children inherit it): ``danger_alert``'s default
+    alert journal never touches the user's and never carries alerts from test to test."""
+    state = tmp_path / 'xdg_state'
+    monkeypatch.setenv('XDG_STATE_HOME', str(state))
+    return state
+
+
 @pytest.fixture
 def ros_context():
     """A private, initialised rclpy context for in-process nodes, shut down afterwards."""

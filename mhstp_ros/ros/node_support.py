@@ -19,10 +19,12 @@ from rclpy.qos import QoSProfile
 from mhstp_ros.ros.node_diagnostics import ERROR, OK, WARN, NodeDiagnostics
 from mhstp_ros.ros.parameters import ParameterError, ParamSpec, declare, format_value, given
 from mhstp_ros.ros.qos import (
+    ACKS_QOS,
     ACTIONS_QOS,
     ALERTS_QOS,
     EVENTS_QOS,
     MHSTP_QOS,
+    OPEN_ALERTS_QOS,
     SKELETON_QOS_CHOICES,
     SKELETONS_QOS,
     skeleton_qos,
@@ -31,7 +33,8 @@ from mhstp_ros.ros.run import request_stop, run_nodes, spin_for
 from mhstp_ros.ros.timers import steady_clock, steady_timer
 
 __all__ = [
-    'ACTIONS_QOS', 'ALERTS_QOS', 'ERROR', 'EVENTS_QOS', 'MHSTP_QOS', 'OK', 'SKELETONS_QOS',
+    'ACKS_QOS', 'ACTIONS_QOS', 'ALERTS_QOS', 'ERROR', 'EVENTS_QOS', 'MHSTP_QOS', 'OK',
+    'OPEN_ALERTS_QOS', 'SKELETONS_QOS',
     'SKELETON_QOS_CHOICES', 'WARN', 'NodeDiagnostics', 'ParamSpec', 'ParameterError',
     'declare', 'declare_diagnostics', 'declare_skeleton_qos', 'format_value', 'given',
     'request_stop',

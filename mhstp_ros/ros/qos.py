@@ -7,6 +7,8 @@
 | ``short_mhstp``, ``labelled_mhstp`` | reliable | volatile | 200 |
 | ``segments``, ``actions`` | reliable | volatile | 100 |
 | ``alerts`` | reliable | transient local | 100 |
+| ``alert_acks`` | reliable | volatile | 100 |
+| ``open_alerts`` | reliable | transient local | 1 |
 
 A best-effort subscription accepts reliable and best-effort publishers; a reliable one
 accepts only reliable publishers, which is why the driver side is a parameter (drivers that
@@ -43,6 +45,10 @@ EVENTS_QOS = _profile(100)
 ACTIONS_QOS = EVENTS_QOS
 #: ``alerts``: transient local, so a dashboard that (re)connects still gets the last 100.
 ALERTS_QOS = _profile(100, latched=True)
+#: ``alert_acks``: acknowledgements from dashboards (reliable: an ack must not be lost).
+ACKS_QOS = _profile(100)
+#: ``open_alerts``: the list of open alerts, latched: a late dashboard gets it at once.
+OPEN_ALERTS_QOS = _profile(1, latched=True)
 
 
 def skeleton_qos(name: str, depth: int = 600) -> QoSProfile:
