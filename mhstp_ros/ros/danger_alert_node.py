@@ -200,8 +200,10 @@ class DangerAlertNode(Node):
         text = record.to_json()
         self.alerts_pub.publish(String(data=text))
         self.diag.published()
-        log = self.get_logger()
-        (log.warn if record.is_open else log.info)(f'ALERT {text}')
+        if record.is_open:  # a caregiver is needed
+            self.get_logger().warn(f'ALERT {text}')
+        else:
+            self.get_logger().info(f'ALERT {text}')
 
     def _publish_open(self) -> None:
         doc = {'schema': ALERT_SCHEMA, 'kind': 'open_alerts', 'source_id': self.source_id,
