@@ -152,13 +152,31 @@ def reference_actions(rec, frames: Iterable[GraphFrame], danger_labels: Sequence
             for d in decisions]
 
 
+#: Fields an alert record copies from the action it was raised for.
+ALERT_ACTION_FIELDS = ('body', 'label', 'confidence', 'stage', 't_start', 't_end',
+                       't_decided', 'reason', 'rejected_label')
+
+
+def alert_view(data: Mapping[str, Any]) -> str:
+    """What an alert says about its action (``ALERT_ACTION_FIELDS``), as sorted JSON."""
+    return json.dumps({k: data.get(k) for k in ALERT_ACTION_FIELDS}, sort_keys=True)
+
+
+def raised_alerts(alerts: Iterable[Mapping[str, Any]]) -> list[str]:
+    """:func:`alert_view` of each new alert on ``alerts`` (event ``raised``), sorted.
+
+    Re-sends, restored copies and state changes repeat an alert's id and are left out.
+    """
+    return sorted(alert_view(a) for a in alerts if a.get('event') == 'raised')
+
+
 def expected_alerts(actions: Iterable[Mapping[str, Any]], danger_labels: Sequence[str]
                     ) -> list[str]:
-    """The ``alerts`` content (sorted JSON texts) danger_alert raises for ``actions``."""
+    """What :func:`raised_alerts` must give for ``actions`` (one alert per danger action)."""
     from mhstp_ros.online.danger import DangerPolicy
 
     policy = DangerPolicy.create(list(danger_labels))
-    return sorted(json.dumps({**a, 'danger': True}, sort_keys=True) for a in actions
+    return sorted(alert_view(a) for a in actions
                   if policy.is_alert(a['label'], a.get('rejected_label') or ''))
 
 

@@ -14,7 +14,6 @@ reason elsewhere.
 
 from __future__ import annotations
 
-import json
 import os
 import time
 
@@ -95,8 +94,7 @@ def test_robot_and_server_namespaces_give_the_core_decisions(namespaces, kard,
         f'{len(lost)} windows never reached labelled_mhstp: {lost[:10]}; the bag has ' \
         f'{e2e.n_messages(bag)} skeleton messages; {e2e.last_diagnostics(records)}'
     assert actions == reference
-    assert sorted(json.dumps(a, sort_keys=True) for a in alerts) == \
-        e2e.expected_alerts(reference, DANGER)
+    assert e2e.raised_alerts(alerts) == e2e.expected_alerts(reference, DANGER)
     assert link_bytes >= len(windows) * JOINT_POINT_BYTES, \
         f'the link carried {link_bytes} bytes for {len(windows)} windows'
     print(f'across hosts: {len(actions)} actions, {len(alerts)} alerts, {link_bytes} bytes '

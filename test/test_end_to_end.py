@@ -19,7 +19,6 @@ the graph is back in step is decided and alerted as without the kill, nothing tw
 
 from __future__ import annotations
 
-import json
 import signal
 import subprocess
 import time
@@ -110,8 +109,7 @@ def test_azure_bag_through_the_graph_gives_the_core_decisions(short_bag, tmp_pat
         f'{len(lost)} windows never reached labelled_mhstp: {lost[:10]}; the bag has ' \
         f'{e2e.n_messages(bag)} skeleton messages; {e2e.last_diagnostics(records)}'
     assert actions == reference                   # the whole JSON, confidences included
-    assert sorted(json.dumps(a, sort_keys=True) for a in alerts) == \
-        e2e.expected_alerts(reference, DANGER)
+    assert e2e.raised_alerts(alerts) == e2e.expected_alerts(reference, DANGER)
     print(f'{"composed" if composed else "separate"}: {len(actions)} actions, '
           f'{len(alerts)} alerts in {time.monotonic() - t0:.1f} s')
 
@@ -222,10 +220,9 @@ def test_a_killed_segmenter_restarts_and_the_test_states_what_is_lost(long_bag, 
     extra = [a for a in actions if a not in reference]
     for a in extra:                               # what the gap produced instead
         assert a['t_decided'] >= t_down and a['t_start'] <= sync, a
-    assert sorted(json.dumps(a, sort_keys=True) for a in alerts) == \
-        e2e.expected_alerts(actions, DANGER)      # one alert per published danger action
-    assert set(e2e.expected_alerts(before + after, DANGER)) <= {
-        json.dumps(a, sort_keys=True) for a in alerts}
+    # one alert per published danger action
+    assert e2e.raised_alerts(alerts) == e2e.expected_alerts(actions, DANGER)
+    assert set(e2e.expected_alerts(before + after, DANGER)) <= set(e2e.raised_alerts(alerts))
     print(f'restart: windows {missing[0]}..{missing[-1]} of {len(windows)} lost '
           f'(the classifier missed {classifier_missed}) '
           f'(stream {windows[missing[0]].t_end:.2f}..{windows[missing[-1]].t_end:.2f} s); '

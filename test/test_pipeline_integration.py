@@ -17,6 +17,7 @@ import subprocess
 import sys
 import time
 
+import e2e_support as e2e
 import numpy as np
 import pytest
 from floors import check
@@ -197,9 +198,8 @@ def test_graph_publishes_actions_and_alerts_and_survives_bad_input(
         outs = _stop(procs)
     assert all(p.returncode == 0 for p in procs), outs
     assert all(a['label'] in LABELS + ('unknown',) for a in actions)
-    assert sorted(json.dumps({**a, 'danger': True}, sort_keys=True) for a in actions
-                  if a['label'] != 'unknown') == \
-        sorted(json.dumps(a, sort_keys=True) for a in alerts if a['label'] != 'unknown')
+    assert sorted(e2e.alert_view(a) for a in actions if a['label'] != 'unknown') == \
+        e2e.raised_alerts(a for a in alerts if a['label'] != 'unknown')
     for a in actions:
         assert a['t_start'] <= a['t_end'] <= a['t_decided'] + 1e-9
         assert 0.0 <= a['confidence'] <= 1.0 and a['stage'] in (1, 2)
