@@ -198,3 +198,36 @@ def test_an_acknowledged_alert_stops_escalating(ros_context, tmp_path):
         dash.close()
     out = log.read_text()
     assert 'ack_missing_id' in out and proc.returncode == 0, out
+
+
+def test_monitor_ack_all_is_a_dashboard_that_acknowledges(ros_context, tmp_path):
+    journal, log = tmp_path / 'alerts.jsonl', tmp_path / 'danger_alert.log'
+    dash = Dashboard(ros_context)
+    proc = start_danger_alert(journal, log, escalation_s=30.0)
+    monitor = None
+    try:
+        dash.wait_for_new_reader(set(), proc, log)
+        dash.send_action(1)
+        dash.spin_until(lambda: dash.alerts, 20, 'the alert')
+        monitor = subprocess.Popen(
+            [sys.executable, '-m', 'mhstp_ros.cli.main', 'monitor', '--ack-all', '--by',
+             'nurse', '--count', '2', '--timeout', '60'],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        dash.spin_until(lambda: any(a['state'] == 'acknowledged' for a in dash.alerts), 60,
+                        'the monitor to acknowledge the alert')
+        mon_out, mon_err = monitor.communicate(timeout=60)
+    finally:
+        if monitor is not None and monitor.poll() is None:
+            monitor.kill()
+            monitor.communicate()
+        proc.terminate()
+        proc.wait(timeout=20)
+        dash.close()
+    acked = [a for a in dash.alerts if a['state'] == 'acknowledged']
+    assert len(acked) == 1 and acked[0]['acknowledged_by'] == 'nurse'
+    assert acked[0]['id'] == dash.alerts[0]['id']
+    assert monitor.returncode == 0, mon_err
+    lines = mon_out.splitlines()
+    assert len(lines) == 2 and 'raised (raised)' in lines[0], mon_out
+    assert 'acknowledged (acknowledged, by nurse)' in lines[1], mon_out
+    assert f'acknowledged {acked[0]["id"]} as nurse' in mon_err

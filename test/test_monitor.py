@@ -7,6 +7,7 @@ subscription is matched, one unreadable message and two actions.
 
 from __future__ import annotations
 
+import io
 import json
 import subprocess
 import sys
@@ -93,8 +94,50 @@ def test_monitor_timeout_before_count_exits_1():
     assert 'timeout after 1 s with 0 of 1 messages' in mon.stderr and mon.stdout == ''
 
 
+def test_format_line_of_an_alert_record():
+    record = dict(DECISION, id='a1b2', seq=3, severity='high', state='raised',
+                  event='resent', resends=2, acknowledged_by='')
+    line = format_line(json.dumps(record), alert=True, received=0.25)
+    assert line.endswith('(run 11.20-12.30 s, neutral+unknown)  #3 high raised '
+                         '(resent, re-sent 2x)  id a1b2')
+
+
+def test_ask_mode_acknowledges_what_is_typed_and_ack_all_everything(ros_context):
+    from std_msgs.msg import String
+
+    from mhstp_ros.ros.monitor import MonitorNode
+
+    def alert(alert_id: str, seq: int, state: str = 'raised') -> String:
+        return String(data=json.dumps(dict(DECISION, id=alert_id, seq=seq, state=state,
+                                           severity='high', event='raised')))
+
+    out, err = io.StringIO(), io.StringIO()
+    node = MonitorNode(out, err, ack='ask', by='nurse', context=ros_context)
+    sent: list = []
+    node.acks_pub.publish = sent.append
+    node.on_message(alert('aaaa', 1), True)
+    node.on_message(alert('bbbb', 2), True)
+    node.on_message(alert('cccc', 3, 'acknowledged'), True)   # closed: not offered
+    node.on_command('2\n')
+    node.on_command('9\n')
+    assert [json.loads(m.data) for m in sent] == [
+        {'schema': 1, 'id': 'bbbb', 'by': 'nurse', 'state': 'acknowledged'}]
+    assert "no open alert '9'" in err.getvalue()
+    node.on_command('all\n')                                  # bbbb is not sent twice
+    assert [json.loads(m.data)['id'] for m in sent] == ['bbbb', 'aaaa']
+    node.destroy_node()
+    node = MonitorNode(out, err, ack='all', by='nurse', context=ros_context)
+    sent = []
+    node.acks_pub.publish = sent.append
+    node.on_open_alerts(String(data=json.dumps({'alerts': [json.loads(alert('dd', 4).data)]})))
+    node.on_message(alert('ee', 5), True)
+    assert [json.loads(m.data)['id'] for m in sent] == ['dd', 'ee']
+    node.destroy_node()
+
+
 def test_monitor_option_errors(capsys):
-    for argv, match in [(['monitor', '--count', '0'], '--count must be >= 1'),
+    for argv, match in [(['monitor', '--by', 'x'], '--by names who acknowledges'),
+                        (['monitor', '--count', '0'], '--count must be >= 1'),
                         (['monitor', '--ns', '/9x'], 'not a valid ROS namespace')]:
         assert cli_main(argv) == 2
         err = capsys.readouterr().err.strip()

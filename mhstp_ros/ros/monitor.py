@@ -7,15 +7,24 @@ still prints the last 100 alerts first.
 
 A line (:func:`format_line`) holds the receive time (local wall clock), ``ALERT`` or
 ``action``, the decision time on the stream clock (``t_decided``, s), the body id, the
-label, the confidence, the stage that decided, the run's span and why it ended. A message
+label, the confidence, the stage that decided, the run's span and why it ended; an alert
+record adds its sequence number, severity, state, event, re-send count and id. A message
 that is not a decision JSON object is reported on stderr and not counted.
+
+As the reference dashboard client (``ack='all'`` or ``'ask'``) the monitor also keeps the
+open alerts (from ``alerts`` and the latched ``open_alerts``) and acknowledges them on
+``alert_acks``: every one as it arrives, or those whose sequence number (or id) is typed
+on stdin (``all`` for every open one).
 """
 
 from __future__ import annotations
 
+import getpass
 import json
 import math
+import select
 import signal
+import socket
 import sys
 import time
 from typing import Any, TextIO
@@ -27,6 +36,7 @@ from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 
 from mhstp_ros.errors import DataError
+from mhstp_ros.online.alert_records import OPEN_STATES, encode_ack
 
 #: ``actions``: reliable, volatile, depth 100.
 ACTIONS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
@@ -35,6 +45,15 @@ ACTIONS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
 ALERTS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
                         history=HistoryPolicy.KEEP_LAST)
+#: ``alert_acks``: reliable, volatile, depth 100 (as ``danger_alert`` subscribes it).
+ACKS_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE, history=HistoryPolicy.KEEP_LAST)
+#: ``open_alerts``: reliable, transient-local, depth 1 (the current list of open alerts).
+OPEN_ALERTS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                             history=HistoryPolicy.KEEP_LAST)
+#: Values of ``ack``: no acknowledgements, every open alert, or those typed on stdin.
+ACK_MODES = (None, 'all', 'ask')
 
 
 def _num(value: Any, fmt: str) -> str:
@@ -74,21 +93,91 @@ def format_line(text: str, *, alert: bool, received: float | None = None) -> str
     line += f'  (run {span}{", " + reason if reason else ""})'
     if d.get('rejected_label'):
         line += f'  [would be {d["rejected_label"]}]'
+    if alert and isinstance(d.get('id'), str):  # an alert record (schema >= 1)
+        line += (f'  #{d.get("seq", "?")} {d.get("severity", "?")} {d.get("state", "?")}'
+                 f' ({d.get("event", "?")}')
+        if d.get('resends'):
+            line += f', re-sent {d["resends"]}x'
+        if d.get('acknowledged_by'):
+            line += f', by {d["acknowledged_by"]}'
+        line += f')  id {d["id"]}'
     return line
 
 
-class MonitorNode(Node):
-    """Subscribes ``actions`` and ``alerts`` and prints each message as one line."""
+def default_ack_name() -> str:
+    """Who acknowledges, when ``--by`` is not given: ``user@host``."""
+    try:
+        user = getpass.getuser()
+    except (KeyError, OSError):
+        user = 'monitor'
+    return f'{user}@{socket.gethostname()}'
 
-    def __init__(self, out: TextIO, err: TextIO, **kwargs: Any) -> None:
+
+class MonitorNode(Node):
+    """Prints ``actions`` and ``alerts``; with ``ack``, acknowledges open alerts as ``by``."""
+
+    def __init__(self, out: TextIO, err: TextIO, *, ack: str | None = None, by: str = '',
+                 **kwargs: Any) -> None:
+        if ack not in ACK_MODES:
+            raise ValueError(f'ack must be one of {ACK_MODES}, got {ack!r}')
         super().__init__('mhstp_monitor', **kwargs)
         self.out, self.err = out, err
+        self.ack, self.by = ack, by or default_ack_name()
         self.n_printed = 0
         self.n_unreadable = 0
+        self.n_acks_sent = 0
+        self.open: dict[str, dict[str, Any]] = {}
+        self._acked: set[str] = set()
         self.create_subscription(String, 'actions', lambda m: self.on_message(m, False),
                                  ACTIONS_QOS)
         self.create_subscription(String, 'alerts', lambda m: self.on_message(m, True),
                                  ALERTS_QOS)
+        self.create_subscription(String, 'open_alerts', self.on_open_alerts, OPEN_ALERTS_QOS)
+        self.acks_pub = self.create_publisher(String, 'alert_acks', ACKS_QOS)
+
+    def _track(self, record: Any) -> None:
+        if not isinstance(record, dict) or not isinstance(record.get('id'), str):
+            return
+        if record.get('state') in OPEN_STATES:
+            self.open[record['id']] = record
+            if self.ack == 'all':
+                self.acknowledge(record['id'])
+        else:
+            self.open.pop(record['id'], None)
+
+    def on_open_alerts(self, msg: String) -> None:
+        """The latched list of open alerts: track (and with ``ack='all'`` acknowledge) each."""
+        try:
+            alerts = json.loads(msg.data).get('alerts', [])
+        except (json.JSONDecodeError, AttributeError):
+            print('monitor: unreadable message on open_alerts', file=self.err, flush=True)
+            return
+        for record in alerts if isinstance(alerts, list) else []:
+            self._track(record)
+
+    def acknowledge(self, alert_id: str) -> bool:
+        """Publish an acknowledgement of ``alert_id`` once; False if already sent."""
+        if alert_id in self._acked:
+            return False
+        self._acked.add(alert_id)
+        self.acks_pub.publish(String(data=encode_ack(alert_id, self.by)))
+        self.n_acks_sent += 1
+        print(f'monitor: acknowledged {alert_id} as {self.by}', file=self.err, flush=True)
+        return True
+
+    def on_command(self, line: str) -> None:
+        """One stdin line of ``ack='ask'``: a sequence number, an id (prefix) or ``all``."""
+        word = line.strip()
+        if not word:
+            return
+        chosen = [i for i, r in self.open.items()
+                  if word == 'all' or word == str(r.get('seq')) or i.startswith(word)]
+        if not chosen:
+            print(f'monitor: no open alert {word!r} (open: '
+                  f'{", ".join(str(r.get("seq")) for r in self.open.values()) or "none"})',
+                  file=self.err, flush=True)
+        for alert_id in chosen:
+            self.acknowledge(alert_id)
 
     def on_message(self, msg: String, alert: bool) -> None:
         topic = 'alerts' if alert else 'actions'
@@ -101,12 +190,18 @@ class MonitorNode(Node):
             return
         self.n_printed += 1
         print(line, file=self.out, flush=True)
+        if alert:
+            self._track(json.loads(msg.data))
 
 
 def run_monitor(*, namespace: str | None = None, count: int | None = None,
                 timeout: float | None = None, out: TextIO | None = None,
-                err: TextIO | None = None) -> int:
+                err: TextIO | None = None, ack: str | None = None, by: str = '',
+                stdin: TextIO | None = None) -> int:
     """Print actions and alerts until ``count`` messages, ``timeout`` s or Ctrl-C.
+
+    ``ack``: ``'all'`` acknowledges every open alert as ``by``; ``'ask'`` those typed on
+    ``stdin`` (default ``sys.stdin``) by sequence number, id or ``all``.
 
     Returns:
         0 after ``count`` messages, Ctrl-C / SIGTERM, or the timeout without ``count``; 1
@@ -121,8 +216,12 @@ def run_monitor(*, namespace: str | None = None, count: int | None = None,
 
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = MonitorNode(out, err, namespace=namespace or '')
+    node = MonitorNode(out, err, ack=ack, by=by, namespace=namespace or '')
+    stdin = sys.stdin if stdin is None else stdin
     try:
+        if ack == 'ask':
+            print('monitor: type an alert\'s sequence number (after #), its id or "all" and '
+                  'Enter to acknowledge it', file=err, flush=True)
         print(f'monitor: listening on {node.resolve_topic_name("actions")} and '
               f'{node.resolve_topic_name("alerts")} (ROS_DOMAIN_ID '
               f'{node.context.get_domain_id()})', file=err, flush=True)
@@ -135,6 +234,11 @@ def run_monitor(*, namespace: str | None = None, count: int | None = None,
                     return 1
                 break
             rclpy.spin_once(node, timeout_sec=0.05)
+            if ack == 'ask' and select.select([stdin], [], [], 0)[0]:
+                line = stdin.readline()
+                if not line:  # end of input: no more commands
+                    ack = None
+                node.on_command(line)
         return 0
     finally:
         node.destroy_node()
