@@ -48,3 +48,13 @@
     # refused at start-up, so a typo cannot disable an alert.
     danger_labels: [bend, sit_down, stand_up]   # KARD names: fall-risk actions
     alert_on_unknown: false      # also alert on actions seen but not recognised
+
+    # -- danger_alert: alert records (README "Alerts for a dashboard", docs/ros_nodes.md) ---
+    source_id: ""                # robot / camera id in every alert; "" = this host's name
+    alert_policy: ""             # YAML of per-class severity / min_confidence / debounce_s /
+                                 # cooldown_s (e.g. config/alert_policy.yaml); "" = all high
+    escalation_period_s: 60.0    # re-send an unacknowledged alert this often (s); 0 = never
+    journal_path: ""             # "" = $XDG_STATE_HOME/mhstp/alerts-<source_id>.jsonl
+                                 # (~/.local/state/mhstp/... without XDG_STATE_HOME)
+    journal_max_records: 10000   # compact the journal to its open alerts above this many lines
+    journal_on_corrupt: refuse   # refuse | rotate (rename aside, start a new journal)

@@ -260,3 +260,17 @@ def test_ids_unique_and_sequence_monotone_across_reloads(tmp_path_factory, steps
             assert {x.id for x in b.restore(0.0, 0)} == {
                 i for i, x in b.records.items() if x.is_open}
     b.journal.close()
+
+
+def test_the_shipped_example_policy_loads_for_the_shipped_danger_labels():
+    from pathlib import Path
+
+    import yaml
+
+    config = Path(__file__).resolve().parents[1] / 'config'
+    policy = AlertPolicy.load(config / 'alert_policy.yaml')
+    labels = yaml.safe_load((config / 'mhstp.yaml').read_text())['/**']['ros__parameters'][
+        'danger_labels']
+    policy.check_labels(set(labels))
+    assert policy.for_label('bend').severity_for(0.4) == 'low'
+    assert policy.for_label('stand_up').debounce_s == 2.0      # inherited from default
