@@ -76,7 +76,10 @@ def run_ros(args: argparse.Namespace) -> int:
     tmp = Path(tempfile.mkdtemp(prefix='mhstp_bench_ros_'))
     overrides = tmp / 'bench.yaml'
     overrides.write_text('/**:\n  ros__parameters:\n    danger_labels: ['
-                         + ', '.join(f"'{c}'" for c in danger) + ']\n')
+                         + ', '.join(f"'{c}'" for c in danger) + ']\n'
+                         # the bench's own alert journal, never the user's; no re-sends
+                         f"    journal_path: '{tmp / 'alerts.jsonl'}'\n"
+                         '    escalation_period_s: 0.0\n')
     log_path = Path(args.log) if args.log else tmp / 'graph.log'
     n_frames = max(1, round(args.duration * args.rate))
     print(f'mhstp bench ros: {what}; {n_frames} frames at {args.rate:g} Hz per run; '

@@ -245,8 +245,12 @@ def _run_pipeline(args: argparse.Namespace, model_path: Path, bag: Path, truth: 
     say(f'ROS_DOMAIN_ID={env["ROS_DOMAIN_ID"]} '
         f'ROS_AUTOMATIC_DISCOVERY_RANGE={env["ROS_AUTOMATIC_DISCOVERY_RANGE"]}')
     params = Path(args.out) / 'demo_params.yaml'
+    journal = Path(args.out) / 'demo_alerts.jsonl'  # the demo's own, fresh each run
+    journal.unlink(missing_ok=True)
     params.write_text('/**:\n  ros__parameters:\n    danger_labels: ['  # [] = no alerts
-                      + ', '.join(danger) + ']\n')
+                      + ', '.join(danger) + ']\n'
+                      f"    journal_path: '{journal}'\n"
+                      '    escalation_period_s: 0.0\n')  # nobody acknowledges in the demo
     relays = []
     pipeline, relay = _start(
         [py, '-m', 'mhstp_ros.cli.main', 'bringup', '--isolated', '--driver', 'azure',
