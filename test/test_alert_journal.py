@@ -274,3 +274,11 @@ def test_the_shipped_example_policy_loads_for_the_shipped_danger_labels():
     policy.check_labels(set(labels))
     assert policy.for_label('bend').severity_for(0.4) == 'low'
     assert policy.for_label('stand_up').debounce_s == 2.0      # inherited from default
+
+
+def test_a_second_writer_on_the_same_journal_is_refused(tmp_path):
+    first = AlertJournal(tmp_path / 'j.jsonl')
+    with pytest.raises(JournalError, match='in use by another process'):
+        AlertJournal(tmp_path / 'j.jsonl')
+    first.close()
+    AlertJournal(tmp_path / 'j.jsonl').close()                 # released on close

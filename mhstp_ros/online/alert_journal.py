@@ -14,6 +14,10 @@ Crash safety:
   line); with ``on_corrupt='rotate'`` it is renamed to ``<name>.corrupt-<UTC time>`` (kept,
   never emptied) and a new journal is started, with a warning naming both files.
 
+One writer: the journal holds an exclusive lock on ``<name>.lock`` while it is open, so a
+second ``danger_alert`` on the same journal is refused instead of interleaving records (the
+operating system releases the lock when the process dies, kill -9 included).
+
 Size: when the file holds more than ``max_records`` lines it is compacted: rewritten (a
 temporary file, fsync, atomic rename) with a header line carrying the next sequence number
 and the last version of every alert still open. Acknowledged, resolved and withdrawn alerts
@@ -22,6 +26,7 @@ are dropped then; open alerts are never dropped.
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import time
@@ -76,13 +81,33 @@ class AlertJournal:
         self._warn = warn or self.warnings.append
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._load(on_corrupt)
-            self._file = open(self.path, 'a', encoding='utf-8')  # noqa: SIM115 - kept open
+            self._lock = self._take_lock()
         except OSError as exc:
             raise JournalError(f'cannot open the alert journal ({exc.strerror})',
                                self.path) from None
+        try:
+            self._load(on_corrupt)
+            self._file = open(self.path, 'a', encoding='utf-8')  # noqa: SIM115 - kept open
+        except OSError as exc:
+            self._lock.close()
+            raise JournalError(f'cannot open the alert journal ({exc.strerror})',
+                               self.path) from None
+        except BaseException:
+            self._lock.close()
+            raise
         if self.n_lines > self.max_records:
             self.compact()
+
+    def _take_lock(self):  # noqa: ANN202 - an open file object
+        lock = open(self.path.with_name(self.path.name + '.lock'), 'a')  # noqa: SIM115
+        try:
+            fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.close()
+            raise JournalError('the alert journal is in use by another process (another '
+                               'danger_alert?): give each node its own journal_path or '
+                               'source_id', self.path) from None
+        return lock
 
     # -- reading ------------------------------------------------------------------------
     def _load(self, on_corrupt: str) -> None:
@@ -205,8 +230,9 @@ class AlertJournal:
         self.n_lines = 1 + len(keep)
 
     def close(self) -> None:
-        """Close the append handle (every record is already on disk)."""
+        """Close the append handle and release the lock (every record is already on disk)."""
         self._file.close()
+        self._lock.close()
 
 
 def _lines(header: dict[str, Any], records: Iterable[AlertRecord]) -> Iterable[str]:
