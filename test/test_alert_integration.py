@@ -231,3 +231,44 @@ def test_monitor_ack_all_is_a_dashboard_that_acknowledges(ros_context, tmp_path)
     assert len(lines) == 2 and 'raised (raised)' in lines[0], mon_out
     assert 'acknowledged (acknowledged, by nurse)' in lines[1], mon_out
     assert f'acknowledged {acked[0]["id"]} as nurse' in mon_err
+
+
+def test_monitor_ack_acknowledges_the_sequence_number_typed(ros_context, tmp_path):
+    from ros_helpers import wait_for_line
+
+    journal, log = tmp_path / 'alerts.jsonl', tmp_path / 'danger_alert.log'
+    dash = Dashboard(ros_context)
+    proc = start_danger_alert(journal, log, escalation_s=30.0)
+    monitor = None
+    try:
+        dash.wait_for_new_reader(set(), proc, log)
+        dash.send_action(1)
+        dash.send_action(2)
+        dash.spin_until(lambda: len(dash.alerts) == 2, 20, 'two alerts')
+        monitor = subprocess.Popen(
+            [sys.executable, '-m', 'mhstp_ros.cli.main', 'monitor', '--ack', '--by', 'nurse',
+             '--count', '3', '--timeout', '60'],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        lines = wait_for_line(monitor, '#1 ', 30)
+        if not any('#2 ' in line for line in lines):
+            wait_for_line(monitor, '#2 ', 30)
+        monitor.stdin.write('2\n')
+        monitor.stdin.flush()
+        try:
+            dash.spin_until(lambda: any(a['state'] == 'acknowledged' for a in dash.alerts),
+                            30, 'the typed acknowledgement')
+        except AssertionError:
+            monitor.kill()
+            raise AssertionError(monitor.communicate()[1]) from None
+        rest, mon_err = monitor.communicate(timeout=60)
+    finally:
+        if monitor is not None and monitor.poll() is None:
+            monitor.kill()
+            monitor.communicate()
+        proc.terminate()
+        proc.wait(timeout=20)
+        dash.close()
+    acked = [a for a in dash.alerts if a['state'] == 'acknowledged']
+    assert [(a['seq'], a['acknowledged_by']) for a in acked] == [(2, 'nurse')]
+    assert monitor.returncode == 0, mon_err
+    assert 'acknowledged (acknowledged, by nurse)' in rest

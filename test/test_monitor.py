@@ -115,7 +115,14 @@ def test_ask_mode_acknowledges_what_is_typed_and_ack_all_everything(ros_context)
     node = MonitorNode(out, err, ack='ask', by='nurse', context=ros_context)
     sent: list = []
     node.acks_pub.publish = sent.append
+    node.acks_pub.get_subscription_count = lambda: 0       # danger_alert not matched yet
     node.on_message(alert('aaaa', 1), True)
+    node.on_command('1\n')
+    assert sent == []                                        # held back, not lost
+    node.acks_pub.get_subscription_count = lambda: 1
+    node.flush_acks()
+    assert [json.loads(m.data)['id'] for m in sent] == ['aaaa']
+    sent.clear()
     node.on_message(alert('bbbb', 2), True)
     node.on_message(alert('cccc', 3, 'acknowledged'), True)   # closed: not offered
     node.on_command('2\n')
@@ -123,12 +130,13 @@ def test_ask_mode_acknowledges_what_is_typed_and_ack_all_everything(ros_context)
     assert [json.loads(m.data) for m in sent] == [
         {'schema': 1, 'id': 'bbbb', 'by': 'nurse', 'state': 'acknowledged'}]
     assert "no open alert '9'" in err.getvalue()
-    node.on_command('all\n')                                  # bbbb is not sent twice
-    assert [json.loads(m.data)['id'] for m in sent] == ['bbbb', 'aaaa']
+    node.on_command('all\n')                                  # neither is sent twice
+    assert [json.loads(m.data)['id'] for m in sent] == ['bbbb']
     node.destroy_node()
     node = MonitorNode(out, err, ack='all', by='nurse', context=ros_context)
     sent = []
     node.acks_pub.publish = sent.append
+    node.acks_pub.get_subscription_count = lambda: 1
     node.on_open_alerts(String(data=json.dumps({'alerts': [json.loads(alert('dd', 4).data)]})))
     node.on_message(alert('ee', 5), True)
     assert [json.loads(m.data)['id'] for m in sent] == ['dd', 'ee']

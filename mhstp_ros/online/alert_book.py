@@ -110,9 +110,8 @@ class AlertBook:
         if old is None:
             raise AckError('unknown_id', f'no alert {ack.id!r} from source '
                                          f'{self.source_id!r}')
-        if old.state == ack.state or old.state == 'resolved' or (
-                old.state == 'acknowledged' and ack.state == 'acknowledged'):
-            return None
+        if old.state == ack.state or old.state in ('resolved', 'withdrawn'):
+            return None  # nothing changes: closed for good, or already in that state
         changed = old.evolve(state=ack.state, event=ack.state, updated=now,
                              acknowledged_by=old.acknowledged_by or ack.by,
                              acknowledged_at=(old.acknowledged_at

@@ -128,6 +128,7 @@ class MonitorNode(Node):
         self.n_acks_sent = 0
         self.open: dict[str, dict[str, Any]] = {}
         self._acked: set[str] = set()
+        self._pending: list[str] = []
         self.create_subscription(String, 'actions', lambda m: self.on_message(m, False),
                                  ACTIONS_QOS)
         self.create_subscription(String, 'alerts', lambda m: self.on_message(m, True),
@@ -160,10 +161,24 @@ class MonitorNode(Node):
         if alert_id in self._acked:
             return False
         self._acked.add(alert_id)
-        self.acks_pub.publish(String(data=encode_ack(alert_id, self.by)))
-        self.n_acks_sent += 1
-        print(f'monitor: acknowledged {alert_id} as {self.by}', file=self.err, flush=True)
+        self._pending.append(alert_id)
+        self.flush_acks()
         return True
+
+    def flush_acks(self) -> None:
+        """Publish the acknowledgements waiting for ``danger_alert`` to subscribe.
+
+        ``alert_acks`` is volatile: an acknowledgement published before the subscription
+        is matched would be lost, so it waits (the run loop calls this after each spin).
+        """
+        if not self._pending or self.acks_pub.get_subscription_count() == 0:
+            return
+        for alert_id in self._pending:
+            self.acks_pub.publish(String(data=encode_ack(alert_id, self.by)))
+            self.n_acks_sent += 1
+            print(f'monitor: acknowledged {alert_id} as {self.by}', file=self.err,
+                  flush=True)
+        self._pending.clear()
 
     def on_command(self, line: str) -> None:
         """One stdin line of ``ack='ask'``: a sequence number, an id (prefix) or ``all``."""
@@ -234,6 +249,7 @@ def run_monitor(*, namespace: str | None = None, count: int | None = None,
                     return 1
                 break
             rclpy.spin_once(node, timeout_sec=0.05)
+            node.flush_acks()
             if ack == 'ask' and select.select([stdin], [], [], 0)[0]:
                 line = stdin.readline()
                 if not line:  # end of input: no more commands
