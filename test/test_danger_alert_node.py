@@ -230,3 +230,17 @@ def test_an_alert_policy_sets_severity_and_is_checked(ros_context, tmp_path):
         DangerAlertNode(context=ros_context, parameter_overrides=[
             labels('bend'), journal_param(tmp_path / 'j.jsonl'),
             Parameter('alert_policy', value=str(policy))])
+
+
+def test_a_torn_journal_line_is_skipped_and_the_node_starts(ros_context, tmp_path):
+    path = tmp_path / 'j.jsonl'
+    node, sent = make_node(ros_context, labels('bend'), journal_param(path))
+    node.on_action(action('bend'))
+    node.destroy_node()
+    with open(path, 'a') as f:
+        f.write('{"kind": "alert", "id": "cut sh')             # killed mid-write
+    again = DangerAlertNode(context=ros_context,
+                            parameter_overrides=[labels('bend'), journal_param(path)])
+    assert [r.id for r in again.book.open_alerts()] == [records(sent)[0]['id']]
+    assert again.journal.next_seq == 2 and 'cut sh' not in path.read_text()
+    again.destroy_node()

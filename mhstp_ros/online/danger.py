@@ -1,4 +1,4 @@
-"""Which recognised actions become caregiver alerts, and their wire format (pure, no ROS).
+"""Which recognised actions become caregiver alerts, and the action JSON (pure, no ROS).
 
 A decision whose label is one of the configured danger classes always becomes an alert,
 whatever its confidence: the confidence travels with the alert so a dashboard can rank
@@ -6,7 +6,8 @@ it, but a dangerous action that was detected is never dropped. Optionally an ``u
 decision (the recogniser could not tell what happened) raises an alert too, because for a
 care robot an unrecognised action can be as bad as a missed one (thesis 4.4). A decision
 that novelty rejection turned into ``unknown`` alerts when the class it would have had is
-a danger class.
+a danger class. The alert record itself (id, sequence, severity, state) is
+:mod:`mhstp_ros.online.alert_records`.
 """
 
 from __future__ import annotations
@@ -85,6 +86,6 @@ def decision_to_dict(decision: Any, *, danger: bool) -> dict[str, Any]:
 
 
 def encode(decision: Any, *, danger: bool) -> str:
-    """The JSON text published on the actions and alerts topics."""
+    """The JSON text of a decision as on the ``actions`` topic (without ``schema``)."""
     return json.dumps(decision_to_dict(decision, danger=danger), sort_keys=True,
                       allow_nan=False)

@@ -67,7 +67,8 @@ def format_line(text: str, *, alert: bool, received: float | None = None) -> str
     """One human-readable line for a message of ``actions`` (or ``alerts`` if ``alert``).
 
     Args:
-        text: the message's JSON (``online.danger.encode``).
+        text: the message's JSON (an action, or an alert record of
+            :mod:`mhstp_ros.online.alert_records`).
         alert: the message came from ``alerts``: the line starts with ``ALERT``.
         received: wall time of receipt (s since the epoch; default now).
 
