@@ -30,7 +30,8 @@
     # -- mhstp_features: canonical skeletons -> short MH-STP windows (min_joints, max_bodies
     #    and max_items above apply to it too) -------------------------------------------------
     body_timeout_s: 2.0          # forget a body not received for this long (receive clock);
-                                 # its pending action is decided first
+                                 # its pending action is decided first (features); a body
+                                 # lost while falling is a fall (danger_alert)
 
     # -- segmenter and action_classifier (both must see the same values) --------------------
     confirm_windows: 0           # neutral windows that end a run; 0 = the model's
@@ -58,3 +59,9 @@
                                  # (~/.local/state/mhstp/... without XDG_STATE_HOME)
     journal_max_records: 10000   # compact the journal to its open alerts above this many lines
     journal_on_corrupt: refuse   # refuse | rotate (rename aside, start a new journal)
+    fall_detection: true         # fall alerts from the kinematic rule on `skeletons`
+                                 # (docs/falls.md); no trained class or danger_labels needed
+
+    # -- scene_visualizer (optional, `mhstp bringup --visualize`): RViz markers --------------
+    label_hold_s: 10.0           # how long a decision stays shown above its body (s)
+    max_rate_hz: 15.0            # most marker arrays per second

@@ -9,6 +9,10 @@ transient local, depth 100). Acknowledgements arrive on ``alert_acks``
 clock) until one arrives. ``open_alerts`` (latched, depth 1) always holds the list of open
 alerts, so a dashboard that subscribes late has all of them at once.
 
+With ``fall_detection`` (the default) the node also subscribes ``skeletons`` and raises a
+``fall`` alert from the kinematic fall rule (:mod:`mhstp_ros.ros.fall_watch`,
+docs/falls.md), without waiting for the classifier and whatever ``danger_labels`` says.
+
 Every alert message is appended to the journal (``journal_path``, JSON lines, fsync per
 record) before it is published: a restarted node re-publishes each open alert (event
 ``restored``) and continues the sequence numbers
@@ -43,6 +47,7 @@ from mhstp_ros.online.alert_journal import (
 from mhstp_ros.online.alert_policy import AlertPolicy
 from mhstp_ros.online.alert_records import ALERT_SCHEMA, AckError, AlertRecord, parse_ack
 from mhstp_ros.online.danger import DangerPolicy
+from mhstp_ros.ros.fall_watch import FALL_LABEL, FallWatch
 from mhstp_ros.ros.node_support import (
     ACKS_QOS,
     ACTIONS_QOS,
@@ -129,6 +134,13 @@ class DangerAlertNode(Node):
                              'A journal line that is not an alert record (other than a torn '
                              'last line): refuse to start, or rotate the file aside and '
                              'start a new one.', choices=ON_CORRUPT)
+        fall_detection = declare(self, 'fall_detection', True,
+                                 'Raise a fall alert from the kinematic fall rule on the '
+                                 'canonical skeletons (needs no trained class).')
+        body_timeout_s = declare(self, 'body_timeout_s', 2.0,
+                                 'Forget a body not received for this long (s, receive '
+                                 'clock); a body lost while falling is a fall.',
+                                 range=(0.1, 60.0))
         self.diag = declare_diagnostics(self, no_input_warn_s=0.0)
         self.diag.extra = self._diagnostic_values
         if not given(self, 'danger_labels'):
@@ -139,7 +151,8 @@ class DangerAlertNode(Node):
         self.policy = DangerPolicy.create(list(labels), alert_on_unknown=on_unknown,
                                           known_labels=known)
         alert_policy = AlertPolicy.load(policy_path) if policy_path else AlertPolicy()
-        alert_policy.check_labels(self.policy.danger_labels)
+        alert_policy.check_labels(self.policy.danger_labels | (
+            {FALL_LABEL} if fall_detection else set()))
         self.source_id = source_id or socket.gethostname()
         self.n_alerts = self.n_resends = self.n_acks = self.n_journal_errors = 0
         self.journal = AlertJournal(journal_path or default_journal_path(self.source_id),
@@ -158,6 +171,8 @@ class DangerAlertNode(Node):
         if period > 0:
             self.escalation_timer = steady_timer(self, max(0.05, min(1.0, period / 4)),
                                                  self.escalate)
+        self.fall_watch = (FallWatch(self, self.diag, self._raise, body_timeout_s)
+                           if fall_detection else None)
         self._log_start(known, model_path, period)
         restored = self.book.restore(self._now(), time.monotonic())
         for record in restored:
@@ -173,6 +188,7 @@ class DangerAlertNode(Node):
             log.info(f'alerting on {sorted(self.policy.danger_labels) or "no labels"}'
                      f'{" and unknown actions" if self.policy.alert_on_unknown else ""}'
                      f'{"" if known is None else f" (checked against {model_path})"}')
+        log.info('fall rule ' + ('on (skeletons -> fall alerts)' if self.fall_watch else 'off'))
         log.info(f'source {self.source_id!r}, journal {self.journal.path} '
                  f'({len(self.book.open_alerts())} open alerts, next seq '
                  f'{self.journal.next_seq}), escalation every '
@@ -188,6 +204,8 @@ class DangerAlertNode(Node):
                 'resends_total': self.n_resends if book else 0,
                 'acks_total': self.n_acks if book else 0,
                 'journal_errors': self.n_journal_errors if book else 0,
+                'falls_total': self.fall_watch.n_falls if getattr(self, 'fall_watch', None)
+                else 0,
                 'danger_labels': ','.join(sorted(getattr(self, 'policy', DangerPolicy())
                                                  .danger_labels))}
 
@@ -220,11 +238,15 @@ class DangerAlertNode(Node):
                 return
             if not self.policy.is_alert(action['label'], action.get('rejected_label') or ''):
                 return
-            record = self.book.on_action(action, self._now(), time.monotonic())
-            if record.event == 'raised':
-                self.n_alerts += 1
-            self._publish(record)
-            self._publish_open()
+            self._raise(action)
+
+    def _raise(self, action: dict[str, Any]) -> None:
+        """Open (or fold into an open alert) and publish the alert of one danger action."""
+        record = self.book.on_action(action, self._now(), time.monotonic())
+        if record.event == 'raised':
+            self.n_alerts += 1
+        self._publish(record)
+        self._publish_open()
 
     def on_ack(self, msg: String) -> None:
         """Apply an acknowledgement; a malformed or unknown one is logged and counted."""
