@@ -272,3 +272,42 @@ def test_monitor_ack_acknowledges_the_sequence_number_typed(ros_context, tmp_pat
     assert [(a['seq'], a['acknowledged_by']) for a in acked] == [(2, 'nurse')]
     assert monitor.returncode == 0, mon_err
     assert 'acknowledged (acknowledged, by nurse)' in rest
+
+
+def test_a_fall_streamed_as_skeletons_raises_one_fall_alert(ros_context, tmp_path):
+    """danger_alert as a process, a SYNTHETIC fall as canonical skeleton clouds at 30 Hz:
+    one `fall` alert, decided within a second of reaching the floor (source stamps)."""
+    from sensor_msgs.msg import PointCloud2
+
+    from mhstp_ros.io.datasets.synthetic_falls import fall_scene
+    from mhstp_ros.msg_adapters.short_mhstp import CloudClasses
+    from mhstp_ros.msg_adapters.skeleton_cloud import encode_skeleton_cloud
+    from mhstp_ros.ros import node_support as ns
+
+    log = tmp_path / 'danger_alert.log'
+    proc = start_danger_alert(tmp_path / 'j.jsonl', log, escalation_s=0.0)
+    dash = Dashboard(ros_context, 'test_fall_dashboard')
+    pub = dash.node.create_publisher(PointCloud2, 'skeletons', ns.SKELETONS_QOS)
+    try:
+        dash.spin_until(lambda: pub.get_subscription_count() >= 1, 60,
+                        f'danger_alert to subscribe skeletons ({log.read_text()[-400:]})')
+        times, pos, t_floor = fall_scene('forwards', seed=1, lie_s=3.0)
+        classes = CloudClasses.for_rclpy()
+        start_ns = 7_000_000_000
+        for t, p in zip(times, pos, strict=True):
+            pub.publish(encode_skeleton_cloud(start_ns + int(round(t * 1e9)), {2: p}, classes))
+            dash.spin_for(1 / 30)
+        dash.spin_until(lambda: any(a['label'] == 'fall' for a in dash.alerts), 30,
+                        'the fall alert')
+        dash.spin_for(1.0)
+        falls = [a for a in dash.alerts if a['label'] == 'fall']
+        assert [(a['event'], a['body'], a['reason']) for a in falls] == [
+            ('raised', 2, 'fall_rule:impact')]
+        assert 0.0 <= falls[0]['t_decided'] - (7.0 + t_floor) <= 1.0
+    finally:
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+        dash.node.destroy_node()
