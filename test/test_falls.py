@@ -73,6 +73,19 @@ def test_bodies_are_independent_and_old_stamps_are_ignored():
     assert det.forget(8, float(times[-1])) == []              # standing when lost
 
 
+def test_a_skeleton_jumping_down_through_the_floor_is_a_tracking_error():
+    # SYNTHETIC: a standing person whose whole skeleton drops by 0.6 m within 0.2 s and
+    # stays there, as real trackers sometimes do (feet and all).
+    times, pos, _ = fall_scene('backwards', stand_s=6.0, lie_s=0.0)
+    stand = pos[: np.searchsorted(times, 3.0)]
+    sunk = stand.copy()
+    sunk[len(stand) // 2:, :, 2] -= 0.6
+    det = FallDetector()
+    events = [e for k, t in enumerate(np.arange(len(sunk)) / 30.0)
+              for e in det.push(0, float(t), sunk[k])]
+    assert events == [] and det.n_implausible > 0
+
+
 def test_a_body_without_feet_or_ankles_is_not_judged():
     times, pos, _ = fall_scene('backwards')
     pos = pos.copy()
@@ -124,7 +137,9 @@ CLOSE_CALLS = {
     'utd-mhad': ('squat', 'stand_to_sit', 'sit_to_stand', 'pick_up_and_throw', 'lunge',
                  'bowling'),
     'msr3d': ('bend', 'pick_up_and_throw', 'golf_swing'),
+    'msrc12-p1': ('duck', 'bow', 'push_right'),
 }
+SPECS = {'kard': 'kard:', 'utd-mhad': 'utd-mhad:', 'msr3d': 'msr3d:'}
 #: Each threshold of the impact rule loosened towards firing, one at a time: the real clips
 #: keep a margin to every threshold (loosening all of them at once fires on one UTD-MHAD
 #: pick-up, a margin the README states).
@@ -134,12 +149,12 @@ LOOSER = (FallConfig(down_head=0.5), FallConfig(down_pelvis=0.35), FallConfig(mi
 
 @pytest.mark.parametrize('name', sorted(CLOSE_CALLS))
 def test_no_false_alarm_on_real_clips_that_come_close_to_a_fall(datasets, name):
-    ds = load_dataset(f'{name}:')
+    ds = load_dataset(SPECS.get(name) or str(datasets / 'MSRC-12'))
     samples = [s for s in ds.samples if s.label in CLOSE_CALLS[name]]
     assert {s.label for s in samples} == set(CLOSE_CALLS[name])
     for config in (None, *LOOSER):
         rows = false_alarms(samples, config)
-        assert sum(r.clips for r in rows.values()) == len(samples)
+        assert sum(r.clips for r in rows.values()) == len({s.sequence_id for s in samples})
         assert all(r.not_judged == 0 for r in rows.values())
         fired = {r.label: r.examples for r in rows.values() if r.n_alarms}
         assert fired == {}, f'{name} with {config}: {fired}'

@@ -11,6 +11,7 @@ import time
 import numpy as np
 
 from mhstp_ros.io.datasets import load_dataset
+from mhstp_ros.io.paths import datasets_root
 
 
 def register(eval_subparsers: argparse._SubParsersAction) -> None:
@@ -22,8 +23,9 @@ def register(eval_subparsers: argparse._SubParsersAction) -> None:
                     'SYNTHETIC falls of several kinds (detection and latency from reaching '
                     'the floor to the alert).',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument('--dataset', nargs='*', default=['kard:', 'utd-mhad:', 'msr3d:'],
-                   metavar='SPEC', help='real datasets whose clips are replayed')
+    p.add_argument('--dataset', nargs='*', metavar='SPEC',
+                   help='real datasets whose recordings are replayed (default: KARD, '
+                        'UTD-MHAD, MSR Action3D and the MSRC-12 skeleton-csv streams)')
     p.add_argument('--seeds', type=int, default=10,
                    help='synthetic people per fall kind')
     p.set_defaults(func=run)
@@ -34,18 +36,19 @@ def run(args: argparse.Namespace) -> int:
     from mhstp_ros.evaluation.falls import false_alarms, synthetic_falls
 
     t0 = time.perf_counter()
+    specs = args.dataset or ['kard:', 'utd-mhad:', 'msr3d:', str(datasets_root() / 'MSRC-12')]
     print('fall rule (mhstp_ros.online.falls, default thresholds: no training data)')
-    for spec in args.dataset:
+    for spec in specs:
         ds = load_dataset(spec)
         rows = false_alarms(ds.samples)
         clips = sum(r.clips for r in rows.values())
         alarms = sum(r.n_alarms for r in rows.values())
         judged = clips - sum(r.not_judged for r in rows.values())
-        print(f'\n{ds.name}: {clips} real clips ({judged} judged), {alarms} false alarms')
+        print(f'\n{ds.name}: {clips} real recordings ({judged} judged), {alarms} false alarms')
         for r in rows.values():
             if r.n_alarms or r.not_judged:
                 kinds = ', '.join(f'{k} {n}' for k, n in sorted(r.alarms.items()))
-                print(f'  {r.label:28s} {r.n_alarms:3d} of {r.clips} clips'
+                print(f'  {r.label:28s} {r.n_alarms:3d} of {r.clips} recordings'
                       + (f' ({kinds}; e.g. {"; ".join(r.examples)})' if r.n_alarms else '')
                       + (f', {r.not_judged} not judged' if r.not_judged else ''))
         quiet = [r.label for r in rows.values() if not r.n_alarms]

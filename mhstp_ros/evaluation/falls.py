@@ -41,9 +41,18 @@ class ClassAlarms:
 
 def false_alarms(samples: Sequence[Sample], config: FallConfig | None = None
                  ) -> dict[str, ClassAlarms]:
-    """Per class of ``samples`` (real clips, none a fall): the rule's alerts on them."""
+    """Per class of ``samples`` (real recordings, none a fall): the rule's alerts on them.
+
+    Each recording's body is replayed once, whole, under its first sample's label (a
+    continuous recording such as MSRC-12's holds many samples of one gesture).
+    """
     out: dict[str, ClassAlarms] = {}
+    seen: set[tuple[str, int | None]] = set()
     for s in samples:
+        key = (s.sequence_id, getattr(s.skeleton, 'body', None))
+        if key in seen:
+            continue
+        seen.add(key)
         row = out.setdefault(s.label, ClassAlarms(s.label))
         row.clips += 1
         seq = s.skeleton

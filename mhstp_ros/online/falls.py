@@ -28,7 +28,10 @@ Three ways a fall is reported (:class:`FallEvent.kind`):
 * ``lost``: tracking of the body ends while it was down or going down fast (a person who
   falls behind furniture or out of the sensor's view).
 
-After an alert the body must be up again for ``rearm_s`` before it can raise another.
+After an alert the body must be up again for ``rearm_s`` before it can raise another. A
+frame whose feet are far below the floor (``below_floor``) is a tracking error (a whole
+skeleton jumping down, as real trackers do) and is skipped: in a real fall the feet stay on
+the floor.
 The rule assumes a roughly level sensor (the skeleton adapter's plausibility check warns
 when the body's up direction is off ``+z``) and needs a foot or ankle: a body whose legs
 were never seen is not judged (:attr:`FallDetector.judged`).
@@ -79,6 +82,8 @@ class FallConfig:
         history_s: frames kept per body for the floor and length estimates.
         floor_quantile: quantile of the lowest foot height that is the floor.
         refresh_s: how often the floor and length estimates are recomputed.
+        below_floor: a frame whose lowest foot is more than this far below the floor (L)
+            is a tracking error (a whole skeleton jumping down), not a fall: it is skipped.
     """
 
     up_head: float = 0.75
@@ -97,6 +102,7 @@ class FallConfig:
     history_s: float = 10.0
     floor_quantile: float = 0.1
     refresh_s: float = 0.25
+    below_floor: float = 0.15
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -227,6 +233,8 @@ class FallDetector:
     def __init__(self, config: FallConfig | None = None) -> None:
         self.config = config or FallConfig()
         self._bodies: dict[int, _Body] = {}
+        #: frames skipped because the feet were far below the floor (tracking errors)
+        self.n_implausible = 0
 
     def judged(self, body: int) -> bool:
         """Whether ``body`` has the floor and length estimates the rule needs."""
@@ -261,6 +269,10 @@ class FallDetector:
             return []
         head = (head_z - b.floor) / b.length
         pelvis = (float(pst.pelvis_z[k]) - b.floor) / b.length
+        feet = (float(pst.feet_z[k]) - b.floor) / b.length
+        if feet < -c.below_floor:   # the body sank through the floor: a tracking error
+            self.n_implausible += 1
+            return []
         tilt = float(pst.tilt_deg[k])
         b.heads.append((t, head))
         while b.heads[0][0] < t - c.speed_window_s - 1.0:
