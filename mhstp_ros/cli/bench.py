@@ -1,10 +1,12 @@
 """``mhstp bench``: median timings of the pipeline's hot paths on real sequences.
 
 A small registry: each benchmark is a :class:`Benchmark` whose ``run(ctx)`` returns timing
-samples (in ``unit``); the command prints their median beside the target and the thesis'
-figure, with PASS/MISS. The timed functions live in the layers they measure
-(:mod:`mhstp_ros.evaluation.benchmarks` for the recognisers); only this module registers
-them, so no core module imports the CLI.
+samples (in ``unit``); the command prints their median and 99th percentile, the median as a
+ratio to a reference measured in the same run on the same data (:data:`REFERENCES`), and
+PASS/MISS of that ratio against the benchmark's ratio target, so the verdict holds on a
+faster or slower machine; the absolute figures and the thesis' are printed beside it. The
+timed functions live in the layers they measure (:mod:`mhstp_ros.evaluation.benchmarks` for
+the recognisers); only this module registers them, so no core module imports the CLI.
 
 ``ctx`` is a :class:`BenchContext`: the dataset's sequences (``ctx.sequences()``), learned
 bone lengths, repeat count and a seeded RNG.
@@ -37,9 +39,15 @@ class Benchmark:
         name: dotted id, e.g. ``mhstp.stream.10``.
         run: ``run(ctx) -> sequence of timing samples`` in ``unit``; the median is reported.
         unit: unit of the samples, e.g. ``'ms/frame'``.
-        target: PASS when the median is <= target (``None`` = informative only).
+        target: an absolute goal in ``unit`` on the development machine (printed, not
+            judged: it does not hold on another machine).
         thesis: the thesis' figure for the same operation, as text.
         description: one line saying what is timed.
+        reference: key of :data:`REFERENCES` the median is divided by (``None``: no ratio).
+        ratio_target: PASS when ``median * ms_per_unit / reference median`` is <= this
+            (``None`` = informative only).
+        ms_per_unit: milliseconds per ``unit`` (1000 for seconds), so the ratio is unitless
+            against the references' milliseconds.
     """
 
     name: str
@@ -48,9 +56,48 @@ class Benchmark:
     target: float | None = None
     thesis: str = ''
     description: str = ''
+    reference: str | None = None
+    ratio_target: float | None = None
+    ms_per_unit: float = 1.0
 
 
 REGISTRY: dict[str, Benchmark] = {}
+
+#: The yardsticks of the ratios, measured in every run on the same data: key ->
+#: (timing function in ms, description).
+REFERENCES: dict[str, tuple[Callable[[BenchContext], list[float]], str]] = {}
+
+
+def ratio(median: float, ms_per_unit: float, reference_ms: float) -> float:
+    """``median`` (in a unit of ``ms_per_unit`` milliseconds) over a reference in ms."""
+    if not (np.isfinite(reference_ms) and reference_ms > 0):
+        return float('nan')
+    return float(median) * float(ms_per_unit) / float(reference_ms)
+
+
+def verdict(value: float, target: float | None) -> str:
+    """``'PASS'`` when ``value <= target``, else ``'MISS'`` (NaN too); ``''`` without target."""
+    if target is None:
+        return ''
+    return 'PASS' if value <= target else 'MISS'
+
+
+def cpu_model() -> str:
+    """The CPU model (``/proc/cpuinfo``, else :func:`platform.processor`) and core count."""
+    import os
+    import platform
+
+    name = ''
+    try:
+        with open('/proc/cpuinfo', encoding='utf-8') as f:
+            for line in f:
+                if line.lower().startswith('model name'):
+                    name = line.split(':', 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    name = name or platform.processor() or platform.machine() or 'unknown CPU'
+    return f'{name}, {os.cpu_count() or 1} cores'
 
 
 def add_benchmark(bench: Benchmark) -> None:
@@ -173,40 +220,80 @@ def _stream(cells: int) -> Callable[[BenchContext], list[float]]:
     return run
 
 
+#: Reference keys (see :data:`REFERENCES`).
+FRAME_REF, DENSE_REF = 'ref.frame', 'ref.dense'
+
+
 def register_benchmarks(add: Callable[[Benchmark], None]) -> None:
-    """Every benchmark of ``mhstp bench``: MH-STP construction, offline and online recognisers."""
+    """Every benchmark of ``mhstp bench``: MH-STP construction, offline and online recognisers.
+
+    Ratio targets are the absolute targets expressed in reference units of the development
+    machine (docs/results.md, ``mhstp bench``), so a machine that is slower or faster as a
+    whole gets the same verdicts; ``online.core.16`` keeps its absolute limit (one core)
+    beside its ratio.
+    """
     from mhstp_ros.evaluation import benchmarks as rec
 
-    for cells, thesis in ((10, THESIS_MHSTP), (20, THESIS_MHSTP_20)):
+    REFERENCES[FRAME_REF] = (
+        rec.reference_frame,
+        'naive per-frame MH-STP (thesis 4.1.1 update, plain numpy, 10^3x3, joints only), '
+        'ms/frame')
+    REFERENCES[DENSE_REF] = (
+        rec.reference_dense,
+        'thin SVD of the centred thesis MH-STPs of every dataset sample (numpy/LAPACK), ms')
+    for cells, thesis, ratio_stream, ratio_batch in ((10, THESIS_MHSTP, 1.6, 0.40),
+                                                     (20, THESIS_MHSTP_20, 1.6, 0.40)):
         add(Benchmark(
             f'mhstp.stream.{cells}', _stream(cells), 'ms/frame', 0.2, thesis,
-            f'MHSTPStream.push per frame, {cells}^3 grid, joints + bone points + inter-frame'))
+            f'MHSTPStream.push per frame, {cells}^3 grid, joints + bone points + inter-frame',
+            FRAME_REF, ratio_stream))
         add(Benchmark(
             f'mhstp.batch.{cells}', _batch(cells), 'ms/frame', 0.05, thesis,
-            f'full_mhstp of a whole sequence / frames, {cells}^3x3 grid, same points'))
+            f'full_mhstp of a whole sequence / frames, {cells}^3x3 grid, same points',
+            FRAME_REF, ratio_batch))
     add(Benchmark(
         'mhstp.batch.direction', _batch(10, directions=True), 'ms/frame', 0.05, 'n/a (ours)',
-        'full_mhstp / frames of the motion-direction grid (direction_grid: arms, 6 x 10^3 x 3)'))
+        'full_mhstp / frames of the motion-direction grid (direction_grid: arms, 6 x 10^3 x 3)',
+        FRAME_REF, 0.40))
     add(Benchmark(
         'offline.ocl_fit.full', rec.bench_offline_fit, 's', 1.0,
         '~0.5 s (Matlab, 600 samples, 10^3x3; thesis Fig. 42)',
         'OrthogonalClassLearning(40).fit on the MH-STPs of every sample of the dataset '
-        '(MSR: all 557), 10x10x10x3'))
+        '(MSR: all 557), 10x10x10x3', DENSE_REF, 5.0, 1000.0))
     add(Benchmark(
         'offline.classify.sample', rec.bench_offline_classify, 'ms/sample', 1.0,
         'thesis Fig. 43 (Matlab)',
-        'reduce (OCL 40) + mean-cosine classify one precomputed 10x10x10x3 MH-STP'))
+        'reduce (OCL 40) + mean-cosine classify one precomputed 10x10x10x3 MH-STP',
+        FRAME_REF, 8.0))
     add(Benchmark(
         'offline.frames.classify', rec.bench_frames_classify, 'ms/sample', 20.0,
         '-', 'frame-matching view: score one precomputed 48-instant row against a bank of '
-        'every sample of the dataset (48 instants each, the same samples as ocl_fit)'))
+        'every sample of the dataset (48 instants each, the same samples as ocl_fit)',
+        DENSE_REF, 0.5))
     add(Benchmark('online.push', rec.bench_push, 'ms/frame', 0.5,
                   'thesis reports no per-frame online figure',
-                  'RecognitionSession.push per frame (MH-STP window, SVM, graph, stage 2), '
-                  'mean per sequence'))
+                  'RecognitionSession.push per frame and body (MH-STP window, SVM, graph, '
+                  'stage-2 decisions included), mean per sequence', FRAME_REF, 4.0))
+    add(Benchmark('online.stage2.decision', rec.bench_stage2_decision, 'ms/decision', None,
+                  '-', 'one decision made by stage 2 (full MH-STP of the run + batch '
+                  'recogniser) on the runs of the test sequences; p99 beside the median',
+                  FRAME_REF, 400.0))
+    add(Benchmark(f'online.core.{rec.BODIES}', rec.bench_core_bodies, 'cpu s/s', 1.0,
+                  'thesis: one body', f'whole online core, {rec.BODIES} bodies pushed in '
+                  f'lockstep at {rec.STREAM_HZ:g} Hz: process CPU seconds per second of '
+                  'stream (< 1: fits in one core)', FRAME_REF, 10000.0, 1000.0))
 
 
 # ----------------------------------------------------------------------------- command
+
+
+def _load() -> str:
+    import os
+
+    try:
+        return ' '.join(f'{v:.2f}' for v in os.getloadavg())
+    except (AttributeError, OSError):
+        return 'unknown'
 
 
 def load_registry() -> dict[str, Benchmark]:
@@ -222,9 +309,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         'bench', help='median timings of MH-STP construction and other hot paths; '
                       '"bench ros": latency and throughput of the node graph',
         description='Time the registered benchmarks on real sequences and print medians '
-                    'with the targets and the thesis figures (PASS/MISS). Run on an idle '
-                    'machine: timings of a loaded machine are higher. "mhstp bench ros" '
-                    'instead measures the running node graph (see the ros options).',
+                    'and 99th percentiles, each median as a ratio to a reference measured '
+                    'in the same run on the same data, PASS/MISS of the ratio against its '
+                    'target, the absolute goal and the thesis figure. The ratios hold on '
+                    'faster or slower machines; timings of a loaded machine are higher. '
+                    '"mhstp bench ros" instead measures the running node graph (see the '
+                    'ros options).',
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument('suite', nargs='?', choices=('core', 'ros'), default='core',
                    help='core: the pure hot paths; ros: the node graph over DDS')
@@ -268,8 +358,17 @@ def run(args: argparse.Namespace) -> int:
     except DataError as exc:
         raise DataError(f'{exc} (use --dataset synthetic to time on synthetic data)') from None
     print(f'mhstp bench: {source}; {args.repeats} repeats; medians')
-    header = (f'{"benchmark":21s} {"median":>8s} {"mean":>8s} {"unit":9s} {"target":>9s}  '
-              f'{"result":6s} thesis')
+    print(f'cpu: {cpu_model()}; load average {_load()} (other work on the machine inflates '
+          'the absolute figures more than the ratios)')
+    refs = {}
+    for key in sorted({registry[n].reference for n in names} - {None}):
+        fn, what = REFERENCES[key]
+        samples = np.asarray(fn(ctx), dtype=np.float64)
+        refs[key] = float(np.median(samples)) if samples.size else float('nan')
+        print(f'reference {key}: {refs[key]:.4f} ms  ({what})')
+        sys.stdout.flush()
+    header = (f'{"benchmark":23s} {"median":>9s} {"p99":>9s} {"unit":11s} {"x ref":>8s} '
+              f'{"target":>8s}  {"result":6s} {"abs goal":>8s}  thesis')
     print(header)
     print('-' * len(header))
     results = []
@@ -278,19 +377,25 @@ def run(args: argparse.Namespace) -> int:
         samples = np.asarray(b.run(ctx), dtype=np.float64)
         median = float(np.median(samples)) if samples.size else float('nan')
         mean = float(np.mean(samples)) if samples.size else float('nan')
-        verdict = '' if b.target is None else ('PASS' if median <= b.target else 'MISS')
-        target = '' if b.target is None else f'<= {b.target:g}'
-        print(f'{n:21s} {median:8.4f} {mean:8.4f} {b.unit:9s} {target:>9s}  {verdict:6s} '
-              f'{b.thesis}')
+        p99 = float(np.percentile(samples, 99)) if samples.size else float('nan')
+        r = ratio(median, b.ms_per_unit, refs[b.reference]) if b.reference else float('nan')
+        result = verdict(r, b.ratio_target)
+        target = '' if b.ratio_target is None else f'<= {b.ratio_target:g}'
+        goal = '' if b.target is None else f'<= {b.target:g}'
+        print(f'{n:23s} {median:9.4f} {p99:9.4f} {b.unit:11s} {r:8.3g} {target:>8s}  '
+              f'{result:6s} {goal:>8s}  {b.thesis}')
         sys.stdout.flush()
-        results.append({'name': n, 'median': median, 'mean': mean, 'unit': b.unit,
-                        'target': b.target,
-                        'result': verdict or None, 'thesis': b.thesis,
+        results.append({'name': n, 'median': median, 'mean': mean, 'p99': p99,
+                        'unit': b.unit, 'reference': b.reference,
+                        'reference_ms': refs.get(b.reference), 'ratio': r,
+                        'ratio_target': b.ratio_target, 'result': result or None,
+                        'absolute_goal': b.target, 'thesis': b.thesis,
                         'n_samples': int(samples.size), 'description': b.description})
     if args.json:
         out = Path(args.json)
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps({'source': source, 'repeats': args.repeats,
+                                   'cpu': cpu_model(), 'references_ms': refs,
                                    'results': results}, indent=2) + '\n')
         print(f'wrote {out}')
     return 0

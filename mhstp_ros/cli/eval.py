@@ -20,6 +20,12 @@ from mhstp_ros.io.datasets import load_dataset
 from mhstp_ros.offline.config import PRESET_DESCRIPTIONS, PRESETS, describe
 
 
+def _took(t0: float, args: argparse.Namespace) -> str:
+    """The closing wall-time line of an evaluation."""
+    jobs = 'automatic' if args.jobs is None else str(args.jobs)
+    return f'took {time.perf_counter() - t0:.1f} s wall time (--jobs {jobs})'
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``eval`` verb with its ``offline`` (and ``online``) sub-verbs."""
     p = subparsers.add_parser(
@@ -49,6 +55,9 @@ def _register_offline(sub: argparse._SubParsersAction) -> None:
                    help='only these subsets (MSR: all AS1 AS2 AS3)')
     o.add_argument('--tests', nargs='+', metavar='NAME',
                    help="only these tests, e.g. 'Test 1' 'Test 3'")
+    o.add_argument('--labels-only', nargs='+', metavar='LABEL',
+                   help='evaluate only the samples of these actions (e.g. a smaller slice '
+                        'of a dataset)')
     o.add_argument('--exclude-labels', nargs='+', metavar='LABEL', default=[],
                    help='drop the samples of these actions before evaluating (e.g. the '
                         "thesis' MSR set without bend and pick_up_and_throw)")
@@ -57,6 +66,9 @@ def _register_offline(sub: argparse._SubParsersAction) -> None:
                         'grid.cells=10,20 grid.segments=1,3 reduction.n_components=20,40,80; '
                         'prints a thesis Figure 44-style table (features computed once per '
                         'grid setting)')
+    o.add_argument('--jobs', type=int, default=None, metavar='N',
+                   help='worker processes running the splits (results are the same as '
+                        'with 1); default: the cores the current load leaves free')
     o.add_argument('--json', metavar='OUT', help='write the results as JSON')
     o.add_argument('--plots', metavar='DIR', help='write confusion-matrix PNGs here')
     o.add_argument('--quiet', action='store_true', help='no progress bar')
@@ -78,6 +90,7 @@ def run_offline(args: argparse.Namespace) -> int:
     """Run an offline protocol (or a sweep) and print the table."""
     from mhstp_ros.evaluation import offline as ev
     from mhstp_ros.evaluation.plots import save_confusion_plots
+    from mhstp_ros.evaluation.split_runs import check_jobs
 
     if args.repeats < 1:
         raise ConfigError(f'--repeats must be >= 1, got {args.repeats}')
@@ -85,25 +98,29 @@ def run_offline(args: argparse.Namespace) -> int:
     sweep = ev.parse_sweep(args.sweep) if args.sweep else None
     runs = ev.sweep_configs(cfg, sweep) if sweep else [(cfg, '', '')]
     dataset = load_dataset(args.dataset, progress=not args.quiet)
+    dataset.samples = select_samples(dataset.samples, 'label', args.labels_only,
+                                     option='--labels-only')
     dataset.samples = select_samples(dataset.samples, 'label', args.exclude_labels,
                                      option='--exclude-labels', exclude=True)
     params = {
         'dataset': args.dataset, 'protocol': args.protocol, 'repeats': args.repeats,
         'seed': args.seed, 'split_by': args.split_by, 'subsets': args.subsets,
-        'tests': args.tests, 'exclude_labels': args.exclude_labels,
+        'tests': args.tests, 'labels_only': args.labels_only,
+        'exclude_labels': args.exclude_labels,
         'command': ' '.join(sys.argv), 'preset': preset, 'config': to_dict(cfg),
     }
     t0 = time.perf_counter()
     results = ev.evaluate(dataset, args.protocol, [c for c, _, _ in runs],
                           repeats=args.repeats, seed=args.seed, subsets=args.subsets,
-                          tests=args.tests, progress=not args.quiet, split_by=args.split_by)
+                          tests=args.tests, progress=not args.quiet, split_by=args.split_by,
+                          jobs=check_jobs(args.jobs))
     print(f'{dataset.name}: {len(dataset.samples)} samples, {len(dataset.labels)} actions, '
           f'{len(dataset.subjects)} subjects; protocol {args.protocol}; preset {preset}: '
           f'{describe(cfg)}; repeats {args.repeats}, seed {args.seed}{split_note(args)}'
           + (f'; sweep {" ".join(args.sweep)}' if sweep else ''))
     if sweep:
         print(ev.format_sweep(results, [(r, c) for _, r, c in runs]))
-        print(f'took {time.perf_counter() - t0:.0f} s')
+        print(_took(t0, args))
         if args.json:
             doc = {'protocol': args.protocol, 'sweep': sweep, 'params': params, 'runs': [
                 {'features': r, 'model': c, 'config': to_dict(rc),
@@ -113,7 +130,7 @@ def run_offline(args: argparse.Namespace) -> int:
         return 0
     (cells,) = results
     print(ev.format_table(cells, args.protocol))
-    print(f'took {time.perf_counter() - t0:.0f} s')
+    print(_took(t0, args))
     if args.plots:
         paths = save_confusion_plots(cells, args.plots)
         print(f'wrote {len(paths)} confusion matrices to {args.plots}')

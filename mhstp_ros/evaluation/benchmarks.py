@@ -3,11 +3,19 @@
 Each function takes a :class:`mhstp_ros.cli.bench.BenchContext`-like object (sequences,
 samples, bone lengths, repeat count, seeded RNG) and returns timing samples; the CLI owns the
 registry and the targets, so the recognisers never import it.
+
+Two yardsticks are measured in the same run on the same data, so a figure can be read as a
+ratio that holds on a faster or slower machine: :func:`reference_frame` (a naive per-frame
+MH-STP in plain numpy, the interpreter-bound kind of work of the streaming paths) and
+:func:`reference_dense` (an SVD of the thesis MH-STPs, the BLAS-bound kind of work of the
+fits). Their code is deliberately simple and fixed: it must not get faster when the
+pipeline does.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -21,7 +29,71 @@ from mhstp_ros.learn.reduction import OrthogonalClassLearning
 from mhstp_ros.online.config import OnlineConfig
 from mhstp_ros.online.recognizer import OnlineRecognizer
 
-__all__ = ['bench_offline_fit', 'bench_offline_classify', 'bench_frames_classify', 'bench_push']
+__all__ = ['reference_frame', 'reference_dense', 'bench_offline_fit', 'bench_offline_classify',
+           'bench_frames_classify', 'bench_push', 'bench_stage2_decision', 'bench_core_bodies',
+           'REFERENCE_CELLS', 'REFERENCE_SEGMENTS', 'REFERENCE_DELAY', 'BODIES', 'STREAM_HZ']
+
+#: Grid of the naive per-frame reference (the thesis' 10x10x10x3, delay 100 frames).
+REFERENCE_CELLS, REFERENCE_SEGMENTS, REFERENCE_DELAY = 10, 3, 100
+#: Simultaneous bodies and stream rate of :func:`bench_core_bodies`.
+BODIES, STREAM_HZ = 16, 30.0
+
+
+def naive_mhstp_frames(positions: np.ndarray, cells: int = REFERENCE_CELLS,
+                       segments: int = REFERENCE_SEGMENTS,
+                       delay: int = REFERENCE_DELAY) -> np.ndarray:
+    """(segments, cells**3) MH-STP of one (F, 20, 3) sequence, updated frame by frame.
+
+    The thesis 4.1.1 rule as the property tests state it (``M = delay`` where a joint
+    touches a cell, else ``max(M - 1, 0)``), in a cube spanning the sequence's own joints
+    (no normalisation, no bone points): the yardstick of :func:`reference_frame`.
+    """
+    pos = np.asarray(positions, dtype=np.float64)
+    ok = np.isfinite(pos).all(axis=2)
+    pts = pos[ok]
+    lo = pts.min(axis=0) if len(pts) else np.zeros(3)
+    span = np.maximum((pts.max(axis=0) if len(pts) else np.ones(3)) - lo, 1e-9)
+    m = np.zeros(cells ** 3)
+    out = np.zeros((segments, cells ** 3))
+    bounds = np.linspace(0, len(pos), segments + 1).astype(int)
+    for s in range(segments):
+        for f in range(bounds[s], bounds[s + 1]):
+            ijk = np.clip(((pos[f][ok[f]] - lo) / span * cells).astype(int), 0, cells - 1)
+            touched = np.zeros(cells ** 3, dtype=bool)
+            touched[(ijk[:, 0] * cells + ijk[:, 1]) * cells + ijk[:, 2]] = True
+            m = np.where(touched, float(delay), np.maximum(m - 1.0, 0.0))
+        out[s] = m
+    return out
+
+
+def reference_frame(ctx) -> list[float]:
+    """Milliseconds per frame of :func:`naive_mhstp_frames`, one sample per sequence."""
+    out = []
+    for pos in ctx.sequences():
+        times = []
+        for _ in range(ctx.repeats):
+            t0 = time.perf_counter()
+            naive_mhstp_frames(pos)
+            times.append(time.perf_counter() - t0)
+        out.append(float(np.median(times)) * 1e3 / len(pos))
+    return out
+
+
+def reference_dense(ctx) -> list[float]:
+    """Milliseconds of a thin SVD of the centred thesis MH-STPs of the bench dataset.
+
+    The same (n_samples, 3000) matrix as ``offline.ocl_fit.full`` (every sample of the
+    dataset, float64).
+    """
+    x, _ = _bench_features(ctx)
+    x = np.asarray(x, dtype=np.float64)
+    x = x - x.mean(axis=0)
+    out = []
+    for _ in range(max(ctx.repeats, 3)):
+        t0 = time.perf_counter()
+        np.linalg.svd(x, full_matrices=False)
+        out.append((time.perf_counter() - t0) * 1e3)
+    return out
 
 
 def _bench_features(ctx) -> tuple[np.ndarray, np.ndarray]:
@@ -78,35 +150,131 @@ def bench_frames_classify(ctx) -> list[float]:
     return out
 
 
-def bench_push(ctx) -> list[float]:
-    """``mhstp bench`` entry: whole online core per frame (features + SVM + graph + stage 2).
+def _online_model(ctx) -> tuple:
+    """``(recognizer, test samples)``: a default online model on the odd-numbered subjects.
 
-    Trains a mode-3b model on the benchmark samples of odd-numbered subjects, then feeds the
-    other subjects' sequences frame by frame through one session. One timing sample per
-    sequence: total ``session.push`` time (incl. every decision) / frames, in ms.
+    Trained once per run on the benchmark samples of the 1st, 3rd, ... subject (alternating
+    split) and cached in ``ctx``; the other subjects' samples are the test sequences.
     """
-    samples = ctx.samples()
-    if not samples:
-        raise ConfigError('the online benchmark needs a real dataset (not synthetic)')
-    subjects = sorted({s.subject for s in samples}, key=natural_key)
-    first = set(subjects[::2])        # 1st, 3rd, ... subject train (alternating split)
-    train = [s for s in samples if s.subject in first]
-    test = [s for s in samples if s.subject not in first] or samples[:10]
-    rec = OnlineRecognizer(OnlineConfig(random_state=ctx.seed)).fit(train)
+    if 'online_model' not in ctx._cache:
+        samples = ctx.samples()
+        if not samples:
+            raise ConfigError('the online benchmarks need a real dataset (not synthetic)')
+        subjects = sorted({s.subject for s in samples}, key=natural_key)
+        first = set(subjects[::2])
+        train = [s for s in samples if s.subject in first]
+        test = [s for s in samples if s.subject not in first] or samples[:10]
+        rec = OnlineRecognizer(OnlineConfig(random_state=ctx.seed)).fit(train)
+        ctx._cache['online_model'] = (rec, test)
+    return ctx._cache['online_model']
+
+
+def _replay(session, samples, body: int = 0, on_frame: Callable[[], None] | None = None
+            ) -> list[tuple[float, int]]:
+    """Push ``samples`` back to back (5 s apart) as one body; ``(ms, frames)`` per sample."""
     out = []
     t_next = 0.0
-    session = rec.new_session()
-    for s in test:
+    for s in samples:
         seq = s.segment()
         t0 = time.perf_counter()
         n = 0
         for t, p in zip(seq.times, seq.positions, strict=True):
             try:
-                session.push(0, t_next + float(t - seq.times[0]), p)
+                session.push(body, t_next + float(t - seq.times[0]), p)
                 n += 1
             except ValueError:
                 pass
         session.flush(t_next + float(seq.times[-1] - seq.times[0]))
-        out.append((time.perf_counter() - t0) * 1e3 / max(n, 1))
+        out.append(((time.perf_counter() - t0) * 1e3, n))
         t_next += float(seq.times[-1] - seq.times[0]) + 5.0   # a gap: next body state
     return out
+
+
+def bench_push(ctx) -> list[float]:
+    """``mhstp bench`` entry: whole online core per frame (features + SVM + graph + stage 2).
+
+    A mode-3b model (:func:`_online_model`); the test subjects' sequences are fed frame by
+    frame through one session as one body. One timing sample per sequence: total
+    ``session.push`` time (incl. every decision, stage 2 included) / frames, in ms.
+    """
+    rec, test = _online_model(ctx)
+    return [ms / max(n, 1) for ms, n in _replay(rec.new_session(), test)]
+
+
+def bench_stage2_decision(ctx) -> list[float]:
+    """Milliseconds of each decision that stage 2 made while replaying the test sequences.
+
+    The recognizer's ``decide`` is timed on every run a session closes; the samples are
+    the calls whose decision came from stage 2 (the full MH-STP of the run and the batch
+    recogniser), so their median and 99th percentile are the cost of one stage-2 decision
+    on real runs.
+    """
+    rec, test = _online_model(ctx)
+    decide = rec.decide
+    times: list[float] = []
+
+    def timed(*args, **kwargs):
+        t0 = time.perf_counter()
+        d = decide(*args, **kwargs)
+        if getattr(d, 'stage', None) == 2:
+            times.append((time.perf_counter() - t0) * 1e3)
+        return d
+
+    rec.decide = timed
+    try:
+        for _ in range(max(1, min(ctx.repeats, 2))):
+            _replay(rec.new_session(), test)
+    finally:
+        del rec.decide
+    return times
+
+
+def bench_core_bodies(ctx, bodies: int = BODIES, hz: float = STREAM_HZ,
+                      seconds: float = 10.0) -> list[float]:
+    """CPU seconds per second of stream of the online core for ``bodies`` people at ``hz``.
+
+    One session; body ``k`` replays the test sequences back to back from the ``k``-th on
+    (:func:`_body_stream`), and the bodies are pushed in lockstep, frame by frame, until
+    each has had ``seconds * hz`` frames (each frame counts as ``1 / hz`` of stream, whatever
+    the dataset's rate). The process CPU time of all pushes (decisions included) divided
+    by ``seconds`` is one sample; one sample per repeat (at most 3). Below 1.0 the whole
+    core fits in one core.
+    """
+    rec, test = _online_model(ctx)
+    frames = []
+    for s in test:
+        seq = s.segment()
+        frames.append((np.asarray(seq.times, dtype=np.float64) - float(seq.times[0]),
+                       seq.positions))
+    n_frames = int(round(seconds * hz))
+    streams = [_body_stream(frames, k, n_frames) for k in range(bodies)]
+    out = []
+    for _ in range(max(1, min(ctx.repeats, 3))):
+        session = rec.new_session()
+        c0 = time.process_time()
+        for f in range(n_frames):
+            for body, (ts, ps) in enumerate(streams):
+                try:
+                    session.push(body, float(ts[f]), ps[f])
+                except ValueError:
+                    pass
+        session.flush(float(max(ts[-1] for ts, _ in streams)) + 1.0)
+        out.append((time.process_time() - c0) / (n_frames / hz))
+    return out
+
+
+def _body_stream(frames: list, start: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` frames of the sequences from ``start`` on, back to back: (times, positions).
+
+    Times advance by each sequence's own frame steps (1 s between sequences), so the
+    model sees the frame rate it was trained at.
+    """
+    ts, ps, t0 = [], [], 0.0
+    k = start
+    while sum(len(t) for t in ts) < n:
+        t, p = frames[k % len(frames)]
+        ts.append(t + t0)
+        ps.append(p)
+        t0 += float(t[-1]) + 1.0
+        k += 1
+    return np.concatenate(ts)[:n], np.concatenate(ps)[:n]

@@ -1,8 +1,9 @@
 """Offline evaluation protocols (thesis 5.2.1 Tests 1-3, cross-subject, LOSO) and sweeps.
 
-Every figure is computed here from the real data each time (nothing is cached): per split
-the bone lengths, reducer and classifier are fitted on the training samples only, the test
-samples are classified, and accuracies are averaged over repeats/subjects.
+Every figure is computed here from the real data each time (nothing is stored between runs):
+per split the bone lengths, reducer and classifier are fitted on the training samples only,
+the test samples are classified, and accuracies are averaged over repeats/subjects. Splits
+run in parallel worker processes when cores are free (:mod:`mhstp_ros.evaluation.split_runs`).
 
 Protocols (see ``docs/offline.md`` for where they differ from the thesis):
 
@@ -18,7 +19,6 @@ Protocols (see ``docs/offline.md`` for where they differ from the thesis):
 from __future__ import annotations
 
 import itertools
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -30,6 +30,14 @@ from mhstp_ros.core.skeleton import Dataset
 from mhstp_ros.errors import ConfigError
 from mhstp_ros.evaluation.plots import save_confusion_plots
 from mhstp_ros.evaluation.protocols import PROTOCOLS, splits_for, subsets_for
+from mhstp_ros.evaluation.split_runs import (
+    FeatureCache,
+    check_jobs,
+    default_jobs,
+    learns_from_training,
+    run_jobs,
+    run_split,
+)
 from mhstp_ros.offline.config import MODEL_SECTIONS, OfflineConfig, without_model_sections
 from mhstp_ros.offline.recognizer import OfflineRecognizer
 
@@ -104,8 +112,8 @@ def evaluate(dataset: Dataset, protocol: str,
              configs: Sequence[OfflineConfig] = (OfflineConfig(),), *, repeats: int = 10,
              seed: int = 0, subsets: Sequence[str] | None = None,
              tests: Sequence[str] | None = None, progress: bool = False,
-             split_by: str = 'class', on_split: Callable[[str], None] | None = None
-             ) -> list[list[CellResult]]:
+             split_by: str = 'class', on_split: Callable[[str], None] | None = None,
+             jobs: int | None = None, cache: bool = True) -> list[list[CellResult]]:
     """Run ``protocol`` for every configuration of ``configs`` on shared splits.
 
     Per split, features are computed once for all configurations that differ only in
@@ -113,6 +121,12 @@ def evaluate(dataset: Dataset, protocol: str,
     lengths learned on that split's training samples) and every such configuration is
     fitted on them, which is what makes sweeps affordable. Test samples are never
     augmented. ``split_by`` is the thesis Tests 1-2 split (:func:`splits_for`).
+
+    ``jobs`` worker processes run the splits (``None``: the free cores,
+    :func:`~mhstp_ros.evaluation.split_runs.default_jobs`); the results are the same as a
+    serial run's. With ``cache``, features that do not depend on the training samples
+    (no learned bone lengths) are computed once per subset instead of once per split
+    (:class:`~mhstp_ros.evaluation.split_runs.FeatureCache`).
 
     Returns:
         One list per configuration, in order, of :class:`CellResult` per (subset, test);
@@ -124,6 +138,7 @@ def evaluate(dataset: Dataset, protocol: str,
         raise ConfigError('no configuration to evaluate')
     if repeats < 1:
         raise ConfigError(f'repeats must be >= 1, got {repeats}')
+    check_jobs(jobs)
     groups: dict[str, list[int]] = {}
     for i, cfg in enumerate(configs):
         key = repr(configuration.to_dict(without_model_sections(cfg)))
@@ -141,54 +156,66 @@ def evaluate(dataset: Dataset, protocol: str,
             plan.append((subset, test, samples, split_list))
     if not plan:
         raise ConfigError('nothing to evaluate (check --subsets/--tests)')
-    total = sum(len(p[3]) for p in plan) * len(groups)
+    caches: dict[tuple[str, int], FeatureCache] = {}
+    work, where = [], []
+    for pi, (subset, _test, samples, split_list) in enumerate(plan):
+        for gi, members in enumerate(groups.values()):
+            group_cfgs = [configs[ci] for ci in members]
+            feat = OfflineRecognizer.from_config(group_cfgs[0]).make_featurizer()
+            cached = None
+            if cache and not learns_from_training(feat):
+                if (subset, gi) not in caches:
+                    caches[(subset, gi)] = FeatureCache(feat, samples)
+                cached = caches[(subset, gi)]
+            for si, split in enumerate(split_list):
+                work.append((group_cfgs, samples, split, cached))
+                where.append((pi, gi, si))
+    n_jobs = default_jobs(len(work)) if jobs is None else min(jobs, len(work))
     bar = None
     if progress:
-        bar = tqdm(total=total, desc=f'eval {protocol}', unit='split', leave=False)
-    out: list[list[CellResult]] = [[] for _ in configs]
+        tqdm.write(f'{len(work)} split fits on {n_jobs} worker process'
+                   f'{"es" if n_jobs > 1 else ""}'
+                   + (f'; features computed once per subset ({len(caches)} cache'
+                      f'{"s" if len(caches) > 1 else ""})' if caches else ''))
+        bar = tqdm(total=len(work), desc=f'eval {protocol}', unit='split', leave=False)
+
+    def done(i: int) -> None:
+        if bar is not None:
+            bar.update(1)
+        if on_split is not None:
+            pi, _, si = where[i]
+            subset, test, _, split_list = plan[pi]
+            on_split(f'{subset} {test} {split_list[si].name}')
+
     try:
-        for subset, test, samples, split_list in plan:
-            labels = sorted({s.label for s in samples})
-            lab_idx = {lab: i for i, lab in enumerate(labels)}
-            y_all = np.array([s.label for s in samples])
-            cells = [CellResult(subset, test, labels=labels,
-                                confusion=np.zeros((len(labels),) * 2, dtype=np.int64))
-                     for _ in configs]
-            for members in groups.values():
-                for split in split_list:
-                    train = [samples[i] for i in split.train]
-                    feat = OfflineRecognizer.from_config(configs[members[0]]) \
-                        .make_featurizer().fit(train)
-                    t0 = time.perf_counter()
-                    x_te = feat.transform([samples[i] for i in split.test])
-                    feat_s = (time.perf_counter() - t0) / max(len(split.test), 1)
-                    x_tr, source = feat.transform_train(train)
-                    y_tr, y_te = y_all[split.train][source], y_all[split.test]
-                    for ci in members:
-                        model = OfflineRecognizer.from_config(configs[ci])
-                        model.featurizer_ = feat
-                        model.fit_features(x_tr, y_tr, groups=source)
-                        t1 = time.perf_counter()
-                        pred = model.predict_features(x_te)
-                        cls_s = (time.perf_counter() - t1) / max(len(y_te), 1)
-                        cell = cells[ci]
-                        cell.accuracies.append(float(np.mean(pred == y_te)))
-                        cell.n_test.append(int(len(y_te)))
-                        cell.n_train.append(int(len(split.train)))
-                        cell.split_names.append(split.name)
-                        cell.seconds_per_sample.append(feat_s + cls_s)
-                        np.add.at(cell.confusion,
-                                  (np.array([lab_idx[v] for v in y_te]),
-                                   np.array([lab_idx[v] for v in pred])), 1)
-                    if bar is not None:
-                        bar.update(1)
-                    if on_split is not None:
-                        on_split(f'{subset} {test} {split.name}')
-            for ci, cell in enumerate(cells):
-                out[ci].append(cell)
+        outcomes = run_jobs(run_split, work, n_jobs, done)
     finally:
         if bar is not None:
             bar.close()
+    by_key = dict(zip(where, outcomes, strict=True))
+    out: list[list[CellResult]] = [[] for _ in configs]
+    for pi, (subset, test, samples, split_list) in enumerate(plan):
+        labels = sorted({s.label for s in samples})
+        lab_idx = {lab: i for i, lab in enumerate(labels)}
+        y_all = np.array([s.label for s in samples])
+        cells = [CellResult(subset, test, labels=labels,
+                            confusion=np.zeros((len(labels),) * 2, dtype=np.int64))
+                 for _ in configs]
+        for gi, members in enumerate(groups.values()):
+            for si, split in enumerate(split_list):
+                y_te = y_all[split.test]
+                for ci, res in zip(members, by_key[(pi, gi, si)], strict=True):
+                    cell = cells[ci]
+                    cell.accuracies.append(float(np.mean(res.pred == y_te)))
+                    cell.n_test.append(int(len(y_te)))
+                    cell.n_train.append(int(len(split.train)))
+                    cell.split_names.append(split.name)
+                    cell.seconds_per_sample.append(res.seconds_per_sample)
+                    np.add.at(cell.confusion,
+                              (np.array([lab_idx[v] for v in y_te]),
+                               np.array([lab_idx[v] for v in res.pred])), 1)
+        for ci, cell in enumerate(cells):
+            out[ci].append(cell)
     for cells_list in out:
         cells_list.extend(_mean_rows(cells_list))
     return out

@@ -157,8 +157,12 @@ class FrameNBNNClassifier(_ScoreClassifier):
         d = d.reshape(len(X), int(self.steps), -1)
         return ((d - self.mean_) @ self.components_).astype(np.float32)
 
-    def fit(self, X, y, groups=None) -> FrameNBNNClassifier:
-        """Learn block scales, PCA and the bank of training instants."""
+    def fit(self, X, y, groups=None, *, calibrate: bool = True) -> FrameNBNNClassifier:
+        """Learn block scales, PCA and the bank of training instants.
+
+        ``calibrate=False`` skips the held-out training scores (temperature 1, no
+        ``cv_scores_``): the decisions are the same, only ``predict_proba`` is uncalibrated.
+        """
         self._check_params()
         X, yi = self._validate_fit(X, y)
         groups = np.arange(len(yi)) if groups is None else np.asarray(groups)
@@ -179,6 +183,9 @@ class FrameNBNNClassifier(_ScoreClassifier):
         order = np.argsort(yi, kind='stable')
         self.bank_ = z[order].reshape(-1, k)
         self.bank_class_ = np.repeat(yi[order], int(self.steps)).astype(np.intp)
+        if not calibrate:
+            self.cv_scores_, self.temperature_ = None, 1.0
+            return self
         bank_group = np.repeat(groups[order], int(self.steps))
         cv = self._distances(z, exclude=(groups, bank_group))
         self.cv_scores_ = _standardized(cv)

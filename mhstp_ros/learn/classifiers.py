@@ -333,14 +333,22 @@ class LinearSVMClassifier(_ScoreClassifier):
             icpt = np.array([-icpt[0], icpt[0]]) / 2.0
         return coef, icpt
 
-    def fit(self, X, y) -> LinearSVMClassifier:
-        """Train the SVM; fit the softmax temperature on 3-fold cross-validated scores."""
+    def fit(self, X, y, *, calibrate: bool = True) -> LinearSVMClassifier:
+        """Train the SVM; fit the softmax temperature on 3-fold cross-validated scores.
+
+        ``calibrate=False`` skips the three cross-validation fits (temperature 1, no
+        ``cv_scores_``): the decisions are the same, only ``predict_proba`` is uncalibrated
+        (what an accuracy evaluation needs).
+        """
         X, yi = self._validate_fit(X, y)
         if not float(self.C) > 0:
             raise ConfigError(f'C must be > 0, got {self.C!r}')
         xp = self._prep(X)
         self.coef_, self.intercept_ = self._fit_svm(xp, yi)
         n_iter = self.n_iter_
+        if not calibrate:
+            self.cv_scores_, self.temperature_ = None, 1.0
+            return self
         # Cross-validated scores for the temperature (folds by a fixed interleave).
         folds = np.arange(len(yi)) % 3
         cv = np.zeros((len(yi), self.classes_.size))
@@ -400,7 +408,7 @@ class KernelSVMClassifier(LinearSVMClassifier):
     def _prep(self, X: np.ndarray) -> np.ndarray:
         return self._kernel(X) @ self.normalization_
 
-    def fit(self, X, y) -> KernelSVMClassifier:
+    def fit(self, X, y, *, calibrate: bool = True) -> KernelSVMClassifier:
         """Choose landmarks, build the map, then train as :class:`LinearSVMClassifier`."""
         X, _ = self._validate_fit(X, y)
         if not float(self.gamma) > 0:
@@ -414,7 +422,7 @@ class KernelSVMClassifier(LinearSVMClassifier):
         self.landmarks_ = _unit_rows(X[rows])
         w, v = np.linalg.eigh(self._kernel(self.landmarks_))
         self.normalization_ = (v / np.sqrt(np.maximum(w, 1e-12))) @ v.T
-        return super().fit(X, y)
+        return super().fit(X, y, calibrate=calibrate)
 
     def _check_state(self) -> None:
         """A (m, m) map and one weight per landmark; inputs are as wide as the landmarks."""

@@ -147,12 +147,14 @@ class OfflineRecognizer:
         return self.fit_features(x, y, groups=source)
 
     def fit_features(self, x: np.ndarray, y: np.ndarray,
-                     groups: np.ndarray | None = None) -> OfflineRecognizer:
+                     groups: np.ndarray | None = None, *,
+                     calibrate: bool = True) -> OfflineRecognizer:
         """Fit every view on precomputed feature rows (needs ``featurizer_``).
 
         ``groups`` (one per row, e.g. the ``source`` of
         :meth:`~mhstp_ros.features.featurizer.MHSTPFeaturizer.transform_train`) keeps a sample's
         augmented copies out of its own held-out scores in the frame-matching view.
+        ``calibrate=False``: same predictions, uncalibrated confidences (accuracy runs only).
         """
         if not hasattr(self, 'featurizer_'):
             raise ConfigError('fit_features needs a fitted featurizer_; call fit()')
@@ -160,23 +162,23 @@ class OfflineRecognizer:
         kind, params = self.classifier, self.classifier_params
         self.reducer_, self.classifier_ = views.fit_linear_view(
             self.mhstp_part(x), y, self.reducer, self.n_components, self.reducer_params,
-            kind, params)
+            kind, params, calibrate)
         self.classes_ = self.classifier_.classes_
         fused, weights = [self.classifier_], [1.0]
         if self.uses_trajectory:
             self.trajectory_reducer_, self.trajectory_classifier_ = views.fit_linear_view(
                 self.trajectory_part(x), y, 'pca',
-                min(int(self.trajectory_components), len(x) - 1), {}, kind, params)
+                min(int(self.trajectory_components), len(x) - 1), {}, kind, params, calibrate)
             fused.append(self.trajectory_classifier_)
             weights.append(1.0)
         if self.uses_kinematics:
             self.kinematics_reducer_, self.kinematics_classifier_ = \
-                views.fit_kinematics_view(self.kinematics_part(x), y, kind, params)
+                views.fit_kinematics_view(self.kinematics_part(x), y, kind, params, calibrate)
             fused.append(self.kinematics_classifier_)
             weights.append(1.0)
         if self.uses_frames:
             self.frame_classifier_ = views.fit_frame_view(self.frame_part(x), y,
-                                                          self.frame_steps, groups)
+                                                          self.frame_steps, groups, calibrate)
             fused.append(self.frame_classifier_)
             weights.append(float(self.frame_weight))
         if len(fused) > 1:

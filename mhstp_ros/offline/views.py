@@ -30,7 +30,7 @@ from mhstp_ros.learn.classifiers import fit_temperature, make_classifier
 from mhstp_ros.learn.reduction import linear_map, make_reducer, standardized_pca
 
 __all__ = ['FRAME_WEIGHT', 'check_view_settings', 'fit_linear_view', 'fit_kinematics_view',
-           'fit_frame_view', 'fused_temperature']
+           'fit_frame_view', 'fit_classifier', 'fused_temperature']
 
 #: Weight of the frame-matching view's per-sample standardised scores in the fused sum
 #: (about 1 per class rank; the other views' scores weigh 1).
@@ -56,25 +56,42 @@ def check_view_settings(trajectory_steps: int, trajectory_components: int,
 
 
 def fit_linear_view(x: np.ndarray, y: np.ndarray, reducer: str, n_components: int,
-                    reducer_params: dict, classifier: str, classifier_params: dict):
-    """``(reducer, classifier)`` fitted on the view's columns ``x`` (n, d), labels ``y``."""
+                    reducer_params: dict, classifier: str, classifier_params: dict,
+                    calibrate: bool = True):
+    """``(reducer, classifier)`` fitted on the view's columns ``x`` (n, d), labels ``y``.
+
+    ``calibrate=False``: see :func:`fit_classifier`.
+    """
     red = make_reducer(reducer, n_components, **reducer_params)
     z = red.fit_transform(x, y)
-    return red, make_classifier(classifier, **classifier_params).fit(z, y)
+    return red, fit_classifier(classifier, classifier_params, z, y, calibrate)
+
+
+def fit_classifier(kind: str, params: dict, z: np.ndarray, y: np.ndarray,
+                   calibrate: bool = True):
+    """A classifier of ``kind`` fitted on reduced rows ``z``.
+
+    ``calibrate=False`` lets the SVMs skip their cross-validated temperature fits (same
+    decisions, uncalibrated confidences); the cosine rules calibrate cheaply and always do.
+    """
+    clf = make_classifier(kind, **params)
+    if not calibrate and kind in ('svm', 'rbf'):
+        return clf.fit(z, y, calibrate=False)
+    return clf.fit(z, y)
 
 
 def fit_kinematics_view(x: np.ndarray, y: np.ndarray, classifier: str,
-                        classifier_params: dict):
+                        classifier_params: dict, calibrate: bool = True):
     """``(standardised PCA, classifier)`` of the kinematics columns ``x`` (n, d)."""
     red = standardized_pca(x, max(min(x.shape[1], len(x) - 1), 1))
     z = linear_map(red, x.astype(np.float64))
-    return red, make_classifier(classifier, **classifier_params).fit(z, y)
+    return red, fit_classifier(classifier, classifier_params, z, y, calibrate)
 
 
 def fit_frame_view(x: np.ndarray, y: np.ndarray, steps: int,
-                   groups: np.ndarray | None) -> FrameNBNNClassifier:
+                   groups: np.ndarray | None, calibrate: bool = True) -> FrameNBNNClassifier:
     """The frame-matching classifier of the frame rows ``x``; ``groups`` as in its ``fit``."""
-    return FrameNBNNClassifier(int(steps)).fit(x, y, groups=groups)
+    return FrameNBNNClassifier(int(steps)).fit(x, y, groups=groups, calibrate=calibrate)
 
 
 def fused_temperature(classifiers: Sequence, weights: Sequence[float],
