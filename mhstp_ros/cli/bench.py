@@ -39,13 +39,12 @@ class Benchmark:
         name: dotted id, e.g. ``mhstp.stream.10``.
         run: ``run(ctx) -> sequence of timing samples`` in ``unit``; the median is reported.
         unit: unit of the samples, e.g. ``'ms/frame'``.
-        target: an absolute goal in ``unit`` on the development machine (printed, not
-            judged: it does not hold on another machine).
+        target: the goal in ``unit`` on the development machine; judged as the ratio
+            :attr:`ratio_target` (an absolute figure does not hold on another machine).
         thesis: the thesis' figure for the same operation, as text.
         description: one line saying what is timed.
-        reference: key of :data:`REFERENCES` the median is divided by (``None``: no ratio).
-        ratio_target: PASS when ``median * ms_per_unit / reference median`` is <= this
-            (``None`` = informative only).
+        reference: key of :data:`REFERENCES` the median is divided by (``None``: no ratio);
+            PASS when ``median * ms_per_unit / reference median`` is <= :attr:`ratio_target`.
         ms_per_unit: milliseconds per ``unit`` (1000 for seconds), so the ratio is unitless
             against the references' milliseconds.
     """
@@ -57,11 +56,26 @@ class Benchmark:
     thesis: str = ''
     description: str = ''
     reference: str | None = None
-    ratio_target: float | None = None
     ms_per_unit: float = 1.0
+
+    @property
+    def ratio_target(self) -> float | None:
+        """``target`` in reference units of the development machine (:data:`DEV_REFERENCE_MS`).
+
+        PASS/MISS is judged on this ratio, so a machine that is faster or slower as a whole
+        gets the verdict the development machine gets.
+        """
+        if self.target is None or self.reference is None:
+            return None
+        return float(self.target) * float(self.ms_per_unit) / DEV_REFERENCE_MS[self.reference]
 
 
 REGISTRY: dict[str, Benchmark] = {}
+
+#: Median of each reference on the development machine (AMD EPYC, 2 cores; the ``mhstp
+#: bench`` block of docs/results.md): the absolute targets hold there, so each target in
+#: these units is its ratio target.
+DEV_REFERENCE_MS: dict[str, float] = {'ref.frame': 0.039, 'ref.dense': 480.0}
 
 #: The yardsticks of the ratios, measured in every run on the same data: key ->
 #: (timing function in ms, description).
@@ -227,10 +241,9 @@ FRAME_REF, DENSE_REF = 'ref.frame', 'ref.dense'
 def register_benchmarks(add: Callable[[Benchmark], None]) -> None:
     """Every benchmark of ``mhstp bench``: MH-STP construction, offline and online recognisers.
 
-    Ratio targets are the absolute targets expressed in reference units of the development
-    machine (docs/results.md, ``mhstp bench``), so a machine that is slower or faster as a
-    whole gets the same verdicts; ``online.core.16`` keeps its absolute limit (one core)
-    beside its ratio.
+    Each target is judged as a ratio (:attr:`Benchmark.ratio_target`); ``online.core.16``'s
+    goal is one core (below 1 CPU second per second of stream) on the development machine.
+    The stage-2 decision cost is reported without a target.
     """
     from mhstp_ros.evaluation import benchmarks as rec
 
@@ -241,47 +254,46 @@ def register_benchmarks(add: Callable[[Benchmark], None]) -> None:
     REFERENCES[DENSE_REF] = (
         rec.reference_dense,
         'thin SVD of the centred thesis MH-STPs of every dataset sample (numpy/LAPACK), ms')
-    for cells, thesis, ratio_stream, ratio_batch in ((10, THESIS_MHSTP, 1.6, 0.40),
-                                                     (20, THESIS_MHSTP_20, 1.6, 0.40)):
+    for cells, thesis in ((10, THESIS_MHSTP), (20, THESIS_MHSTP_20)):
         add(Benchmark(
             f'mhstp.stream.{cells}', _stream(cells), 'ms/frame', 0.2, thesis,
             f'MHSTPStream.push per frame, {cells}^3 grid, joints + bone points + inter-frame',
-            FRAME_REF, ratio_stream))
+            FRAME_REF))
         add(Benchmark(
             f'mhstp.batch.{cells}', _batch(cells), 'ms/frame', 0.05, thesis,
             f'full_mhstp of a whole sequence / frames, {cells}^3x3 grid, same points',
-            FRAME_REF, ratio_batch))
+            FRAME_REF))
     add(Benchmark(
         'mhstp.batch.direction', _batch(10, directions=True), 'ms/frame', 0.05, 'n/a (ours)',
         'full_mhstp / frames of the motion-direction grid (direction_grid: arms, 6 x 10^3 x 3)',
-        FRAME_REF, 0.40))
+        FRAME_REF))
     add(Benchmark(
         'offline.ocl_fit.full', rec.bench_offline_fit, 's', 1.0,
         '~0.5 s (Matlab, 600 samples, 10^3x3; thesis Fig. 42)',
         'OrthogonalClassLearning(40).fit on the MH-STPs of every sample of the dataset '
-        '(MSR: all 557), 10x10x10x3', DENSE_REF, 5.0, 1000.0))
+        '(MSR: all 557), 10x10x10x3', DENSE_REF, 1000.0))
     add(Benchmark(
         'offline.classify.sample', rec.bench_offline_classify, 'ms/sample', 1.0,
         'thesis Fig. 43 (Matlab)',
         'reduce (OCL 40) + mean-cosine classify one precomputed 10x10x10x3 MH-STP',
-        FRAME_REF, 8.0))
+        FRAME_REF))
     add(Benchmark(
         'offline.frames.classify', rec.bench_frames_classify, 'ms/sample', 20.0,
         '-', 'frame-matching view: score one precomputed 48-instant row against a bank of '
         'every sample of the dataset (48 instants each, the same samples as ocl_fit)',
-        DENSE_REF, 0.5))
+        DENSE_REF))
     add(Benchmark('online.push', rec.bench_push, 'ms/frame', 0.5,
                   'thesis reports no per-frame online figure',
                   'RecognitionSession.push per frame and body (MH-STP window, SVM, graph, '
-                  'stage-2 decisions included), mean per sequence', FRAME_REF, 4.0))
+                  'stage-2 decisions included), mean per sequence', FRAME_REF))
     add(Benchmark('online.stage2.decision', rec.bench_stage2_decision, 'ms/decision', None,
                   '-', 'one decision made by stage 2 (full MH-STP of the run + batch '
                   'recogniser) on the runs of the test sequences; p99 beside the median',
-                  FRAME_REF, 400.0))
+                  FRAME_REF))
     add(Benchmark(f'online.core.{rec.BODIES}', rec.bench_core_bodies, 'cpu s/s', 1.0,
                   'thesis: one body', f'whole online core, {rec.BODIES} bodies pushed in '
                   f'lockstep at {rec.STREAM_HZ:g} Hz: process CPU seconds per second of '
-                  'stream (< 1: fits in one core)', FRAME_REF, 10000.0, 1000.0))
+                  'stream (< 1: fits in one core)', FRAME_REF, 1000.0))
 
 
 # ----------------------------------------------------------------------------- command
@@ -357,6 +369,7 @@ def run(args: argparse.Namespace) -> int:
         source = ctx.source
     except DataError as exc:
         raise DataError(f'{exc} (use --dataset synthetic to time on synthetic data)') from None
+    t0 = time.perf_counter()
     print(f'mhstp bench: {source}; {args.repeats} repeats; medians')
     print(f'cpu: {cpu_model()}; load average {_load()} (other work on the machine inflates '
           'the absolute figures more than the ratios)')
@@ -379,7 +392,7 @@ def run(args: argparse.Namespace) -> int:
         mean = float(np.mean(samples)) if samples.size else float('nan')
         p99 = float(np.percentile(samples, 99)) if samples.size else float('nan')
         r = ratio(median, b.ms_per_unit, refs[b.reference]) if b.reference else float('nan')
-        result = verdict(r, b.ratio_target)
+        result = verdict(r, b.ratio_target) if samples.size else 'n/a'
         target = '' if b.ratio_target is None else f'<= {b.ratio_target:g}'
         goal = '' if b.target is None else f'<= {b.target:g}'
         print(f'{n:23s} {median:9.4f} {p99:9.4f} {b.unit:11s} {r:8.3g} {target:>8s}  '
@@ -391,6 +404,7 @@ def run(args: argparse.Namespace) -> int:
                         'ratio_target': b.ratio_target, 'result': result or None,
                         'absolute_goal': b.target, 'thesis': b.thesis,
                         'n_samples': int(samples.size), 'description': b.description})
+    print(f'took {time.perf_counter() - t0:.1f} s wall time')
     if args.json:
         out = Path(args.json)
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -21,7 +21,7 @@ from mhstp_ros.offline.config import PRESET_DESCRIPTIONS, PRESETS, describe
 
 
 def _took(t0: float, args: argparse.Namespace) -> str:
-    """The closing wall-time line of an evaluation."""
+    """The closing wall-time line of an evaluation (loading the dataset included)."""
     jobs = 'automatic' if args.jobs is None else str(args.jobs)
     return f'took {time.perf_counter() - t0:.1f} s wall time (--jobs {jobs})'
 
@@ -97,6 +97,7 @@ def run_offline(args: argparse.Namespace) -> int:
     preset, cfg = config_from_args(args, PRESETS)
     sweep = ev.parse_sweep(args.sweep) if args.sweep else None
     runs = ev.sweep_configs(cfg, sweep) if sweep else [(cfg, '', '')]
+    t0 = time.perf_counter()
     dataset = load_dataset(args.dataset, progress=not args.quiet)
     dataset.samples = select_samples(dataset.samples, 'label', args.labels_only,
                                      option='--labels-only')
@@ -109,7 +110,6 @@ def run_offline(args: argparse.Namespace) -> int:
         'exclude_labels': args.exclude_labels,
         'command': ' '.join(sys.argv), 'preset': preset, 'config': to_dict(cfg),
     }
-    t0 = time.perf_counter()
     results = ev.evaluate(dataset, args.protocol, [c for c, _, _ in runs],
                           repeats=args.repeats, seed=args.seed, subsets=args.subsets,
                           tests=args.tests, progress=not args.quiet, split_by=args.split_by,

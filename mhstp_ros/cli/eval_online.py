@@ -72,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(f'--repeats must be >= 1, got {args.repeats}')
     preset, cfg = online_config(args, () if args.mode is None else (f'mode={args.mode}',))
     seed = args.seed if args.seed is not None else getattr(cfg, 'random_state', 0)
+    t0 = time.perf_counter()
     dataset = load_dataset(args.dataset)
     if args.labels_only:
         dataset = Dataset(dataset.name, select_samples(dataset.samples, 'label', args.labels_only,
@@ -86,7 +87,6 @@ def run(args: argparse.Namespace) -> int:
           f'{args.repeats}, seed {seed}'
           f'{split_note(args)}',
           flush=True)
-    t0 = time.perf_counter()
     seg, streams, neutral, novelty = [], [], [], []
     if args.neutral_report is not None:
         methods = ['auto', 'motion']
@@ -131,7 +131,7 @@ def run(args: argparse.Namespace) -> int:
                                       repeats=args.repeats, seed=seed,
                                       progress=progress, split_by=args.split_by)
         print(ev.format_novelty(novelty))
-    print(f'took {time.perf_counter() - t0:.0f} s')
+    print(f'took {time.perf_counter() - t0:.1f} s wall time (loading the dataset included)')
     if args.json:
         params = {'dataset': args.dataset, 'protocol': args.protocol, 'repeats': args.repeats,
                   'seed': seed, 'split_by': args.split_by, 'preset': preset,
