@@ -146,9 +146,8 @@ class OfflineRecognizer:
         y = np.array([s.label for s in samples])[source]
         return self.fit_features(x, y, groups=source)
 
-    def fit_features(self, x: np.ndarray, y: np.ndarray,
-                     groups: np.ndarray | None = None, *,
-                     calibrate: bool = True) -> OfflineRecognizer:
+    def fit_features(self, x: np.ndarray, y: np.ndarray, groups: np.ndarray | None = None,
+                     *, calibrate: bool = True) -> OfflineRecognizer:
         """Fit every view on precomputed feature rows (needs ``featurizer_``).
 
         ``groups`` (one per row, e.g. the ``source`` of
