@@ -84,6 +84,5 @@ def test_online_entries_run_on_a_tiny_real_input(datasets):
     assert push and all(v > 0 for v in push)
     decisions = rec.bench_stage2_decision(ctx)
     assert all(v > 0 for v in decisions)
-    assert 'decide' not in vars(ctx._cache['online_model'][0])    # timing wrapper removed
     (core,) = rec.bench_core_bodies(ctx, seconds=1.0)
     assert 0 < core < math.inf

@@ -287,8 +287,8 @@ def register_benchmarks(add: Callable[[Benchmark], None]) -> None:
                   'RecognitionSession.push per frame and body (MH-STP window, SVM, graph, '
                   'stage-2 decisions included), mean per sequence', FRAME_REF))
     add(Benchmark('online.stage2.decision', rec.bench_stage2_decision, 'ms/decision', None,
-                  '-', 'one decision made by stage 2 (full MH-STP of the run + batch '
-                  'recogniser) on the runs of the test sequences; p99 beside the median',
+                  '-', 'one session call (push or flush) that returned a stage-2 decision '
+                  '(full MH-STP of the run + batch recogniser) on the test runs; p99 beside',
                   FRAME_REF))
     add(Benchmark(f'online.core.{rec.BODIES}', rec.bench_core_bodies, 'cpu s/s', 1.0,
                   'thesis: one body', f'whole online core, {rec.BODIES} bodies pushed in '

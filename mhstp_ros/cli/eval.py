@@ -20,10 +20,20 @@ from mhstp_ros.io.datasets import load_dataset
 from mhstp_ros.offline.config import PRESET_DESCRIPTIONS, PRESETS, describe
 
 
-def _took(t0: float, args: argparse.Namespace) -> str:
-    """The closing wall-time line of an evaluation (loading the dataset included)."""
+def _took(t0: float, args: argparse.Namespace, results: list) -> str:
+    """The closing wall-time line of an evaluation (loading the dataset included).
+
+    Also the CPU time of the split jobs, summed over the splits of every feature group
+    (each group's splits counted once), which other work on the machine inflates less.
+    """
     jobs = 'automatic' if args.jobs is None else str(args.jobs)
-    return f'took {time.perf_counter() - t0:.1f} s wall time (--jobs {jobs})'
+    cpu = {}
+    for cells in results:
+        for c in cells:
+            for name, sec in zip(c.split_names, c.cpu_seconds, strict=False):
+                cpu[(c.subset, c.test, name, sec)] = sec
+    return (f'took {time.perf_counter() - t0:.1f} s wall time, {sum(cpu.values()):.1f} s CPU '
+            f'in the split jobs (--jobs {jobs})')
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -120,7 +130,7 @@ def run_offline(args: argparse.Namespace) -> int:
           + (f'; sweep {" ".join(args.sweep)}' if sweep else ''))
     if sweep:
         print(ev.format_sweep(results, [(r, c) for _, r, c in runs]))
-        print(_took(t0, args))
+        print(_took(t0, args, results))
         if args.json:
             doc = {'protocol': args.protocol, 'sweep': sweep, 'params': params, 'runs': [
                 {'features': r, 'model': c, 'config': to_dict(rc),
@@ -130,7 +140,7 @@ def run_offline(args: argparse.Namespace) -> int:
         return 0
     (cells,) = results
     print(ev.format_table(cells, args.protocol))
-    print(_took(t0, args))
+    print(_took(t0, args, results))
     if args.plots:
         paths = save_confusion_plots(cells, args.plots)
         print(f'wrote {len(paths)} confusion matrices to {args.plots}')

@@ -202,30 +202,36 @@ def bench_push(ctx) -> list[float]:
 
 
 def bench_stage2_decision(ctx) -> list[float]:
-    """Milliseconds of each decision that stage 2 made while replaying the test sequences.
+    """Milliseconds of each session call that returned a stage-2 decision.
 
-    The recognizer's ``decide`` is timed on every run a session closes; the samples are
-    the calls whose decision came from stage 2 (the full MH-STP of the run and the batch
-    recogniser), so their median and 99th percentile are the cost of one stage-2 decision
-    on real runs.
+    The test sequences are replayed as in :func:`bench_push` (at most twice); every
+    ``push`` or ``flush`` that returns a decision made by stage 2 (the full MH-STP of the
+    run and the batch recogniser) is one sample: the cost of deciding a run by stage 2 on
+    real runs, plus the one frame of window work that closed it. Only the session's public
+    API is used, so the figure means the same whatever stage 2 does inside.
     """
     rec, test = _online_model(ctx)
-    decide = rec.decide
     times: list[float] = []
 
-    def timed(*args, **kwargs):
+    def timed(call, *args) -> None:
         t0 = time.perf_counter()
-        d = decide(*args, **kwargs)
-        if getattr(d, 'stage', None) == 2:
-            times.append((time.perf_counter() - t0) * 1e3)
-        return d
+        decisions = call(*args)
+        ms = (time.perf_counter() - t0) * 1e3
+        if any(getattr(d, 'stage', None) == 2 for d in decisions or ()):
+            times.append(ms)
 
-    rec.decide = timed
-    try:
-        for _ in range(max(1, min(ctx.repeats, 2))):
-            _replay(rec.new_session(), test)
-    finally:
-        del rec.decide
+    for _ in range(max(1, min(ctx.repeats, 2))):
+        session = rec.new_session()
+        t_next = 0.0
+        for s in test:
+            seq = s.segment()
+            for t, p in zip(seq.times, seq.positions, strict=True):
+                try:
+                    timed(session.push, 0, t_next + float(t - seq.times[0]), p)
+                except ValueError:
+                    pass
+            timed(session.flush, t_next + float(seq.times[-1] - seq.times[0]))
+            t_next += float(seq.times[-1] - seq.times[0]) + 5.0
     return times
 
 

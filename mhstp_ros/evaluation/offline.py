@@ -85,7 +85,11 @@ SKELETON_FFT = {
 
 @dataclass
 class CellResult:
-    """Accuracies of one (subset, test) over its splits."""
+    """Accuracies of one (subset, test) over its splits.
+
+    ``cpu_seconds`` is, per split, the CPU time of its job (featurising and fitting every
+    configuration that shares its features).
+    """
 
     subset: str
     test: str
@@ -96,6 +100,7 @@ class CellResult:
     labels: list[str] = field(default_factory=list)
     confusion: np.ndarray | None = None
     seconds_per_sample: list[float] = field(default_factory=list)
+    cpu_seconds: list[float] = field(default_factory=list)
 
     @property
     def mean(self) -> float:
@@ -211,6 +216,7 @@ def evaluate(dataset: Dataset, protocol: str,
                     cell.n_train.append(int(len(split.train)))
                     cell.split_names.append(split.name)
                     cell.seconds_per_sample.append(res.seconds_per_sample)
+                    cell.cpu_seconds.append(res.cpu_seconds)
                     np.add.at(cell.confusion,
                               (np.array([lab_idx[v] for v in y_te]),
                                np.array([lab_idx[v] for v in res.pred])), 1)

@@ -40,10 +40,14 @@ class SplitOutcome:
     Attributes:
         pred: (n_test,) predicted labels.
         seconds_per_sample: featurising plus classifying one test sample, seconds.
+        cpu_seconds: process CPU time of the whole split job (features and every model of
+            its feature group), seconds; less sensitive to other work on the machine than
+            wall time.
     """
 
     pred: np.ndarray
     seconds_per_sample: float
+    cpu_seconds: float = float('nan')
 
 
 def learns_from_training(featurizer: MHSTPFeaturizer) -> bool:
@@ -101,6 +105,7 @@ def run_split(configs: Sequence[OfflineConfig], samples: Sequence[Sample], split
     ``cache`` supplies them when they do not depend on the training samples. Models are
     fitted without calibration (the predictions do not use the softmax temperatures).
     """
+    c0 = time.process_time()
     y_all = np.array([s.label for s in samples])
     train = [samples[i] for i in split.train]
     test = [samples[i] for i in split.test]
@@ -125,6 +130,9 @@ def run_split(configs: Sequence[OfflineConfig], samples: Sequence[Sample], split
         pred = model.predict_features(x_te)
         cls_s = (time.perf_counter() - t1) / max(len(test), 1)
         out.append(SplitOutcome(pred, feat_s + cls_s))
+    cpu = time.process_time() - c0
+    for o in out:
+        o.cpu_seconds = cpu
     return out
 
 
