@@ -75,7 +75,7 @@ REGISTRY: dict[str, Benchmark] = {}
 #: Median of each reference on the development machine (AMD EPYC, 2 cores; the ``mhstp
 #: bench`` block of docs/results.md): the absolute targets hold there, so each target in
 #: these units is its ratio target.
-DEV_REFERENCE_MS: dict[str, float] = {'ref.frame': 0.039, 'ref.dense': 480.0}
+DEV_REFERENCE_MS: dict[str, float] = {'ref.frame': 0.040, 'ref.dense': 110.0}
 
 #: The yardsticks of the ratios, measured in every run on the same data: key ->
 #: (timing function in ms, description).
@@ -253,7 +253,8 @@ def register_benchmarks(add: Callable[[Benchmark], None]) -> None:
         'ms/frame')
     REFERENCES[DENSE_REF] = (
         rec.reference_dense,
-        'thin SVD of the centred thesis MH-STPs of every dataset sample (numpy/LAPACK), ms')
+        'Gram-matrix PCA (x @ x.T, eigh) of the centred thesis MH-STPs of every dataset '
+        'sample (numpy BLAS/LAPACK), ms')
     for cells, thesis in ((10, THESIS_MHSTP), (20, THESIS_MHSTP_20)):
         add(Benchmark(
             f'mhstp.stream.{cells}', _stream(cells), 'ms/frame', 0.2, thesis,
@@ -393,7 +394,7 @@ def run(args: argparse.Namespace) -> int:
         p99 = float(np.percentile(samples, 99)) if samples.size else float('nan')
         r = ratio(median, b.ms_per_unit, refs[b.reference]) if b.reference else float('nan')
         result = verdict(r, b.ratio_target) if samples.size else 'n/a'
-        target = '' if b.ratio_target is None else f'<= {b.ratio_target:g}'
+        target = '' if b.ratio_target is None else f'<= {b.ratio_target:.3g}'
         goal = '' if b.target is None else f'<= {b.target:g}'
         print(f'{n:23s} {median:9.4f} {p99:9.4f} {b.unit:11s} {r:8.3g} {target:>8s}  '
               f'{result:6s} {goal:>8s}  {b.thesis}')

@@ -7,8 +7,8 @@ registry and the targets, so the recognisers never import it.
 Two yardsticks are measured in the same run on the same data, so a figure can be read as a
 ratio that holds on a faster or slower machine: :func:`reference_frame` (a naive per-frame
 MH-STP in plain numpy, the interpreter-bound kind of work of the streaming paths) and
-:func:`reference_dense` (an SVD of the thesis MH-STPs, the BLAS-bound kind of work of the
-fits). Their code is deliberately simple and fixed: it must not get faster when the
+:func:`reference_dense` (a Gram-matrix PCA of the thesis MH-STPs, the BLAS-bound kind of
+work of the fits). Their code is deliberately simple and fixed: it must not get faster when the
 pipeline does.
 """
 
@@ -80,18 +80,19 @@ def reference_frame(ctx) -> list[float]:
 
 
 def reference_dense(ctx) -> list[float]:
-    """Milliseconds of a thin SVD of the centred thesis MH-STPs of the bench dataset.
+    """Milliseconds of a plain PCA by the Gram matrix of the centred thesis MH-STPs.
 
-    The same (n_samples, 3000) matrix as ``offline.ocl_fit.full`` (every sample of the
-    dataset, float64).
+    The same (n_samples, 3000) float64 matrix as ``offline.ocl_fit.full`` (every sample
+    of the dataset): ``x @ x.T`` and its ``eigh``, the BLAS and LAPACK work a reducer fit
+    is made of. At least 9 repeats (the median of a short LAPACK call is noisy).
     """
     x, _ = _bench_features(ctx)
     x = np.asarray(x, dtype=np.float64)
     x = x - x.mean(axis=0)
     out = []
-    for _ in range(max(ctx.repeats, 3)):
+    for _ in range(max(ctx.repeats, 9)):
         t0 = time.perf_counter()
-        np.linalg.svd(x, full_matrices=False)
+        np.linalg.eigh(x @ x.T)
         out.append((time.perf_counter() - t0) * 1e3)
     return out
 
