@@ -289,7 +289,7 @@ def register_benchmarks(add: Callable[[Benchmark], None]) -> None:
                   'stage-2 decisions included), mean per sequence', FRAME_REF))
     add(Benchmark('online.stage2.decision', rec.bench_stage2_decision, 'ms/decision', None,
                   '-', 'one session call (push or flush) that returned a stage-2 decision '
-                  '(full MH-STP of the run + batch recogniser) on the test runs; p99 beside',
+                  '(full MH-STP of the run + batch recogniser) on the test runs (p50, p99)',
                   FRAME_REF))
     add(Benchmark(f'online.core.{rec.BODIES}', rec.bench_core_bodies, 'cpu s/s', 1.0,
                   'thesis: one body', f'whole online core, {rec.BODIES} bodies pushed in '
