@@ -95,8 +95,8 @@ def test_feature_cache_rows_equal_per_split_featurisation(kard_slice):
 
 def test_cached_evaluation_equals_the_uncached_one(kard_slice):
     cfg = _thesis_size_config(augmentation=PRESETS['default'].augmentation)
-    _same(ev.evaluate(kard_slice, 'loso', [cfg], cache=True)[0],
-          ev.evaluate(kard_slice, 'loso', [cfg], cache=False)[0])
+    _same(ev.evaluate(kard_slice, 'loso', [cfg], cache=True, jobs=2)[0],
+          ev.evaluate(kard_slice, 'loso', [cfg], cache=False, jobs=1)[0])
 
 
 def test_uncalibrated_fit_makes_the_same_predictions(kard_slice):
