@@ -78,11 +78,13 @@ def fitted(request):
 
 def test_saves_exactly_the_listed_attributes_and_restores_them_through_a_file(fitted, tmp_path):
     arrays = fitted.to_arrays()
-    assert sorted(arrays) == sorted(type(fitted).FITTED)
+    assert sorted(arrays) == sorted(fitted.saved_fitted())
+    assert set(fitted.saved_fitted()) <= set(type(fitted).FITTED)
     path = model_io.save_model(tmp_path / 'm.npz', arrays, {'kind': 'test-kind'})
     loaded, _ = model_io.load_model(path, 'test-kind')
     back = type(fitted).from_arrays(loaded, fitted.get_params())
-    for name, dtype in type(fitted).fitted_dtypes().items():
+    for name in fitted.saved_fitted():
+        dtype = type(fitted).fitted_dtypes()[name]
         want, got = getattr(fitted, name), getattr(back, name)
         if dtype in (float, int):
             assert type(got) is dtype and got == want, name
@@ -106,7 +108,7 @@ def test_restored_estimator_decides_as_the_fitted_one(fitted):
 
 def test_a_missing_or_stray_array_is_refused_by_name(fitted):
     arrays = fitted.to_arrays()
-    for name in type(fitted).FITTED:
+    for name in fitted.saved_fitted():
         with pytest.raises(ModelError, match=f"lacks the array '{name}'"):
             type(fitted).from_arrays({k: v for k, v in arrays.items() if k != name},
                                      fitted.get_params())
@@ -117,7 +119,8 @@ def test_a_missing_or_stray_array_is_refused_by_name(fitted):
 def test_an_array_of_the_wrong_kind_or_shape_is_refused(fitted):
     arrays = fitted.to_arrays()
     params = fitted.get_params()
-    floats = [n for n, d in type(fitted).fitted_dtypes().items() if d is np.float64]
+    floats = [n for n, d in type(fitted).fitted_dtypes().items()
+              if d is np.float64 and n in arrays]
     cls = type(fitted)
     text = {**arrays, floats[0]: np.full(arrays[floats[0]].shape, 'x')}
     with pytest.raises(ModelError, match=f"'{floats[0]}'.*dtype <U1, float64 expected"):

@@ -178,7 +178,7 @@ def test_kinematics_model_round_trips_and_refuses_a_damaged_file(tmp_path):
                                m.predict_proba(speed_samples(12)))
     with np.load(path, allow_pickle=False) as npz:
         data = {k: npz[k] for k in npz.files}
-    for drop in ('fusion_temperature_', 'kinreducer_components_', 'kinclassifier_coef_'):
+    for drop in ('fusion_temperature_', 'kinreducer_offset_', 'kinclassifier_coef_'):
         np.savez(tmp_path / 'broken.npz', **{k: v for k, v in data.items() if k != drop})
         with pytest.raises(ModelError, match='broken.npz'):
             OfflineRecognizer.load(tmp_path / 'broken.npz')

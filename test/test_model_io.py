@@ -156,10 +156,11 @@ def test_offline_load_malformed_model_is_one_model_error(tmp_path, change):
     assert OfflineRecognizer.load(tmp_path / 'ok.npz').classes_.tolist() == ['a', 'b', 'c']
 
 
-def test_schema_1_files_are_refused_with_a_retrain_hint(tmp_path):
+@pytest.mark.parametrize('old', range(1, model_io.MIN_SCHEMA_VERSION))
+def test_old_schema_files_are_refused_with_a_retrain_hint(tmp_path, old):
     path = model_io.save_model(tmp_path / 'm.npz', {'a': np.zeros(2)}, {'kind': 'test-kind'})
-    _rewrite_meta(path, schema_version=1)
-    with pytest.raises(ModelError, match=r'schema version 1 is no longer read.*mhstp train'):
+    _rewrite_meta(path, schema_version=old)
+    with pytest.raises(ModelError, match=rf'schema version {old} is no longer read.*mhstp train'):
         model_io.load_model(path, 'test-kind')
 
 

@@ -624,7 +624,7 @@ def test_batch_stage2_is_the_offline_recognizer_on_the_run_frames(recognizer, sa
     # of positions and velocities of 20 joints)
     assert m2.featurizer_.n_mhstp_features == 3 * 15 ** 3 + 5 * 20 ** 3 + 6 * 3 * 10 ** 3
     assert m2.featurizer_.n_trajectory_features == 2 * 16 * 20 * 3
-    assert m2.trajectory_reducer_.components_.shape[1] == 2 * 16 * 20 * 3
+    assert m2.trajectory_reducer_.n_features_in_ == 2 * 16 * 20 * 3
     assert [g.directions for g in m2.featurizer_.grids] == [0, 0, 6]
     assert m2.classifier == 'rbf'
 

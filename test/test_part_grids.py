@@ -137,7 +137,7 @@ def test_offline_model_with_arm_grid_and_augmentation_roundtrip(tmp_path):
     samples = _samples()
     model = OfflineRecognizer(MHSTPConfig(), reducer='pca', n_components=5, classifier='svm',
                               extra_grids=(arm_grid(MHSTPConfig()),), augment=True).fit(samples)
-    assert model.reducer_.components_.shape[1] == model.featurizer_.n_features
+    assert model.reducer_.n_features_in_ == model.featurizer_.n_features
     path = model.save(tmp_path / 'm.npz')
     again = OfflineRecognizer.load(path)
     assert again.extra_grids == model.extra_grids and again.augment

@@ -191,7 +191,7 @@ def test_fused_model_round_trips_and_refuses_a_damaged_file(tmp_path):
     np.testing.assert_allclose(back.predict_proba(_samples()), m.predict_proba(_samples()))
     with np.load(path, allow_pickle=False) as npz:
         data = {k: npz[k] for k in npz.files}
-    for drop in ('fusion_temperature_', 'trajreducer_components_'):
+    for drop in ('fusion_temperature_', 'trajreducer_offset_', 'trajreducer_support_mask_'):
         broken = {k: v for k, v in data.items() if k != drop}
         np.savez(tmp_path / 'broken.npz', **broken)
         with pytest.raises(ModelError, match='broken.npz'):

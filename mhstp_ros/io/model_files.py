@@ -35,9 +35,10 @@ __all__ = ['SCHEMA_VERSION', 'MIN_SCHEMA_VERSION', 'save_model', 'load_model',
            'state_arrays', 'restore_state']
 
 #: Schema version written by this code.
-SCHEMA_VERSION = 2
-#: Oldest schema version this code can read: files of schema 1 must be retrained.
-MIN_SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
+#: Oldest schema version this code can read: files of schema 1 and 2 (linear reducers over
+#: every input column, the kernel SVM's normalisation stored) must be retrained.
+MIN_SCHEMA_VERSION = 3
 _META = '__meta__'
 
 

@@ -376,13 +376,15 @@ class KernelSVMClassifier(LinearSVMClassifier):
     landmarks ``L`` = the training rows (a seeded random subset of ``max_landmarks`` if
     there are more), and a one-vs-rest linear SVM is trained on ``phi``: with every training
     row as a landmark, ``phi(x) . phi(y)`` is the kernel itself on the span of the training
-    set, i.e. a kernel SVM, but the fitted state is plain arrays (landmarks, the
-    ``K^{-1/2}`` matrix, weights) that the model files can hold without pickle.
+    set, i.e. a kernel SVM, but the fitted state is plain arrays (landmarks, weights) that
+    the model files can hold without pickle. The ``K_LL^{-1/2}`` matrix
+    (``normalization_``, (m, m)) is derived from the landmarks, so it is computed again on
+    load rather than stored.
     The softmax temperature's 3-fold scores share the landmarks with the held-out rows
     (slightly optimistic confidences; the decision is unaffected).
     """
 
-    FITTED = (*LinearSVMClassifier.FITTED, 'landmarks_', 'normalization_')
+    FITTED = (*LinearSVMClassifier.FITTED, 'landmarks_')
 
     def __init__(self, C: float = 10.0, *, gamma: float = 0.5, max_landmarks: int = 1000,
                  max_iter: int = 20000, random_state: int = 0):
@@ -412,16 +414,23 @@ class KernelSVMClassifier(LinearSVMClassifier):
             rng = np.random.default_rng(self.random_state)
             rows = np.sort(rng.choice(len(X), int(self.max_landmarks), replace=False))
         self.landmarks_ = _unit_rows(X[rows])
-        w, v = np.linalg.eigh(self._kernel(self.landmarks_))
-        self.normalization_ = (v / np.sqrt(np.maximum(w, 1e-12))) @ v.T
+        self._set_normalization()
         return super().fit(X, y)
 
+    def _set_normalization(self) -> None:
+        """``normalization_ = K_LL^{-1/2}`` of the landmarks (fit and load alike)."""
+        w, v = np.linalg.eigh(self._kernel(self.landmarks_))
+        self.normalization_ = (v / np.sqrt(np.maximum(w, 1e-12))) @ v.T
+
     def _check_state(self) -> None:
-        """A (m, m) map and one weight per landmark; inputs are as wide as the landmarks."""
+        """One weight per landmark; inputs are as wide as the landmarks; the map rebuilt."""
         super()._check_state()
         m, d = dims(self.landmarks_, 2)
-        check_shapes(self, 'kernel SVM', {'landmarks_': (m, d), 'normalization_': (m, m),
+        check_shapes(self, 'kernel SVM', {'landmarks_': (m, d),
                                           'coef_': (self.classes_.size, m)})
+        if not float(self.gamma) > 0:
+            raise ModelError(f'kernel SVM: gamma must be > 0, got {self.gamma!r}')
+        self._set_normalization()
         self.n_features_in_ = d
 
 

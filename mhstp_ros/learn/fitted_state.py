@@ -162,9 +162,18 @@ class FittedArrays:
         """The dtype of every fitted attribute (float64 unless ``FITTED_DTYPES`` says)."""
         return {name: cls.FITTED_DTYPES.get(name, np.float64) for name in cls.FITTED}
 
+    def saved_fitted(self) -> tuple[str, ...]:
+        """The attributes :meth:`to_arrays` writes (``FITTED``; a layout's subset)."""
+        return tuple(self.FITTED)
+
+    @classmethod
+    def _names_in(cls, arrays: Mapping[str, np.ndarray]) -> tuple[str, ...]:
+        """The attributes :meth:`from_arrays` restores from ``arrays`` (``FITTED``)."""
+        return tuple(cls.FITTED)
+
     def to_arrays(self) -> dict[str, np.ndarray]:
-        """The fitted state as plain arrays, one per ``FITTED`` attribute, under its name."""
-        return state_arrays(self, self.FITTED, dtypes=self.fitted_dtypes())
+        """The fitted state as plain arrays, one per :meth:`saved_fitted` attribute."""
+        return state_arrays(self, self.saved_fitted(), dtypes=self.fitted_dtypes())
 
     @classmethod
     def from_arrays(cls, arrays: Mapping[str, np.ndarray], params: dict | None = None) -> Self:
@@ -175,11 +184,12 @@ class FittedArrays:
                 inconsistent with the others (:meth:`_check_state`).
         """
         obj = cls(**(params or {}))
-        stray = sorted(set(arrays) - set(cls.FITTED))
+        names = cls._names_in(arrays)
+        stray = sorted(set(arrays) - set(names))
         if stray:
             raise ModelError(f'arrays {stray} are not part of a fitted {cls.__name__} '
                              '(written by other code, or damaged; retrain the model)')
-        restore_state(obj, arrays, cls.FITTED, dtypes=cls.fitted_dtypes())
+        restore_state(obj, arrays, names, dtypes=cls.fitted_dtypes())
         obj._check_state()
         return obj
 

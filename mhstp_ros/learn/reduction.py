@@ -43,6 +43,9 @@ cost per sample is the ``N (2M - 1) + M`` operations of the thesis' section 5.2.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import ClassVar
+
 import numpy as np
 from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.utils.multiclass import check_classification_targets
@@ -50,6 +53,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.learn.fitted_state import FittedArrays, check_shapes, dims
+from mhstp_ros.learn.sparse_rows import pack_rows, unpack_rows
 
 __all__ = ['OrthogonalClassLearning', 'PCAReducer', 'REDUCERS', 'make_reducer',
            'reducer_from_arrays', 'linear_map', 'standardized_pca']
@@ -89,15 +93,20 @@ def _check_n_components(n_components: object, n_samples: int, n_features: int,
     return n_components
 
 
-def _pca_basis(x: np.ndarray, n_components: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Mean, top principal directions (rows) and singular values of ``x``.
+def _pca_basis(x: np.ndarray, n_components: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
+    """Mean, top principal directions (rows), singular values and span coefficients of ``x``.
 
     Directions beyond the rank of the centred data carry no information about the training
-    set; they are returned as zero rows so they map every sample to 0.
+    set; they are returned as zero rows so they map every sample to 0. The coefficients
+    ``coef`` (n_components, n_samples) give the directions as combinations of the centred
+    training rows, ``vt = coef @ (x - mean)``, on the Gram path (fewer samples than
+    features); ``None`` on the SVD path.
     """
     mean = x.mean(axis=0)
     xc = x - mean
     n, d_in = xc.shape
+    coef = None
     if n < d_in:
         # n_samples << n_features (hundreds of MH-STPs of thousands of cells): the
         # eigendecomposition of the (n, n) Gram matrix gives the same top directions several
@@ -107,8 +116,10 @@ def _pca_basis(x: np.ndarray, n_components: int) -> tuple[np.ndarray, np.ndarray
         dead = ~_live(evals, n, d_in)[order]
         s = np.sqrt(np.clip(evals[order], 0.0, None))
         s[dead] = 0.0
-        vt = (xc.T @ u[:, order]).T
-        vt[~dead] /= s[~dead, None]
+        coef = u[:, order].T.copy()
+        coef[~dead] /= s[~dead, None]
+        coef[dead] = 0.0
+        vt = coef @ xc
     else:
         _, s, vt = np.linalg.svd(xc, full_matrices=False)
         dead = ~_live(s, n, d_in)[:n_components]
@@ -121,31 +132,165 @@ def _pca_basis(x: np.ndarray, n_components: int) -> tuple[np.ndarray, np.ndarray
         signs = np.sign(vt[np.arange(vt.shape[0]), np.argmax(np.abs(vt), axis=1)])
         signs[signs == 0] = 1.0
         vt *= signs[:, None]
-    return mean, vt, s
+        if coef is not None:
+            coef *= signs[:, None]
+    return mean, vt, s, coef
 
 
 class _LinearReducer(FittedArrays, TransformerMixin, BaseEstimator):
-    """Shared transform/serialisation of a fitted ``z = (x - mean_) @ components_.T - offset_``.
+    """Shared transform/serialisation of a fitted ``z = (x - mean) @ components.T - offset_``.
 
-    Fitted state: ``mean_`` (n_features,), ``components_`` (n_components, n_features) and
-    ``offset_`` (n_components,).
+    Only the *support* columns enter the map: the columns with non-zero training variance
+    (an MH-STP cell that no training sample touches has a zero column in every direction
+    learned from the centred training rows, so dropping it changes no output).
+
+    Fitted state: ``support_`` (n_support,) column indices into the ``n_features_in_``
+    input columns, ``mean_`` (n_support,) the training mean of those columns,
+    ``components_`` (n_components, n_support) the map on them and ``offset_``
+    (n_components,). A map learned on fewer training rows than support columns (the Gram
+    path of the PCA) also keeps the rows it is a combination of: ``span_coef_``
+    (n_components, n_samples), ``span_mask_`` / ``span_values_`` (the training rows on the
+    support columns, :mod:`mhstp_ros.learn.sparse_rows`), with ``components_ = span_coef_ @
+    (rows - mean_)`` and ``mean_`` the rows' mean; when those take fewer bytes than the
+    dense map, a model file stores them instead of ``mean_`` and ``components_``
+    (:meth:`saved_fitted`), and the map is rebuilt from them on load.
     """
 
-    FITTED = ('mean_', 'components_', 'offset_')
+    #: Arrays of every layout: the input width (one int), the support as a packed bit mask
+    #: over the input columns, the offset.
+    COMMON: ClassVar[tuple[str, ...]] = ('n_features_in_', 'support_mask_', 'offset_')
+    #: The two ways of storing the map on the support: dense, or as training rows.
+    LAYOUTS: ClassVar[dict[str, tuple[str, ...]]] = {
+        'dense': ('mean_', 'components_'),
+        'span': ('span_coef_', 'span_mask_', 'span_values_'),
+    }
+    FITTED = ('n_features_in_', 'support_mask_', 'offset_', 'mean_', 'components_',
+              'span_coef_', 'span_mask_', 'span_values_')
+    FITTED_DTYPES = {'n_features_in_': int, 'support_mask_': np.uint8,
+                     'span_mask_': np.uint8}
 
     def transform(self, X) -> np.ndarray:
         """Map ``X`` (n_samples, n_features) to (n_samples, n_components) float64."""
         check_is_fitted(self, 'components_')
         X = validate_data(self, X, reset=False, dtype=np.float64)
-        return (X - self.mean_) @ self.components_.T - self.offset_
+        return linear_map(self, X)
+
+    def _set_map(self, mean: np.ndarray, components: np.ndarray, x: np.ndarray,
+                 coef: np.ndarray | None) -> None:
+        """Keep the support columns of a map fitted on ``x``; its span if it is smaller."""
+        self.n_features_in_ = x.shape[1]
+        support = np.flatnonzero(np.ptp(x, axis=0) != 0) if len(x) else np.arange(0)
+        self.support_ = support
+        self.support_mask_ = np.packbits(_column_mask(support, x.shape[1]))
+        if coef is not None:
+            mask, values = pack_rows(x[:, support])
+            if coef.nbytes + mask.nbytes + values.nbytes < components[:, support].nbytes:
+                self.span_coef_, self.span_mask_, self.span_values_ = coef, mask, values
+                self._map_from_span()
+                return
+        self.drop_span()
+        self.mean_ = mean[support]
+        self.components_ = components[:, support]
+        self._columns = _columns(support, x.shape[1])
+
+    def drop_span(self) -> None:
+        """Forget the training rows: the map is stored dense (e.g. after rescaling it)."""
+        for name in self.LAYOUTS['span']:
+            self.__dict__.pop(name, None)
+
+    def _map_from_span(self) -> None:
+        """``mean_`` and ``components_`` from the stored training rows (fit and load alike)."""
+        n_support = self.support_.size
+        rows = unpack_rows(self.span_mask_, self.span_values_, n_support,
+                           f'{type(self).__name__} span rows')
+        coef = np.asarray(self.span_coef_, dtype=np.float64)
+        if coef.ndim != 2 or coef.shape[1] != rows.shape[0]:
+            raise ModelError(f'reducer arrays disagree: span_coef_ has shape {coef.shape}, '
+                             f'expected (?, {rows.shape[0]})')
+        self.mean_ = np.asarray(rows.mean(axis=0)).ravel()
+        self.components_ = np.asarray(rows.T @ coef.T).T - np.outer(coef.sum(axis=1),
+                                                                      self.mean_)
+        self._columns = _columns(self.support_, self.n_features_in_)
+
+    def layout(self) -> str:
+        """``'span'`` when the map is kept as training rows, else ``'dense'``."""
+        return 'span' if hasattr(self, 'span_coef_') else 'dense'
+
+    def saved_fitted(self) -> tuple[str, ...]:
+        """:attr:`COMMON`, the arrays of :meth:`layout`, then the subclass's own."""
+        return self._layout_names(self.layout())
+
+    @classmethod
+    def _layout_names(cls, layout: str) -> tuple[str, ...]:
+        mapped = {*cls.COMMON, *(n for names in cls.LAYOUTS.values() for n in names)}
+        return (*cls.COMMON, *cls.LAYOUTS[layout], *(n for n in cls.FITTED if n not in mapped))
+
+    @classmethod
+    def _names_in(cls, arrays: Mapping[str, np.ndarray]) -> tuple[str, ...]:
+        """The names of the one layout ``arrays`` hold; neither or both is refused."""
+        found = [k for k, names in cls.LAYOUTS.items() if set(names) & set(arrays)]
+        if len(found) != 1:
+            raise ModelError(f'{cls.__name__} arrays must hold exactly one layout of the map '
+                             f'({" or ".join(map(str, cls.LAYOUTS.values()))}), found '
+                             f'{sorted(arrays)}')
+        return cls._layout_names(found[0])
+
+    @classmethod
+    def from_map(cls, mean: np.ndarray, components: np.ndarray,
+                 offset: np.ndarray | None = None, params: dict | None = None):
+        """A fitted reducer of the dense map ``mean`` (D,), ``components`` (d, D).
+
+        Columns where every component is zero are left out of the support (exactly the
+        same outputs). For maps learned elsewhere (e.g. a PCA of stream windows).
+        """
+        mean = np.asarray(mean, dtype=np.float64)
+        components = np.asarray(components, dtype=np.float64)
+        d, n_in = dims(components, 2)
+        if mean.shape != (n_in,) or d < 0:
+            raise ModelError(f'from_map: mean {mean.shape} and components '
+                             f'{components.shape} disagree')
+        obj = cls(**(params or {}))
+        support = np.flatnonzero(np.any(components != 0, axis=0))
+        obj.n_features_in_ = n_in
+        obj.support_ = support
+        obj.support_mask_ = np.packbits(_column_mask(support, n_in))
+        obj.mean_, obj.components_ = mean[support], components[:, support]
+        obj.offset_ = np.zeros(d) if offset is None else np.asarray(offset, np.float64)
+        obj._check_state()
+        return obj
+
+    def dense_components(self) -> np.ndarray:
+        """The map over all ``n_features_in_`` columns, (n_components, n_features_in_)."""
+        out = np.zeros((self.components_.shape[0], self.n_features_in_))
+        out[:, self.support_] = self.components_
+        return out
 
     def _check_state(self) -> None:
-        """A mean as wide as the map's rows, one offset per output dimension."""
-        d, n_in = dims(self.components_, 2)
-        check_shapes(self, 'reducer', {'mean_': (n_in,), 'components_': (d, n_in),
+        """Support inside the input width; a mean per support column; an offset per row."""
+        n_in = int(self.n_features_in_)
+        if n_in < 0:
+            raise ModelError(f'reducer arrays: n_features_in_ must be >= 0, got {n_in}')
+        check_shapes(self, 'reducer', {'support_mask_': ((n_in + 7) // 8,)})
+        self.support_ = np.flatnonzero(np.unpackbits(self.support_mask_, count=n_in))
+        if self.layout() == 'span':
+            self._map_from_span()
+        d = dims(self.components_, 2)[0]
+        check_shapes(self, 'reducer', {'mean_': (self.support_.size,),
+                                       'components_': (d, self.support_.size),
                                        'offset_': (d,)})
-        self.n_features_in_ = n_in
+        self._columns = _columns(self.support_, n_in)
         self.n_components_ = d
+
+
+def _column_mask(support: np.ndarray, n_cols: int) -> np.ndarray:
+    mask = np.zeros(n_cols, dtype=bool)
+    mask[support] = True
+    return mask
+
+
+def _columns(support: np.ndarray, n_cols: int) -> np.ndarray | slice:
+    """The index that selects the support columns of a row (a slice when it is all)."""
+    return slice(None) if support.size == n_cols else support
 
 
 class OrthogonalClassLearning(_LinearReducer):
@@ -169,7 +314,7 @@ class OrthogonalClassLearning(_LinearReducer):
     """
 
     FITTED = (*_LinearReducer.FITTED, 'classes_')
-    FITTED_DTYPES = {'classes_': np.str_}
+    FITTED_DTYPES = {**_LinearReducer.FITTED_DTYPES, 'classes_': np.str_}
 
     def __init__(self, n_components: int = 40, *, shrinkage: float = 0.5,
                  orthogonalize: bool = False):
@@ -188,7 +333,7 @@ class OrthogonalClassLearning(_LinearReducer):
         self.classes_, yi = np.unique(y, return_inverse=True)
         k = self.classes_.size
 
-        mean, vt, _ = _pca_basis(X, d)
+        mean, vt, _, coef = _pca_basis(X, d)
         z = (X - mean) @ vt.T                                     # (n, d) PCA coordinates
         live = np.any(vt != 0, axis=1)                             # directions with data
 
@@ -223,9 +368,9 @@ class OrthogonalClassLearning(_LinearReducer):
             if sv.size:
                 target = np.sqrt(np.mean(sv ** 2))                  # keep the mean norm
                 transform = np.eye(d) + qt.T @ np.diag(target / sv - 1.0) @ qt
-        self.mean_ = mean
-        self.components_ = (vt.T @ whiten @ transform).T              # (d, D)
+        mix = (whiten @ transform).T                                  # (d, d)
         self.offset_ = origin @ transform
+        self._set_map(mean, mix @ vt, X, None if coef is None else mix @ coef)
         self.n_components_ = d
         # Diagnostics: the cosine between centred class means after the map.
         mz = (means_w - origin) @ transform
@@ -256,15 +401,15 @@ class PCAReducer(_LinearReducer):
         X = validate_data(self, X, dtype=np.float64)
         n, d_in = X.shape
         d = _check_n_components(self.n_components, n, d_in, 'PCA')
-        mean, vt, s = _pca_basis(X, d)
+        mean, vt, s, coef = _pca_basis(X, d)
         if self.whiten:
             std = s / np.sqrt(max(n - 1, 1))
             inv = np.zeros_like(std)
             inv[std > 0] = 1.0 / std[std > 0]
             vt = vt * inv[:, None]
-        self.mean_ = mean
-        self.components_ = vt
+            coef = None if coef is None else coef * inv[:, None]
         self.offset_ = np.zeros(d)
+        self._set_map(mean, vt, X, coef)
         self.n_components_ = d
         self.explained_variance_ = s ** 2 / max(n - 1, 1)
         return self
@@ -290,18 +435,19 @@ def standardized_pca(x: np.ndarray, n_components: int) -> PCAReducer:
     scale = x.std(axis=0)
     scale[~(scale > 1e-12)] = 1.0
     red = PCAReducer(n_components).fit(x / scale)
-    red.mean_ = red.mean_ * scale
-    red.components_ = red.components_ / scale
+    red.drop_span()
+    red.mean_ = red.mean_ * scale[red.support_]
+    red.components_ = red.components_ / scale[red.support_]
     return red
 
 
 def linear_map(reducer: _LinearReducer, x: np.ndarray) -> np.ndarray:
     """``reducer.transform(x)`` without scikit-learn's per-call validation (hot paths).
 
-    The same arithmetic as :meth:`_LinearReducer.transform`; the caller guarantees a fitted
-    reducer and rows of the right width.
+    The same arithmetic as :meth:`_LinearReducer.transform`, on the support columns only;
+    the caller guarantees a fitted reducer and rows of the right width.
     """
-    return (x - reducer.mean_) @ reducer.components_.T - reducer.offset_
+    return (x[:, reducer._columns] - reducer.mean_) @ reducer.components_.T - reducer.offset_
 
 
 def make_reducer(name: str, n_components: int, **params) -> _LinearReducer:

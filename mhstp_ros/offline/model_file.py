@@ -180,8 +180,8 @@ def _check_dimensions(rec, where: str) -> None:
     """Refuse arrays that do not fit the grids and views, or disagree on the classes."""
     f = rec.featurizer_
     n_mhstp = f.n_mhstp_features
-    if rec.reducer_.components_.shape[1] != n_mhstp:
-        raise ModelError(f'{where}: reducer expects {rec.reducer_.components_.shape[1]} '
+    if rec.reducer_.n_features_in_ != n_mhstp:
+        raise ModelError(f'{where}: reducer expects {rec.reducer_.n_features_in_} '
                          f'features but the grids have {n_mhstp}')
     if rec.classifier_.n_features_in_ != rec.reducer_.components_.shape[0]:
         raise ModelError(f'{where}: classifier and reducer dimensions disagree')
@@ -192,8 +192,8 @@ def _check_dimensions(rec, where: str) -> None:
         if not on:
             continue
         red, clf = getattr(rec, attr + 'reducer_'), getattr(rec, attr + 'classifier_')
-        if red.components_.shape[1] != n_features:
-            raise ModelError(f'{where}: {name} reducer expects {red.components_.shape[1]} '
+        if red.n_features_in_ != n_features:
+            raise ModelError(f'{where}: {name} reducer expects {red.n_features_in_} '
                              f'features, the view has {n_features}')
         if clf.n_features_in_ != red.components_.shape[0]:
             raise ModelError(f'{where}: {name} classifier and reducer dimensions disagree')

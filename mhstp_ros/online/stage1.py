@@ -88,9 +88,7 @@ class Stage1(FittedState):
             novelty_quantile: float) -> Stage1:
         """Fit on the training runs' windows ``vecs`` (sum(lengths), D), runs in order."""
         mean, comps = fast_pca(vecs, int(self.config.dim))
-        self.reducer_ = PCAReducer.from_arrays(
-            {'mean_': mean, 'components_': comps, 'offset_': np.zeros(len(comps))},
-            {'n_components': len(comps)})
+        self.reducer_ = PCAReducer.from_map(mean, comps, params={'n_components': len(comps)})
         z = self.reduce(vecs)
         self.graph_ = self.new_graph(len(vecs)).fit(z, lengths, labels)
         scores = self.graph_.score(z, lengths) / lengths[:, None]
