@@ -102,3 +102,118 @@ def test_unknown_reducer_and_bad_shrinkage():
     x, y = _blobs()
     with pytest.raises(ConfigError, match='shrinkage'):
         OrthogonalClassLearning(n_components=3, shrinkage=2.0).fit(x, y)
+
+
+def _sparse_rows(n_per=12, k=4, d=2000, active=300, seed=1):
+    """SYNTHETIC MH-STP-like rows: float32 values on a few hundred of ``d`` columns.
+
+    Each class touches its own band of columns (plus noise cells), and the last 500 columns
+    are never touched by any row, as grid cells no training clip reaches.
+    """
+    rng = np.random.default_rng(seed)
+    x = np.zeros((n_per * k, d), dtype=np.float32)
+    for c in range(k):
+        band = rng.choice(d - 500, active, replace=False)
+        for r in range(n_per):
+            cells = band[rng.random(active) < 0.6]
+            x[c * n_per + r, cells] = rng.integers(1, 100, cells.size) / 100.0
+    return x, np.repeat([f'c{i}' for i in range(k)], n_per)
+
+
+def _dense_reference(x, n_components):
+    """Naive PCA over every column: top right singular vectors, largest loading positive."""
+    xc = x - x.mean(axis=0)
+    _, _, vt = np.linalg.svd(xc, full_matrices=False)
+    vt = vt[:n_components]
+    return vt * np.sign(vt[np.arange(len(vt)), np.argmax(np.abs(vt), axis=1)])[:, None]
+
+
+@pytest.mark.parametrize('name', ['ocl', 'pca'])
+def test_support_columns_give_the_dense_transform(name):
+    x, y = _sparse_rows()
+    x = x.astype(np.float64)
+    red = make_reducer(name, 20).fit(x, y)
+    unused = np.ptp(x, axis=0) == 0
+    assert red.support_.size == int((~unused).sum()) < x.shape[1]
+    assert red.n_features_in_ == x.shape[1] and red.components_.shape == (20, red.support_.size)
+    dense = red.dense_components()
+    # naive dense formula over all columns == the support-column transform
+    rng = np.random.default_rng(2)
+    q = rng.random((9, x.shape[1]))
+    np.testing.assert_allclose(red.transform(q), (q - x.mean(axis=0)) @ dense.T - red.offset_,
+                               rtol=1e-10, atol=1e-10)
+    # columns no training row varies in carry no weight: changing them changes nothing
+    q2 = q.copy()
+    q2[:, unused] = rng.random((9, int(unused.sum())))
+    np.testing.assert_allclose(red.transform(q2), red.transform(q), rtol=1e-12, atol=1e-12)
+    if name == 'pca':                      # the basis itself is the textbook one
+        np.testing.assert_allclose(dense, _dense_reference(x, 20), atol=1e-8)
+
+
+@pytest.mark.parametrize('name', ['ocl', 'pca'])
+def test_wide_sparse_training_rows_are_stored_instead_of_the_basis(name):
+    x, y = _sparse_rows()
+    red = make_reducer(name, 30).fit(x, y)
+    arrays = red.to_arrays()
+    assert red.layout() == 'span'
+    assert {'span_coef_', 'span_mask_', 'span_values_'} <= set(arrays)
+    assert 'components_' not in arrays and 'mean_' not in arrays
+    assert arrays['span_values_'].dtype == np.float32          # float32 rows: stored exactly
+    stored = sum(a.nbytes for a in arrays.values())
+    assert stored < red.components_.nbytes
+    back = type(red).from_arrays(arrays, red.get_params())
+    assert back.layout() == 'span'
+    q = np.random.default_rng(3).random((5, x.shape[1]))
+    np.testing.assert_allclose(back.transform(q), red.transform(q), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(back.components_, red.components_, rtol=1e-12, atol=1e-14)
+
+
+def test_dense_rows_keep_the_dense_layout_and_round_trip():
+    x, y = _blobs()
+    red = PCAReducer(n_components=12).fit(x)
+    assert red.layout() == 'dense'
+    assert 'components_' in red.to_arrays() and 'span_coef_' not in red.to_arrays()
+
+
+def test_damaged_or_mixed_layouts_are_refused():
+    from mhstp_ros.errors import ModelError
+    x, y = _sparse_rows()
+    red = PCAReducer(n_components=10).fit(x)
+    arrays = red.to_arrays()
+    params = red.get_params()
+    with pytest.raises(ModelError, match='exactly one layout'):
+        PCAReducer.from_arrays({**arrays, 'components_': np.zeros((10, red.support_.size))},
+                               params)
+    short = {**arrays, 'span_values_': arrays['span_values_'][:-1]}
+    with pytest.raises(ModelError, match='marked non-zero but'):
+        PCAReducer.from_arrays(short, params)
+    with pytest.raises(ModelError, match='span_coef_ has shape'):
+        PCAReducer.from_arrays({**arrays, 'span_coef_': arrays['span_coef_'][:, :-1]}, params)
+    with pytest.raises(ModelError, match="lacks the array 'span_mask_'"):
+        PCAReducer.from_arrays({k: v for k, v in arrays.items() if k != 'span_mask_'}, params)
+
+
+def test_from_map_drops_weightless_columns_only():
+    rng = np.random.default_rng(4)
+    comps = rng.standard_normal((3, 50))
+    comps[:, 10:20] = 0.0
+    mean = rng.random(50)
+    red = PCAReducer.from_map(mean, comps, params={'n_components': 3})
+    assert red.support_.size == 40
+    q = rng.random((4, 50))
+    np.testing.assert_allclose(red.transform(q), (q - mean) @ comps.T, rtol=1e-12, atol=1e-12)
+    back = PCAReducer.from_arrays(red.to_arrays(), red.get_params())
+    np.testing.assert_allclose(back.transform(q), red.transform(q), rtol=1e-12, atol=1e-12)
+
+
+def test_standardized_pca_maps_like_pca_of_standardised_columns():
+    from mhstp_ros.learn.reduction import linear_map, standardized_pca
+    x, _ = _sparse_rows(d=600, active=80)
+    x = x.astype(np.float64)
+    red = standardized_pca(x, 10)
+    assert red.layout() == 'dense'
+    scale = x.std(axis=0)
+    scale[~(scale > 1e-12)] = 1.0
+    ref = PCAReducer(n_components=10).fit(x / scale)
+    np.testing.assert_allclose(linear_map(red, x), ref.transform(x / scale), rtol=1e-9,
+                               atol=1e-9)

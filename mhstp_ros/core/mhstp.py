@@ -76,7 +76,8 @@ __all__ = [
     'ARM_JOINTS', 'DIRECTIONS', 'HISTORY_MODES', 'THESIS_BONE_LENGTHS', 'MHSTPConfig',
     'MHSTPStream', 'Normalization', 'ShortMHSTP', 'arm_grid', 'cell_indices',
     'direction_channels', 'direction_grid', 'full_mhstp', 'learn_bone_lengths',
-    'mhi_from_touches', 'mhstp_features', 'raw_mhstp', 'scale_values', 'segment_bounds',
+    'mhi_from_touches', 'mhstp_features', 'normalized_sequence', 'raw_mhstp', 'scale_values',
+    'segment_bounds',
     'sequence_layout', 'sequence_touches', 'short_mhstps', 'superpose', 'touches', 'vicinity',
 ]
 
@@ -104,13 +105,34 @@ def sequence_layout(normalized: np.ndarray, config: MHSTPConfig,
     return point_layout(present, ref, config.spacing)
 
 
+def normalized_sequence(positions: np.ndarray, config: MHSTPConfig,
+                        bone_lengths: np.ndarray | None = None) -> np.ndarray:
+    """(F, 20, 3) float64 joints normalised as ``config.normalization`` says.
+
+    The first step of :func:`sequence_touches`; grids that share a normalisation (the body,
+    arm and direction grids of one feature row) can compute it once and pass it on.
+    """
+    return normalize(_check_sequence(positions), config.normalization, bone_lengths)
+
+
 def sequence_touches(positions: np.ndarray, config: MHSTPConfig,
-                     bone_lengths: np.ndarray | None = None
+                     bone_lengths: np.ndarray | None = None, *,
+                     normalized: np.ndarray | None = None
                      ) -> tuple[np.ndarray, np.ndarray, int]:
-    """Normalise a sequence and return its touched ``(frames, cells)`` pairs and ``F``."""
+    """Normalise a sequence and return its touched ``(frames, cells)`` pairs and ``F``.
+
+    ``normalized``: :func:`normalized_sequence` of the same positions, config and bone
+    lengths, when the caller has it already (it is not modified).
+    """
     config.validate()
     pos = _check_sequence(positions)
-    norm = normalize(pos, config.normalization, bone_lengths)
+    if normalized is None:
+        norm = normalize(pos, config.normalization, bone_lengths)
+    else:
+        norm = np.array(normalized, dtype=np.float64)       # a copy: the joint mask writes
+        if norm.shape != pos.shape:
+            raise ValueError(f'normalized joints have shape {norm.shape}, the positions '
+                             f'{pos.shape}')
     if config.joints is not None:
         norm[:, ~config.joint_mask] = np.nan
     ref = reference_lengths(config.normalization, bone_lengths)
@@ -131,13 +153,16 @@ def sequence_touches(positions: np.ndarray, config: MHSTPConfig,
 
 
 def raw_mhstp(positions: np.ndarray, config: MHSTPConfig | None = None, *,
-              bone_lengths: np.ndarray | None = None) -> np.ndarray:
+              bone_lengths: np.ndarray | None = None,
+              normalized: np.ndarray | None = None) -> np.ndarray:
     """(segments, nx, ny, nz) float32 raw MHI values (frames) of one sequence.
 
     A motion-direction config (``directions=6``) gives (segments, 6, nx, ny, nz).
+    ``normalized``: as for :func:`sequence_touches`.
     """
     config = config or MHSTPConfig()
-    frames, cells, n_frames = sequence_touches(positions, config, bone_lengths)
+    frames, cells, n_frames = sequence_touches(positions, config, bone_lengths,
+                                               normalized=normalized)
     raw = mhi_from_touches(frames, cells, segment_bounds(n_frames, config.segments),
                            config.n_cells * config.n_channels, config.delay, config.history)
     if config.directions:
@@ -148,7 +173,8 @@ def raw_mhstp(positions: np.ndarray, config: MHSTPConfig | None = None, *,
 
 
 def full_mhstp(positions: np.ndarray, config: MHSTPConfig | None = None, *,
-               bone_lengths: np.ndarray | None = None) -> np.ndarray:
+               bone_lengths: np.ndarray | None = None,
+               normalized: np.ndarray | None = None) -> np.ndarray:
     """(segments, nx, ny, nz) float32 MH-STP of one sequence, values scaled to [0, 1].
 
     Args:
@@ -156,17 +182,24 @@ def full_mhstp(positions: np.ndarray, config: MHSTPConfig | None = None, *,
         config: grid and normalisation parameters (default :class:`MHSTPConfig`).
         bone_lengths: (n_bones,) reference lengths from :func:`learn_bone_lengths` for
             ``size='learned'``; ``None`` falls back to the thesis' Table 7 lengths.
+        normalized: :func:`normalized_sequence` of these positions, if already computed.
     """
-    return scale_values(raw_mhstp(positions, config, bone_lengths=bone_lengths))
+    return scale_values(raw_mhstp(positions, config, bone_lengths=bone_lengths,
+                                  normalized=normalized))
 
 
 def mhstp_features(list_of_positions: Sequence[np.ndarray], config: MHSTPConfig | None = None,
-                   bone_lengths: np.ndarray | None = None) -> np.ndarray:
-    """(n, segments * n_cells) float32 flattened :func:`full_mhstp` of every sequence."""
+                   bone_lengths: np.ndarray | None = None, *,
+                   normalized: Sequence[np.ndarray] | None = None) -> np.ndarray:
+    """(n, segments * n_cells) float32 flattened :func:`full_mhstp` of every sequence.
+
+    ``normalized``: the :func:`normalized_sequence` of each sequence, if already computed.
+    """
     config = config or MHSTPConfig()
     out = np.zeros((len(list_of_positions), config.n_features), dtype=np.float32)
     for i, positions in enumerate(list_of_positions):
-        out[i] = full_mhstp(positions, config, bone_lengths=bone_lengths).ravel()
+        out[i] = full_mhstp(positions, config, bone_lengths=bone_lengths,
+                            normalized=None if normalized is None else normalized[i]).ravel()
     return out
 
 

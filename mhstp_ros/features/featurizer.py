@@ -15,7 +15,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mhstp_ros.core.mhstp import MHSTPConfig, mhstp_features
+from mhstp_ros.core.mhstp import MHSTPConfig, mhstp_features, normalized_sequence
 from mhstp_ros.core.normalization import learn_bone_lengths
 from mhstp_ros.core.skeleton import Sample
 from mhstp_ros.errors import ConfigError
@@ -147,9 +147,22 @@ class MHSTPFeaturizer:
         return self.transform_positions(sample_positions(samples))
 
     def transform_positions(self, positions: Sequence[np.ndarray]) -> np.ndarray:
-        """Features of (F, 20, 3) position arrays (see :meth:`transform`)."""
-        blocks = [np.asarray(mhstp_features(positions, g, bone_lengths=self.bone_lengths_),
-                             dtype=np.float32) for g in self.grids]
+        """Features of (F, 20, 3) position arrays (see :meth:`transform`).
+
+        Every sequence is normalised once per distinct normalisation of the grids (they
+        usually share one), and the views reuse the main grid's.
+        """
+        cache: dict = {}
+
+        def normalized(grid) -> list[np.ndarray]:
+            if grid.normalization not in cache:
+                cache[grid.normalization] = [
+                    normalized_sequence(p, grid, self.bone_lengths_) for p in positions]
+            return cache[grid.normalization]
+
+        blocks = [np.asarray(mhstp_features(positions, g, bone_lengths=self.bone_lengths_,
+                                            normalized=normalized(g)), dtype=np.float32)
+                  for g in self.grids]
         if len(blocks) > 1:
             for b in blocks:
                 b /= np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
@@ -163,7 +176,8 @@ class MHSTPFeaturizer:
             if n_frames and int(self.frame_steps) < 2:
                 raise ConfigError(f'frame steps must be >= 2, got {self.frame_steps}')
             norms = list(normalized_sequences(positions, self._config().normalization,
-                                              self.bone_lengths_))
+                                              self.bone_lengths_,
+                                              normalized=normalized(self._config())))
             if n_traj:
                 trim = float(self.trajectory_trim)
                 blocks.append(view_rows(norms, lambda n: trajectory_vector(n, steps, trim),

@@ -137,8 +137,13 @@ def view_rows(normalized: Sequence[np.ndarray], vector, width: int) -> np.ndarra
 
 def normalized_sequences(list_of_positions: Sequence[np.ndarray],
                          normalization: Normalization | None = None,
-                         bone_lengths: np.ndarray | None = None):
+                         bone_lengths: np.ndarray | None = None, *,
+                         normalized: Sequence[np.ndarray] | None = None):
     """Each (F, 20, 3) sequence normalised as the MH-STP and gap-filled (:func:`fill_gaps`).
+
+    ``normalized``: the sequences already normalised with ``normalization`` and
+    ``bone_lengths`` (:func:`mhstp_ros.core.mhstp.normalized_sequence`), if the caller has
+    them; they are only gap-filled (into copies).
 
     Raises:
         ValueError: a sequence of the wrong shape or without frames, naming its index.
@@ -148,4 +153,5 @@ def normalized_sequences(list_of_positions: Sequence[np.ndarray],
         if pos.ndim != 3 or pos.shape[0] == 0 or pos.shape[1:] != (N_JOINTS, 3):
             raise ValueError(f'sequence {i}: positions must have shape (frames >= 1, '
                              f'{N_JOINTS}, 3), got {pos.shape}')
-        yield fill_gaps(normalize(pos, normalization, bone_lengths))
+        yield fill_gaps(normalize(pos, normalization, bone_lengths) if normalized is None
+                        else normalized[i])

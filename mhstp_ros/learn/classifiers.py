@@ -44,7 +44,8 @@ from mhstp_ros.learn.fitted_state import FittedArrays, check_shapes, dims
 
 __all__ = ['MeanCosineClassifier', 'CosineKNNClassifier', 'LocalMeanCosineClassifier',
            'LinearSVMClassifier', 'KernelSVMClassifier',
-           'CLASSIFIERS', 'make_classifier', 'classifier_from_arrays', 'fit_temperature']
+           'CLASSIFIERS', 'make_classifier', 'classifier_from_arrays', 'fit_temperature',
+           'scores_unchecked', 'proba_unchecked']
 
 
 def _unit_rows(x: np.ndarray) -> np.ndarray:
@@ -432,6 +433,25 @@ class KernelSVMClassifier(LinearSVMClassifier):
             raise ModelError(f'kernel SVM: gamma must be > 0, got {self.gamma!r}')
         self._set_normalization()
         self.n_features_in_ = d
+
+
+def scores_unchecked(classifier: _ScoreClassifier, X: np.ndarray) -> np.ndarray:
+    """``classifier.class_scores(X)`` without scikit-learn's per-call validation (hot paths).
+
+    For the online stage 2, which scores one reduced row per decided run: the validation
+    (dtype, finiteness, dataframe detection) costs more than the scores. The caller
+    guarantees a fitted classifier and finite rows; only the shape is checked.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    if X.ndim != 2 or X.shape[1] != classifier.n_features_in_:
+        raise ConfigError(f'{type(classifier).__name__} scores rows of '
+                          f'{classifier.n_features_in_} features, got shape {X.shape}')
+    return classifier._scores(X)
+
+
+def proba_unchecked(classifier: _ScoreClassifier, X: np.ndarray) -> np.ndarray:
+    """``classifier.predict_proba(X)`` through :func:`scores_unchecked`."""
+    return softmax(scores_unchecked(classifier, X) / classifier.temperature_, axis=1)
 
 
 #: Classifier names accepted on the command line and in model files.

@@ -31,8 +31,9 @@ from mhstp_ros.errors import ModelError
 
 __all__ = ['state_arrays', 'restore_state', 'FittedArrays', 'check_shapes', 'dims']
 
-#: A dtype spec: a numpy dtype (an array of it) or the Python type ``float`` / ``int`` (one
-#: number, saved as a 0-d array and restored as that Python type).
+#: A dtype spec: a numpy dtype (an array of it), ``None`` (an array kept in its own dtype) or
+#: the Python type ``float`` / ``int`` (one number, saved as a 0-d array and restored as
+#: that Python type).
 DTypeSpec = Any
 _SCALARS = {float: (np.float64, 'biuf'), int: (np.int64, 'biu')}
 

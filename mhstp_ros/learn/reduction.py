@@ -166,8 +166,9 @@ class _LinearReducer(FittedArrays, TransformerMixin, BaseEstimator):
     }
     FITTED = ('n_features_in_', 'support_mask_', 'offset_', 'mean_', 'components_',
               'span_coef_', 'span_mask_', 'span_values_')
+    #: ``span_values_`` is written as it is: float32 when that holds the rows exactly.
     FITTED_DTYPES = {'n_features_in_': int, 'support_mask_': np.uint8,
-                     'span_mask_': np.uint8}
+                     'span_mask_': np.uint8, 'span_values_': None}
 
     def transform(self, X) -> np.ndarray:
         """Map ``X`` (n_samples, n_features) to (n_samples, n_components) float64."""

@@ -29,6 +29,7 @@ from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.features.featurizer import MHSTPFeaturizer
 from mhstp_ros.features.trajectory import MOTION_TRIM
 from mhstp_ros.io.model_files import load_model, save_model
+from mhstp_ros.learn.classifiers import proba_unchecked, scores_unchecked
 from mhstp_ros.learn.reduction import linear_map
 from mhstp_ros.offline import model_file, views
 from mhstp_ros.offline.config import OfflineConfig, recognizer_params
@@ -244,7 +245,7 @@ class OfflineRecognizer:
                        zf: np.ndarray | None = None) -> np.ndarray:
         """(n, n_classes) class scores from :meth:`reduce_views`: every view's summed."""
         self._check_fitted()
-        s = self.classifier_.class_scores(z)
+        s = scores_unchecked(self.classifier_, z)
         for on, rows, clf, weight, name in (
                 (self.uses_trajectory, zt, 'trajectory_classifier_', 1.0,
                  'a trajectory view: pass its reduced rows'),
@@ -256,7 +257,7 @@ class OfflineRecognizer:
                 continue
             if rows is None:
                 raise ConfigError(f'this model has {name}')
-            s = s + weight * getattr(self, clf).class_scores(rows)
+            s = s + weight * scores_unchecked(getattr(self, clf), rows)
         return s
 
     def proba_reduced(self, z: np.ndarray, zt: np.ndarray | None = None,
@@ -266,7 +267,7 @@ class OfflineRecognizer:
         from scipy.special import softmax
         if not self.uses_fusion:
             self._check_fitted()
-            return self.classifier_.predict_proba(z)
+            return proba_unchecked(self.classifier_, z)
         return softmax(self.scores_reduced(z, zt, zk, zf) / self.fusion_temperature_,
                        axis=1)
 

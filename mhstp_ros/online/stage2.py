@@ -23,7 +23,7 @@ from mhstp_ros.core import mhstp
 from mhstp_ros.core.skeleton import Sample
 from mhstp_ros.core.streaming import ShortWindow, superpose_windows
 from mhstp_ros.errors import ConfigError, ModelError
-from mhstp_ros.learn.classifiers import make_classifier
+from mhstp_ros.learn.classifiers import make_classifier, proba_unchecked
 from mhstp_ros.learn.reduction import linear_map, make_reducer
 from mhstp_ros.offline.config import recognizer_params
 from mhstp_ros.offline.recognizer import OfflineRecognizer
@@ -220,7 +220,7 @@ class SuperposedStage2(FittedState):
         """``(z, proba, classes)`` of one run from its windows (see :meth:`vector`)."""
         full = self.vector(raws, n_frames, extras)
         z = linear_map(self.reducer_, full[None])
-        return z, self.classifier_.predict_proba(z)[0], self.classes_
+        return z, proba_unchecked(self.classifier_, z)[0], self.classes_
 
 
 def make_stage2(config: Stage2Config) -> BatchStage2 | SuperposedStage2:
