@@ -149,7 +149,10 @@ def test_kernel_svm_is_a_kernel_machine_and_round_trips():
     # the map reproduces the kernel on the training span: phi(x) . phi(l) = k(x, l)
     phi_x, phi_l = ker._prep(a[200:]), ker._prep(ker.landmarks_)
     np.testing.assert_allclose(phi_x @ phi_l.T, ker._kernel(a[200:]), atol=1e-6)
+    assert 'normalization_' not in ker.to_arrays()          # derived from the landmarks
     again = KernelSVMClassifier.from_arrays(ker.to_arrays(), ker.get_params())
+    np.testing.assert_allclose(again.normalization_, ker.normalization_, rtol=1e-10,
+                               atol=1e-10)
     np.testing.assert_array_equal(again.predict(a), ker.predict(a))
     np.testing.assert_allclose(again.predict_proba(a), ker.predict_proba(a))
     assert again.n_features_in_ == 2
@@ -157,3 +160,17 @@ def test_kernel_svm_is_a_kernel_machine_and_round_trips():
     assert sub.landmarks_.shape == (10, 2) and sub.coef_.shape[1] == 10
     with pytest.raises(ConfigError, match='gamma'):
         KernelSVMClassifier(gamma=0).fit(a, y)
+
+
+@pytest.mark.parametrize('name', ['cosine', 'knn', 'local', 'svm', 'rbf'])
+def test_unchecked_scores_equal_the_validated_ones(name):
+    from mhstp_ros.learn.classifiers import proba_unchecked, scores_unchecked
+    x, y = _blobs()
+    clf = make_classifier(name).fit(x, y)
+    q = np.random.default_rng(7).standard_normal((6, x.shape[1]))
+    np.testing.assert_allclose(scores_unchecked(clf, q), clf.class_scores(q), rtol=1e-12,
+                               atol=1e-12)
+    np.testing.assert_allclose(proba_unchecked(clf, q), clf.predict_proba(q), rtol=1e-12,
+                               atol=1e-12)
+    with pytest.raises(ConfigError, match='scores rows of 20 features, got shape'):
+        scores_unchecked(clf, q[:, :5])

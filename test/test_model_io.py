@@ -187,3 +187,41 @@ def test_declarative_state_round_trip(tmp_path):
 def test_state_of_an_unfitted_object_is_refused():
     with pytest.raises(ModelError, match="no fitted attribute 'means_'"):
         model_io.state_arrays(_Fitted(), _Fitted.FITTED)
+
+
+def _wide_offline_model():
+    """An OfflineRecognizer fitted on SYNTHETIC sparse rows: 40 rows of 3000 grid cells."""
+    from mhstp_ros.features.featurizer import MHSTPFeaturizer
+    from mhstp_ros.offline.recognizer import OfflineRecognizer
+    rng = np.random.default_rng(1)
+    x = np.where(rng.random((40, 3000)) < 0.05, rng.integers(1, 50, (40, 3000)) / 50.0, 0.0)
+    x[:, 2000:] = 0.0                                   # cells no training row touches
+    y = np.array(['a', 'b', 'c', 'd'] * 10)
+    rec = OfflineRecognizer(reducer='pca', n_components=20, classifier='rbf')
+    rec.featurizer_ = MHSTPFeaturizer().fit([])
+    rec.featurizer_.bone_lengths_ = np.full(19, 0.2)
+    return rec.fit_features(x.astype(np.float32), y), x
+
+
+def test_offline_model_with_training_rows_round_trips_with_the_same_decisions(tmp_path):
+    from mhstp_ros.offline.recognizer import MODEL_KIND, OfflineRecognizer
+    rec, x = _wide_offline_model()
+    path = rec.save(tmp_path / 'wide.npz')
+    arrays, _ = model_io.load_model(path, MODEL_KIND)
+    assert 'reducer_span_values_' in arrays and 'reducer_components_' not in arrays
+    assert 'classifier_normalization_' not in arrays
+    back = OfflineRecognizer.load(path)
+    q = np.vstack([x[:10], np.random.default_rng(2).random((5, 3000))])
+    np.testing.assert_allclose(back.predict_proba_features(q), rec.predict_proba_features(q),
+                               rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(back.predict_features(q), rec.predict_features(q))
+
+
+def test_offline_model_of_an_old_schema_is_refused_with_a_retrain_hint(tmp_path):
+    from mhstp_ros.offline.recognizer import OfflineRecognizer
+    rec, _ = _wide_offline_model()
+    path = rec.save(tmp_path / 'wide.npz')
+    _rewrite_meta(path, schema_version=2)
+    with pytest.raises(ModelError, match=r'wide.npz: schema version 2 is no longer read '
+                                         r'.*retrain the model with `mhstp train`'):
+        OfflineRecognizer.load(path)

@@ -91,6 +91,29 @@ def test_stacked_blocks_are_each_unit_norm():
     assert single.max() == pytest.approx(1.0)
 
 
+def test_grids_sharing_a_normalisation_equal_each_grid_on_its_own():
+    # the featurizer normalises a sequence once for the grids and views that share the
+    # normalisation; the reference computes every grid from the raw positions
+    from mhstp_ros.core.mhstp import direction_grid, mhstp_features
+    from mhstp_ros.features.trajectory import normalized_sequences, trajectory_vector
+    cfg = MHSTPConfig()
+    extra = (arm_grid(cfg), direction_grid(cfg),
+             dataclasses.replace(arm_grid(cfg), normalization=NO_NORM))
+    feat = MHSTPFeaturizer(cfg, extra_grids=extra, trajectory_steps=6).fit(_samples())
+    x = feat.transform(_samples())
+    positions = [s.segment().positions for s in _samples()]
+    blocks = [mhstp_features(positions, g, bone_lengths=feat.bone_lengths_)
+              for g in feat.grids]
+    blocks = [b / np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12) for b in blocks]
+    traj = [trajectory_vector(n, 6, feat.trajectory_trim) for n in
+            normalized_sequences(positions, cfg.normalization, feat.bone_lengths_)]
+    np.testing.assert_allclose(x[:, :feat.n_mhstp_features], np.hstack(blocks), rtol=1e-6,
+                               atol=1e-7)
+    np.testing.assert_allclose(x[:, feat.columns('trajectory')], np.array(traj), rtol=1e-6,
+                               atol=1e-6)
+    assert x[:, feat.n_mhstp_features - extra[-1].n_features:].any()
+
+
 def test_augmentation_variants():
     pos = wave(40)
     pos[3, JOINT_INDEX['head']] = np.nan
