@@ -55,10 +55,15 @@ def unpack_rows(mask: np.ndarray, values: np.ndarray, n_cols: int,
     if values.ndim != 1 or values.dtype.kind != 'f':
         raise ModelError(f'{what}: values must be a 1-D float array, got {values.dtype} '
                          f'{values.shape}')
-    nonzero = np.unpackbits(mask, axis=1, count=int(n_cols)).astype(bool)
-    if int(nonzero.sum()) != values.size:
-        raise ModelError(f'{what}: {int(nonzero.sum())} entries are marked non-zero but '
+    n_rows, n_cols = mask.shape[0], int(n_cols)
+    bits = np.unpackbits(mask, axis=1, count=n_cols)
+    counts = bits.sum(axis=1, dtype=np.int64)
+    if int(counts.sum()) != values.size:
+        raise ModelError(f'{what}: {int(counts.sum())} entries are marked non-zero but '
                          f'{values.size} values are stored')
-    r, c = np.nonzero(nonzero)
-    return scipy.sparse.csr_matrix((values.astype(np.float64), (r, c)),
-                                   shape=(mask.shape[0], int(n_cols)))
+    # CSR straight from the row-major bit positions (no COO sort)
+    indptr = np.concatenate([[0], np.cumsum(counts)])
+    indices = np.flatnonzero(bits) - np.repeat(np.arange(n_rows, dtype=np.int64) * n_cols,
+                                               counts)
+    return scipy.sparse.csr_matrix((values.astype(np.float64), indices, indptr),
+                                   shape=(n_rows, n_cols))
