@@ -38,3 +38,14 @@ def test_inconsistent_arrays_are_refused():
         unpack_rows(mask, values, 20)
     with pytest.raises(ModelError, match='values must be a 1-D float array'):
         unpack_rows(mask, values.astype(np.int64), 3)
+
+
+def test_packing_selected_columns_equals_packing_their_copy():
+    rng = np.random.default_rng(3)
+    rows = np.where(rng.random((5, 30)) < 0.4, rng.random((5, 30)), 0.0)
+    rows[:, 4] = 2.0                                        # a constant non-zero column
+    cols = np.array([0, 3, 5, 6, 17, 29])
+    for got, want in zip(pack_rows(rows, cols), pack_rows(rows[:, cols]), strict=True):
+        np.testing.assert_array_equal(got, want)
+    with pytest.raises(ValueError, match='increasing'):
+        pack_rows(rows, cols[::-1])

@@ -36,7 +36,11 @@ within-class noise, so same-class samples become less alike. It is off by defaul
 docs/offline.md has the measurements behind that choice.
 
 Steps 2 and 3 are linear, so the whole map is one ``(n_components, n_features)`` matrix: the
-cost per sample is the ``N (2M - 1) + M`` operations of the thesis' section 5.2.4.3.
+cost per sample is the ``N (2M - 1) + M`` operations of the thesis' section 5.2.4.3. Only
+the columns with non-zero training variance (the *support*: MH-STP cells some training
+sample touches) are kept, and a map learned from fewer samples than support columns can be
+stored as those samples (sparse) and the coefficients that combine them
+(:class:`_LinearReducer`).
 
 :class:`PCAReducer` is plain PCA (step 1 alone), the thesis' alternative.
 """
@@ -183,16 +187,14 @@ class _LinearReducer(FittedArrays, TransformerMixin, BaseEstimator):
         support = np.flatnonzero(np.ptp(x, axis=0) != 0) if len(x) else np.arange(0)
         self.support_ = support
         self.support_mask_ = np.packbits(_column_mask(support, x.shape[1]))
-        if coef is not None:
-            mask, values = pack_rows(x[:, support])
-            if coef.nbytes + mask.nbytes + values.nbytes < components[:, support].nbytes:
-                self.span_coef_, self.span_mask_, self.span_values_ = coef, mask, values
-                self._map_from_span()
-                return
         self.drop_span()
         self.mean_ = mean[support]
         self.components_ = components[:, support]
         self._columns = _columns(support, x.shape[1])
+        if coef is not None:
+            mask, values = pack_rows(x, support)
+            if coef.nbytes + mask.nbytes + values.nbytes < self.components_.nbytes:
+                self.span_coef_, self.span_mask_, self.span_values_ = coef, mask, values
 
     def drop_span(self) -> None:
         """Forget the training rows: the map is stored dense (e.g. after rescaling it)."""
@@ -200,7 +202,11 @@ class _LinearReducer(FittedArrays, TransformerMixin, BaseEstimator):
             self.__dict__.pop(name, None)
 
     def _map_from_span(self) -> None:
-        """``mean_`` and ``components_`` from the stored training rows (fit and load alike)."""
+        """``mean_`` and ``components_`` from the stored training rows (on load).
+
+        The same map as the fit's up to rounding: ``components_`` is the combination
+        ``span_coef_`` of the centred rows by construction (:func:`_pca_basis`).
+        """
         n_support = self.support_.size
         rows = unpack_rows(self.span_mask_, self.span_values_, n_support,
                            f'{type(self).__name__} span rows')

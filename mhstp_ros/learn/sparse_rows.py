@@ -28,13 +28,28 @@ def _values_dtype(values: np.ndarray) -> type:
     return np.float32 if np.array_equal(as32.astype(np.float64), values) else np.float64
 
 
-def pack_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(mask, values)`` of a dense (n_rows, n_cols) array (see the module docstring)."""
-    rows = np.asarray(rows, dtype=np.float64)
+def pack_rows(rows: np.ndarray, columns: np.ndarray | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """``(mask, values)`` of a dense (n_rows, n_cols) array (see the module docstring).
+
+    ``columns``: increasing column indices; pack ``rows[:, columns]`` without copying it.
+    """
+    rows = np.asarray(rows)
     if rows.ndim != 2:
         raise ValueError(f'rows must be 2-D, got shape {rows.shape}')
     nonzero = rows != 0
-    values = rows[nonzero]
+    if columns is not None:
+        columns = np.asarray(columns)
+        if columns.size > 1 and not np.all(np.diff(columns) > 0):
+            raise ValueError('columns must be increasing')
+        keep = np.zeros(rows.shape[1], dtype=bool)
+        keep[columns] = True
+        nonzero &= keep                          # row-major order of rows[:, columns] kept
+        values = rows[nonzero]
+        nonzero = nonzero[:, columns]
+    else:
+        values = rows[nonzero]
+    values = values.astype(np.float64, copy=False)
     return np.packbits(nonzero, axis=1), values.astype(_values_dtype(values))
 
 
