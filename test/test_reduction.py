@@ -156,7 +156,7 @@ def test_wide_sparse_training_rows_are_stored_instead_of_the_basis(name):
     red = make_reducer(name, 30).fit(x, y)
     arrays = red.to_arrays()
     assert red.layout() == 'span'
-    assert {'span_coef_', 'span_mask_', 'span_values_'} <= set(arrays)
+    assert {'span_coef_', 'span_counts_', 'span_steps_', 'span_values_'} <= set(arrays)
     assert 'components_' not in arrays and 'mean_' not in arrays
     assert arrays['span_values_'].dtype == np.float32          # float32 rows: stored exactly
     stored = sum(a.nbytes for a in arrays.values())
@@ -185,12 +185,12 @@ def test_damaged_or_mixed_layouts_are_refused():
         PCAReducer.from_arrays({**arrays, 'components_': np.zeros((10, red.support_.size))},
                                params)
     short = {**arrays, 'span_values_': arrays['span_values_'][:-1]}
-    with pytest.raises(ModelError, match='marked non-zero but'):
+    with pytest.raises(ModelError, match='the counts add up to'):
         PCAReducer.from_arrays(short, params)
     with pytest.raises(ModelError, match='span_coef_ has shape'):
         PCAReducer.from_arrays({**arrays, 'span_coef_': arrays['span_coef_'][:, :-1]}, params)
-    with pytest.raises(ModelError, match="lacks the array 'span_mask_'"):
-        PCAReducer.from_arrays({k: v for k, v in arrays.items() if k != 'span_mask_'}, params)
+    with pytest.raises(ModelError, match="lacks the array 'span_steps_'"):
+        PCAReducer.from_arrays({k: v for k, v in arrays.items() if k != 'span_steps_'}, params)
 
 
 def test_from_map_drops_weightless_columns_only():

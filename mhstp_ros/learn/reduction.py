@@ -153,7 +153,8 @@ class _LinearReducer(FittedArrays, TransformerMixin, BaseEstimator):
     ``components_`` (n_components, n_support) the map on them and ``offset_``
     (n_components,). A map learned on fewer training rows than support columns (the Gram
     path of the PCA) also keeps the rows it is a combination of: ``span_coef_``
-    (n_components, n_samples), ``span_mask_`` / ``span_values_`` (the training rows on the
+    (n_components, n_samples), ``span_counts_`` / ``span_steps_`` / ``span_values_`` (the
+    training rows on the
     support columns, :mod:`mhstp_ros.learn.sparse_rows`), with ``components_ = span_coef_ @
     (rows - mean_)`` and ``mean_`` the rows' mean; when those take fewer bytes than the
     dense map, a model file stores them instead of ``mean_`` and ``components_``
@@ -166,13 +167,14 @@ class _LinearReducer(FittedArrays, TransformerMixin, BaseEstimator):
     #: The two ways of storing the map on the support: dense, or as training rows.
     LAYOUTS: ClassVar[dict[str, tuple[str, ...]]] = {
         'dense': ('mean_', 'components_'),
-        'span': ('span_coef_', 'span_mask_', 'span_values_'),
+        'span': ('span_coef_', 'span_counts_', 'span_steps_', 'span_values_'),
     }
     FITTED = ('n_features_in_', 'support_mask_', 'offset_', 'mean_', 'components_',
-              'span_coef_', 'span_mask_', 'span_values_')
-    #: ``span_values_`` is written as it is: float32 when that holds the rows exactly.
+              'span_coef_', 'span_counts_', 'span_steps_', 'span_values_')
+    #: ``span_steps_`` and ``span_values_`` are written as they are: uint16 steps unless one
+    #: does not fit, float32 values when that holds the rows exactly.
     FITTED_DTYPES = {'n_features_in_': int, 'support_mask_': np.uint8,
-                     'span_mask_': np.uint8, 'span_values_': None}
+                     'span_counts_': np.int64, 'span_steps_': None, 'span_values_': None}
 
     def transform(self, X) -> np.ndarray:
         """Map ``X`` (n_samples, n_features) to (n_samples, n_components) float64."""
@@ -192,9 +194,10 @@ class _LinearReducer(FittedArrays, TransformerMixin, BaseEstimator):
         self.components_ = components[:, support]
         self._columns = _columns(support, x.shape[1])
         if coef is not None:
-            mask, values = pack_rows(x, support)
-            if coef.nbytes + mask.nbytes + values.nbytes < self.components_.nbytes:
-                self.span_coef_, self.span_mask_, self.span_values_ = coef, mask, values
+            packed = pack_rows(x, support)
+            if coef.nbytes + sum(a.nbytes for a in packed) < self.components_.nbytes:
+                self.span_coef_ = coef
+                self.span_counts_, self.span_steps_, self.span_values_ = packed
 
     def drop_span(self) -> None:
         """Forget the training rows: the map is stored dense (e.g. after rescaling it)."""
@@ -208,7 +211,7 @@ class _LinearReducer(FittedArrays, TransformerMixin, BaseEstimator):
         ``span_coef_`` of the centred rows by construction (:func:`_pca_basis`).
         """
         n_support = self.support_.size
-        rows = unpack_rows(self.span_mask_, self.span_values_, n_support,
+        rows = unpack_rows(self.span_counts_, self.span_steps_, self.span_values_, n_support,
                            f'{type(self).__name__} span rows')
         coef = np.asarray(self.span_coef_, dtype=np.float64)
         if coef.ndim != 2 or coef.shape[1] != rows.shape[0]:

@@ -1,11 +1,15 @@
-"""Sparse rows as plain arrays: a bit mask of the non-zero entries and their values.
+"""Sparse rows as plain arrays: per-row counts, column steps and the non-zero values.
 
 A model file may hold a fitted reducer as the training rows its map is a combination of
 (:mod:`mhstp_ros.learn.reduction`): MH-STP rows are mostly zeros (a row touches a few
-thousand of tens of thousands of cells), so the rows are written as
+thousand of tens of thousands of cells, mostly in runs of neighbouring cells), so the rows
+are written as
 
-* ``mask``: (n_rows, ceil(n_cols / 8)) uint8, the non-zero pattern, ``numpy.packbits`` of
-  each row (big bit order, the padding bits of the last byte zero);
+* ``counts``: (n_rows,) int64, the non-zero entries of each row;
+* ``steps``: (nnz,) uint16 (uint32 when a step does not fit), the column of each non-zero
+  entry as the step from the previous one of its row (the first of a row: its column).
+  Neighbouring cells give steps of 1, which compress well, and decoding is one cumulative
+  sum (cheaper on load than unpacking a bit mask);
 * ``values``: (nnz,) the non-zero values in row-major order, float32 when every value is
   exactly a float32 (features are computed in float32), else float64: never rounded.
 
@@ -29,8 +33,8 @@ def _values_dtype(values: np.ndarray) -> type:
 
 
 def pack_rows(rows: np.ndarray, columns: np.ndarray | None = None
-              ) -> tuple[np.ndarray, np.ndarray]:
-    """``(mask, values)`` of a dense (n_rows, n_cols) array (see the module docstring).
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(counts, steps, values)`` of a dense (n_rows, n_cols) array (module docstring).
 
     ``columns``: increasing column indices; pack ``rows[:, columns]`` without copying it.
     """
@@ -50,35 +54,51 @@ def pack_rows(rows: np.ndarray, columns: np.ndarray | None = None
     else:
         values = rows[nonzero]
     values = values.astype(np.float64, copy=False)
-    return np.packbits(nonzero, axis=1), values.astype(_values_dtype(values))
+    counts = nonzero.sum(axis=1, dtype=np.int64)
+    cols = np.nonzero(nonzero)[1].astype(np.int64)
+    steps = np.diff(cols, prepend=0)
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])[counts > 0]
+    steps[first] = cols[first]
+    wide = steps.size and int(steps.max()) > np.iinfo(np.uint16).max
+    return (counts, steps.astype(np.uint32 if wide else np.uint16),
+            values.astype(_values_dtype(values)))
 
 
-def unpack_rows(mask: np.ndarray, values: np.ndarray, n_cols: int,
+def unpack_rows(counts: np.ndarray, steps: np.ndarray, values: np.ndarray, n_cols: int,
                 what: str = 'sparse rows') -> scipy.sparse.csr_matrix:
     """The (n_rows, n_cols) float64 CSR matrix of :func:`pack_rows` output.
 
     Raises:
-        ModelError: a mask of the wrong shape or dtype, or a value count that differs from
-            the number of set bits (``what`` names the arrays).
+        ModelError: arrays of the wrong shape or dtype, counts that do not add up to the
+            stored entries, or columns outside ``n_cols`` or not increasing within a row
+            (``what`` names the arrays).
     """
-    mask = np.asarray(mask)
-    values = np.asarray(values)
-    n_bytes = (int(n_cols) + 7) // 8
-    if mask.dtype != np.uint8 or mask.ndim != 2 or mask.shape[1] != n_bytes:
-        raise ModelError(f'{what}: mask must be uint8 of shape (n, {n_bytes}), got '
-                         f'{mask.dtype} {mask.shape}')
+    counts, steps, values = (np.asarray(a) for a in (counts, steps, values))
+    n_cols = int(n_cols)
+    if counts.ndim != 1 or counts.dtype.kind not in 'iu' or (counts < 0).any():
+        raise ModelError(f'{what}: counts must be non-negative integers (n_rows,), got '
+                         f'{counts.dtype} {counts.shape}')
+    if steps.ndim != 1 or steps.dtype.kind != 'u':
+        raise ModelError(f'{what}: steps must be a 1-D unsigned array, got {steps.dtype} '
+                         f'{steps.shape}')
     if values.ndim != 1 or values.dtype.kind != 'f':
         raise ModelError(f'{what}: values must be a 1-D float array, got {values.dtype} '
                          f'{values.shape}')
-    n_rows, n_cols = mask.shape[0], int(n_cols)
-    bits = np.unpackbits(mask, axis=1, count=n_cols)
-    counts = bits.sum(axis=1, dtype=np.int64)
-    if int(counts.sum()) != values.size:
-        raise ModelError(f'{what}: {int(counts.sum())} entries are marked non-zero but '
-                         f'{values.size} values are stored')
-    # CSR straight from the row-major bit positions (no COO sort)
-    indptr = np.concatenate([[0], np.cumsum(counts)])
-    indices = np.flatnonzero(bits) - np.repeat(np.arange(n_rows, dtype=np.int64) * n_cols,
-                                               counts)
+    nnz = int(counts.sum())
+    if not nnz == steps.size == values.size:
+        raise ModelError(f'{what}: the counts add up to {nnz} entries but {steps.size} '
+                         f'steps and {values.size} values are stored')
+    indptr = np.concatenate([[0], np.cumsum(counts, dtype=np.int64)])
+    first = indptr[:-1][counts > 0]
+    steps = steps.astype(np.int64)
+    later = np.ones(nnz, dtype=bool)
+    later[first] = False
+    if nnz and (steps[later] < 1).any():
+        raise ModelError(f'{what}: columns must increase within a row')
+    total = np.cumsum(steps)
+    # per-row cumulative sums: subtract what the rows before contributed
+    indices = total - np.repeat(total[first] - steps[first], counts[counts > 0])
+    if nnz and int(indices.max()) >= n_cols:
+        raise ModelError(f'{what}: a column index is beyond the {n_cols} columns')
     return scipy.sparse.csr_matrix((values.astype(np.float64), indices, indptr),
-                                   shape=(n_rows, n_cols))
+                                   shape=(counts.size, n_cols))
