@@ -154,11 +154,13 @@ class _LinearReducer(FittedArrays, TransformerMixin, BaseEstimator):
     (n_components,). A map learned on fewer training rows than support columns (the Gram
     path of the PCA) also keeps the rows it is a combination of: ``span_coef_``
     (n_components, n_samples), ``span_counts_`` / ``span_steps_`` / ``span_values_`` (the
-    training rows on the
-    support columns, :mod:`mhstp_ros.learn.sparse_rows`), with ``components_ = span_coef_ @
-    (rows - mean_)`` and ``mean_`` the rows' mean; when those take fewer bytes than the
-    dense map, a model file stores them instead of ``mean_`` and ``components_``
-    (:meth:`saved_fitted`), and the map is rebuilt from them on load.
+    training rows on the support columns, :mod:`mhstp_ros.learn.sparse_rows`), with
+    ``components_ = span_coef_ @ (rows - mean_)`` and ``mean_`` the rows' mean; when those
+    take fewer bytes than the dense map, a model file stores them instead of ``mean_`` and
+    ``components_`` (:meth:`saved_fitted`), and the map is rebuilt from them on load.
+
+    The choice compares uncompressed bytes: augmented training sets (several copies per
+    clip) or dense views (trajectory, kinematics) keep the dense layout.
     """
 
     #: Arrays of every layout: the input width (one int), the support as a packed bit mask
