@@ -196,6 +196,11 @@ class _LinearReducer(FittedArrays, TransformerMixin, BaseEstimator):
         self.components_ = components[:, support]
         self._columns = _columns(support, x.shape[1])
         if coef is not None:
+            # cheapest possible span (uint16 steps, float32 values) first: packing costs a
+            # pass over the rows, skipped when even that can not beat the dense map
+            nnz = int(np.count_nonzero(x, axis=0)[support].sum())
+            if coef.nbytes + 8 * len(x) + 6 * nnz >= self.components_.nbytes:
+                return
             packed = pack_rows(x, support)
             if coef.nbytes + sum(a.nbytes for a in packed) < self.components_.nbytes:
                 self.span_coef_ = coef
