@@ -121,11 +121,8 @@ class SceneVisualizerNode(Node):
         self.labels[body] = (label, time.monotonic())
 
     def on_skeletons(self, msg: Any) -> None:
-        """Publish one marker array for the frame (rate-limited)."""
+        """Publish one marker array for the frame (rate-limited; every message is checked)."""
         self.diag.received()
-        now = time.monotonic()
-        if now - self.last_publish < self.min_period_s:
-            return
         with self.diag.timed():
             try:
                 frame = decode_skeleton_cloud(msg, self.options)
@@ -134,7 +131,8 @@ class SceneVisualizerNode(Node):
                 return
             for r in frame.rejections:
                 self.diag.reject(r.reason, r.detail)
-            if frame.stamp_ns is None:
+            now = time.monotonic()
+            if frame.stamp_ns is None or now - self.last_publish < self.min_period_s:
                 return
             self.labels = {b: v for b, v in self.labels.items()
                            if now - v[1] <= self.label_hold_s}
