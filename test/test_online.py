@@ -20,6 +20,7 @@ from mhstp_ros.errors import ConfigError, DataError, ModelError
 from mhstp_ros.learn.action_graph import GraphResult
 from mhstp_ros.online.config import NoveltyConfig, OnlineConfig
 from mhstp_ros.online.decision import Decision
+from mhstp_ros.online.progress import PHASES
 from mhstp_ros.online.recognizer import OnlineRecognizer
 
 FPS = 30.0
@@ -256,7 +257,8 @@ def test_segmentation_is_calibrated_on_inner_fold_streams(recognizer, samples, t
     cv = seg.segmentation_cv_
     assert cv['by'] == 'subject' and cv['folds'] == 3 and cv['objective'] == 'stream_f1'
     # every n_edge x confirm_windows x min_run_windows candidate was replayed
-    assert len(cv['stream_f1']) == 3 * 2 * 3 and set(cv['clip_accuracy']) == {'3', '2', '1'}
+    assert len(cv['stream_f1']) == 3 * 2 * 3
+    assert cv['inner_routing'] == {'relative_threshold': 100.0}
     best = max(cv['stream_f1'].values())
     ch = cv['chosen']
     key = f"{ch['n_edge']}/{ch['confirm_windows']}/{ch['min_run_windows']}"
@@ -266,10 +268,9 @@ def test_segmentation_is_calibrated_on_inner_fold_streams(recognizer, samples, t
     # ties go to the earlier candidates (the thesis' n_edge 3 comes first)
     order = list(cv['stream_f1'])
     assert all(cv['stream_f1'][k] < best for k in order[:order.index(key)])
-    # the synthetic clips hold 3 rest windows at each end: every width classifies the cut
-    # clips, but a 1-window edge leaves the neutral SVM blind to the rest between actions
-    # in a stream; only the stream objective sees that
-    assert cv['clip_accuracy']['1'] == 1.0 and cv['stream_f1']['1/2/2'] < best - 0.3
+    # the synthetic clips hold 3 rest windows at each end: a 1-window edge leaves the
+    # neutral SVM blind to the rest between actions in a stream
+    assert cv['stream_f1']['1/2/2'] < best - 0.3
     assert seg.n_edge_ in (2, 3)
     # the live session uses the fitted values, an override still wins
     session = recognizer.new_session()
@@ -883,3 +884,59 @@ def test_novelty_result_scores_rejections_and_auroc():
     assert hi['novel_rejected'] == pytest.approx(100.0)
     assert hi['known_rejected'] == pytest.approx(200 / 3)
     assert r.n_novel_test == [2] and r.n_known_test == [3]
+
+
+# ----------------------------------------------------------------- training phases, memo
+def test_progress_reports_every_phase_once_in_order(samples):
+    calls = []
+    rec = OnlineRecognizer(_config()).fit(samples, progress=lambda *a: calls.append(a))
+    ends = [(phase, done) for phase, done, total, _ in calls if done == total]
+    assert [phase for phase, _ in ends] == list(PHASES)
+    # the steps of a phase count up from 0 to its total, with growing times
+    for name in PHASES:
+        mine = [(done, total, sec) for phase, done, total, sec in calls if phase == name]
+        done = [d for d, _, _ in mine]
+        assert done == sorted(done) and done[-1] == mine[-1][1]
+        assert all(b[2] >= a[2] for a, b in zip(mine, mine[1:]))
+    features = [c for c in calls if c[0] == 'features']
+    assert features[-1][2] == len(samples) and len(features) == len(samples) + 1
+    assert list(rec.train_info_['phase_seconds']) == list(PHASES)
+    assert all(v >= 0 for v in rec.train_info_['phase_seconds'].values())
+
+
+def test_fixed_rules_report_the_calibration_phase_as_empty(samples):
+    calls = []
+    cfg = _config(mode='1', segmentation={'n_edge_candidates': (), 'confirm_candidates': (),
+                                          'min_run_candidates': ()})
+    OnlineRecognizer(cfg).fit(samples, progress=lambda *a: calls.append(a))
+    assert [c[:3] for c in calls if c[0] in ('calibration', 'routing')] == \
+        [('calibration', 0, 0), ('routing', 0, 0)]
+
+
+def _same_decisions(a, b):
+    def same(x, y):
+        if isinstance(x, float) and isinstance(y, float):
+            return (math.isnan(x) and math.isnan(y)) or math.isclose(x, y, rel_tol=1e-9)
+        return x == y
+    return len(a) == len(b) and all(
+        same(x, y) for da, db in zip(a, b, strict=True)
+        for x, y in zip(dataclasses.astuple(da), dataclasses.astuple(db), strict=True))
+
+
+def test_memoised_decisions_equal_fresh_ones(recognizer):
+    """The run memo reads back what a fresh decision computes (synthetic stream)."""
+    rng = np.random.default_rng(7)
+    pos, times, _ = _stream(rng)
+    fresh = _run(recognizer.new_session(), pos, times)
+    fresh_short = _run(recognizer.new_session(min_run_windows=1), pos, times)
+    cl = recognizer.classifier_
+    cl.memo = {}
+    try:
+        first = _run(recognizer.new_session(), pos, times)
+        again = _run(recognizer.new_session(min_run_windows=1), pos, times)
+        n_memo = len(cl.memo)
+    finally:
+        cl.memo = None
+    assert fresh and _same_decisions(first, fresh) and _same_decisions(again, fresh_short)
+    # the runs both rules cut alike were decided once
+    assert 0 < n_memo < len(first) + len(again)

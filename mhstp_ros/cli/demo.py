@@ -64,6 +64,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument('--seed', type=int, default=0, help='which test recordings (default: 0)')
     p.add_argument('--out', default='out/demo', metavar='DIR',
                    help='work folder for the model and bag (default: %(default)s)')
+    p.add_argument('--quiet', action='store_true',
+                   help='no training progress bars (shown on stderr when it is a terminal; '
+                        'the line per training phase is printed either way)')
     p.set_defaults(func=run)
 
 
@@ -144,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the demo; returns 0 when the pipeline ran end to end."""
     discovery.isolate()  # before rclpy is imported anywhere in this process or its children
 
+    from mhstp_ros.cli.training_progress import training_progress
     from mhstp_ros.io.bags import read_ground_truth, write_skeleton_bag
     from mhstp_ros.online.recognizer import OnlineRecognizer
 
@@ -170,7 +174,10 @@ def run(args: argparse.Namespace) -> int:
         say(f'training the online model on {len(split.train)} {say.kind} samples '
             '(neutral SVM, action graph, stage-2 classifier) ...')
         t0 = time.perf_counter()
-        recognizer = OnlineRecognizer().fit([dataset.samples[i] for i in split.train])
+        recognizer = OnlineRecognizer().fit(
+            [dataset.samples[i] for i in split.train],
+            progress=training_progress(say=lambda line: say(f'  {line}'),
+                                       bars=False if args.quiet else None))
         recognizer.save(model_path)
         say(f'trained in {time.perf_counter() - t0:.1f} s -> {model_path}')
     classes = set(recognizer.classes_)

@@ -26,12 +26,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help='train only on these subjects (default: all)')
     p.add_argument('--labels-only', nargs='+', metavar='LABEL',
                    help='train only these action labels (default: all)')
+    p.add_argument('--quiet', action='store_true',
+                   help='no progress bars (shown on stderr when it is a terminal)')
     add_online_config_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     """Train and save; prints what was trained."""
+    from mhstp_ros.cli.training_progress import training_progress
     from mhstp_ros.online.recognizer import OnlineRecognizer
 
     preset, cfg = online_config(args)
@@ -43,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
           f'{len({s.subject for s in samples})} subjects; preset {preset}, mode {cfg.mode}',
           flush=True)
     t0 = time.perf_counter()
-    rec = OnlineRecognizer(cfg).fit(samples)
+    rec = OnlineRecognizer(cfg).fit(samples, progress=training_progress(quiet=args.quiet))
     took = time.perf_counter() - t0
     path = rec.save(args.out)
     info = rec.train_info_
@@ -54,5 +57,6 @@ def run(args: argparse.Namespace) -> int:
           f' (CV accuracy {100 * info["neutral_cv_accuracy"]:.1f}%), '
           f'{rec.classifier_.stage1.graph_.n_poses} salient poses, '
           f'actions: {", ".join(rec.classes_)}')
+    print('phases: ' + ', '.join(f'{k} {v:.1f} s' for k, v in info['phase_seconds'].items()))
     print(f'wrote {path}')
     return 0

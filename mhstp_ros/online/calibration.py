@@ -14,7 +14,7 @@ dealt into folds by :func:`mhstp_ros.learn.folds.subject_folds`.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING
 
@@ -26,16 +26,25 @@ from mhstp_ros.online.config import ROUTING_CANDIDATES
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.stage1 import Stage1
 from mhstp_ros.online.streams import concatenate_samples, match_decisions
-from mhstp_ros.online.training import TrainingClip, cached_vector
+from mhstp_ros.online.training import TrainingClip, cached_vector, share_frame_features
 
 if TYPE_CHECKING:  # annotations only: the recognizer imports this module and passes itself
     from mhstp_ros.online.recognizer import OnlineRecognizer
     from mhstp_ros.online.session import RecognitionSession
 
-__all__ = ['INNER_NEUTRAL_SAMPLES', 'calibrate_routing', 'calibrate_segmentation']
+__all__ = ['INNER_NEUTRAL_SAMPLES', 'calibrate_routing', 'calibrate_segmentation', 'counted',
+           'segmentation_folds', 'segmentation_steps']
 
 #: The inner refits' neutral SVM is fitted on at most this many windows (RBF fit ~ n^2).
 INNER_NEUTRAL_SAMPLES = 1500
+
+
+def counted(items: Iterable, step: Callable[[], None] | None) -> Iterator:
+    """Yield ``items``, calling ``step`` after the loop body of each (progress display)."""
+    for item in items:
+        yield item
+        if step is not None:
+            step()
 
 
 def _replay(session: RecognitionSession, stream: tuple, neutral: np.ndarray
@@ -55,12 +64,13 @@ def _replay(session: RecognitionSession, stream: tuple, neutral: np.ndarray
 
 
 def _held_out_streams(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
-                      folds: list[np.ndarray], cache: dict) -> list[list[tuple]]:
+                      folds: list[np.ndarray], cache: dict,
+                      step: Callable[[], None] | None = None) -> list[list[tuple]]:
     """Per fold, one continuous stream per held-out subject (1 s neutral hold between clips)."""
     seg = rec.config.segmentation
     rng = np.random.default_rng(rec.config.random_state)
     streams = []
-    for fold in folds:
+    for fold in counted(folds, step):
         by_subject: dict[str, list] = {}
         for i in fold:
             by_subject.setdefault(str(clips[i].sample.subject), []).append(clips[i].sample)
@@ -80,21 +90,47 @@ def _held_out_streams(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
     return streams
 
 
-def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip]
-                           ) -> tuple[tuple[int, int, int], dict]:
+def segmentation_folds(rec: OnlineRecognizer, clips: Sequence[TrainingClip]) -> int:
+    """Inner folds :func:`calibrate_segmentation` deals the clips into (0: one subject)."""
+    n = len(distinct_subjects(str(clip.sample.subject) for clip in clips))
+    return 0 if n < 2 else min(int(rec.config.inner_folds), n)
+
+
+def segmentation_steps(rec: OnlineRecognizer, clips: Sequence[TrainingClip]) -> int:
+    """Steps :func:`calibrate_segmentation` reports (per fold: its streams, each refit)."""
+    return segmentation_folds(rec, clips) * (1 + len(rec.segmenter_.candidates()[0]))
+
+
+def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
+                           cache: dict | None = None, *, step: Callable[[], None] | None = None,
+                           memoise: bool = True) -> tuple[tuple[int, int, int], dict]:
     """Choose ``n_edge``, ``confirm_windows`` and ``min_run_windows`` on inner folds.
 
     The training subjects are dealt into ``inner_folds`` folds (one per subject when there
     are fewer; with a single subject the configured values are kept and the report says
-    why). For each ``n_edge`` candidate the whole model (neutral SVM, graph, stage 2,
-    routing) is refitted on the other folds; the held-out subjects' clips are joined into one
-    continuous stream per subject (:func:`mhstp_ros.online.streams.concatenate_samples`) and
-    replayed through a live session for every ``confirm_windows`` x ``min_run_windows``
-    candidate. The objective is the pooled detection F1 on those streams (a detection
-    counts when its label is right and its span overlaps the clip): what a robot lives on.
-    Accuracy on the pre-cut clips alone (also reported) prefers the narrowest edge, which
-    leaves the neutral SVM blind to the rest between actions. Ties go to the earlier
-    candidates. ``rec`` has its window stage fitted on the whole training set.
+    why). For each ``n_edge`` candidate the model (neutral SVM, graph, stage 2) is refitted
+    on the other folds; the held-out subjects' clips are joined into one continuous stream
+    per subject (:func:`mhstp_ros.online.streams.concatenate_samples`) and replayed through
+    a live session for every ``confirm_windows`` x ``min_run_windows`` candidate. The
+    objective is the pooled detection F1 on those streams (a detection counts when its label
+    is right and its span overlaps the clip): what a robot lives on. Accuracy on the pre-cut
+    clips alone would prefer the narrowest edge, which leaves the neutral SVM blind to the
+    rest between actions. Ties go to the earlier candidates. ``rec`` has its window stage
+    fitted on the whole training set.
+
+    The inner models route with the configured ``routing.relative_threshold`` instead of
+    calibrating it on folds of their own (a nested calibration per refit that cost more
+    than the refit): the routing is chosen for the final model once its segmentation is
+    fixed, and which runs the segmentation cuts depends on the neutral SVM, not on it.
+
+    Every refit reads window vectors and stage-2 rows from ``cache`` (the final fit can
+    pass the same dict on); every run an inner model decides is memoised
+    (:attr:`RunClassifier.memo <mhstp_ros.online.classification.RunClassifier.memo>`),
+    and the batch stage 2's run features are shared by all inner models
+    (:func:`mhstp_ros.online.training.share_frame_features`): the same streams are
+    replayed under every ``confirm_windows`` x ``min_run_windows`` candidate
+    (``memoise=False`` computes every decision afresh: the same result, slower). ``step`` is
+    called after each of :func:`segmentation_steps` steps (progress display).
 
     Returns:
         ``((n_edge, confirm_windows, min_run_windows), report)``.
@@ -104,39 +140,33 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip]
     edges, confirms, min_runs = rec.segmenter_.candidates()
     default = rec.segmenter_.configured_rules()
     groups = [str(clip.sample.subject) for clip in clips]
-    subjects = distinct_subjects(groups)
-    if len(subjects) < 2:
-        return default, {'by': 'none', 'note': 'one training subject: no held-out '
-                                               'person to fit the segmentation on'}
     # one fold per subject when there are fewer than inner_folds: two training people
     # still say how much rest a clip has at its ends on this sensor
-    k = min(int(c.inner_folds), len(subjects))
+    k = segmentation_folds(rec, clips)
+    if k == 0:
+        return default, {'by': 'none', 'note': 'one training subject: no held-out '
+                                               'person to fit the segmentation on'}
     folds = subject_folds(groups, k)
-    cache: dict = {}
-    streams = _held_out_streams(rec, clips, folds, cache)
+    cache = {} if cache is None else cache
+    streams = _held_out_streams(rec, clips, folds, cache, step)
     counts: dict[tuple[int, int, int], np.ndarray] = {}     # (tp, fp, fn)
-    accuracy: dict[int, float] = {}
+    routing = replace(c.routing, method='threshold')
     for edge in edges:
-        correct = total = 0
-        inner_cfg = replace(c, segmentation=replace(
+        inner_cfg = replace(c, routing=routing, segmentation=replace(
             seg, n_edge=edge, n_edge_candidates=(), confirm_candidates=(),
             min_run_candidates=(),
             neutral_max_samples=min(seg.neutral_max_samples, INNER_NEUTRAL_SAMPLES)))
-        for fold, fold_streams in zip(folds, streams, strict=True):
+        for fold, fold_streams in counted(zip(folds, streams, strict=True), step):
             held = set(fold.tolist())
             train = [clip for i, clip in enumerate(clips) if i not in held]
             inner = rec.inner_model(inner_cfg)
+            if memoise:
+                inner.classifier_.memo = {}
+                share_frame_features(inner.classifier_.stage2, cache)
             try:
                 inner.fit_stages(train, edge, cache)
             except ConfigError:          # e.g. every window of a fold labelled neutral
                 continue
-            for i in fold:
-                clip = clips[i]
-                if clip.sample.label in seg.neutral_classes:
-                    continue
-                vecs = np.stack([cached_vector(rec.windows_, w, cache) for w in clip.windows])
-                correct += inner.classify_windows(clip.windows, vecs).label == clip.sample.label
-                total += 1
             # the neutral decisions depend on the model only: once per stream, not per
             # session setting
             flags = [inner.neutral_windows(np.stack(vecs)) for _, _, vecs, _ in fold_streams]
@@ -148,8 +178,6 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip]
                         session = inner.new_session(confirm_windows=confirm,
                                                     min_run_windows=min_run)
                         acc += _replay(session, stream, neutral)
-        if total:
-            accuracy[edge] = correct / total
     f1 = {key: 2 * tp / (2 * tp + fp + fn) for key, (tp, fp, fn) in counts.items()
           if tp + fp + fn}
     if not f1:
@@ -160,14 +188,19 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip]
         'by': 'subject', 'folds': k, 'objective': 'stream_f1',
         'stream_f1': {'/'.join(map(str, key)): round(v, 4) for key, v in f1.items()},
         'key': 'n_edge/confirm_windows/min_run_windows',
-        'clip_accuracy': {str(e): round(a, 4) for e, a in accuracy.items()},
+        'inner_routing': {'relative_threshold': _plain_threshold(routing.relative_threshold)},
         'chosen': {'n_edge': chosen[0], 'confirm_windows': chosen[1],
                    'min_run_windows': chosen[2]}}
 
 
+def _plain_threshold(t: float) -> float | str:
+    return 'inf' if math.isinf(t) else float(t)
+
+
 def calibrate_routing(stage1: Stage1, z: np.ndarray, lengths: np.ndarray, labels: np.ndarray,
                       groups: np.ndarray, fit2: Callable, predict2: Callable, *,
-                      n_folds: int, fallback: float) -> tuple[float, dict]:
+                      n_folds: int, fallback: float,
+                      step: Callable[[], None] | None = None) -> tuple[float, dict]:
     """Choose the 3b relative threshold on inner folds of the training runs.
 
     The training runs ``z`` (graph features, runs concatenated, ``lengths`` windows each)
@@ -178,7 +211,7 @@ def calibrate_routing(stage1: Stage1, z: np.ndarray, lengths: np.ndarray, labels
     decided by both stages, and the candidate of :data:`ROUTING_CANDIDATES` with the highest
     held-out accuracy wins (ties: the smallest, i.e. the most stage-1 decisions). The
     neutral segmentation and the graph's PCA are kept. ``fallback`` is used when no fold
-    can be evaluated.
+    can be evaluated. ``step``: called after each fold (progress display).
 
     Returns:
         ``(threshold, report)``; ``threshold = inf`` sends every run to stage 2.
@@ -194,7 +227,7 @@ def calibrate_routing(stage1: Stage1, z: np.ndarray, lengths: np.ndarray, labels
     margin = np.full(n_runs, np.nan)
     s2_label = np.full(n_runs, UNKNOWN, dtype=object)
     used = np.zeros(n_runs, dtype=bool)
-    for test in folds:
+    for test in counted(folds, step):
         train = np.setdiff1d(np.arange(n_runs), test)
         if test.size == 0 or len(set(labels[train])) < 2:
             continue

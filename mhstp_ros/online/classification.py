@@ -7,6 +7,10 @@ action is less than ``relative_threshold_`` times as likely as the second best (
 inner folds by default, :func:`mhstp_ros.online.calibration.calibrate_routing`). With
 novelty rejection on, a run unlike every training clip is reported ``'unknown'``
 (:class:`~mhstp_ros.online.novelty.Novelty`).
+
+The training-time calibration replays the same held-out streams under several run rules,
+so most runs it decides recur; :attr:`RunClassifier.memo` (a dict, off by default) keeps
+each run's outcome by the content of its inputs so a recurring run is decided once.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from mhstp_ros.online.novelty import Novelty
 from mhstp_ros.online.stage1 import Stage1
 from mhstp_ros.online.stage2 import make_stage2
 from mhstp_ros.online.state import FittedState
+from mhstp_ros.online.training import array_digest
 
 __all__ = ['RunClassifier']
 
@@ -37,6 +42,11 @@ class RunClassifier(FittedState):
     Collaborators: ``stage1``, ``stage2`` and ``novelty``, each with its own fitted state.
     Fitted state of its own: ``relative_threshold_`` and ``routing_cv_`` (the routing
     calibration report, ``None`` when the threshold was given).
+
+    ``memo``: ``None`` (default), or a dict in which :meth:`decide` keeps each run's outcome
+    by the content of its window vectors and stage-2 inputs (a run decided again gives the
+    same outcome, read back). For a model that is not modified while the memo is set: the
+    calibrations' throw-away inner models.
     """
 
     FITTED = ('relative_threshold_',)
@@ -49,6 +59,7 @@ class RunClassifier(FittedState):
         self.stage1 = Stage1(config.graph, mode=config.mode, random_state=config.random_state)
         self.stage2 = make_stage2(config.stage2)
         self.novelty = Novelty(config.novelty)
+        self.memo: dict | None = None
 
     @property
     def classes_(self) -> list[str]:
@@ -93,11 +104,34 @@ class RunClassifier(FittedState):
                extras: Sequence[tuple] = (), positions: np.ndarray | None = None) -> Decision:
         """Classify one run (see :meth:`mhstp_ros.online.recognizer.OnlineRecognizer.decide`)."""
         vecs = np.atleast_2d(np.asarray(vecs, dtype=np.float64))
+        if self.memo is None:
+            out = self._outcome(vecs, raws, n_frames, extras, positions)
+        else:
+            key = self._memo_key(vecs, raws, n_frames, extras, positions)
+            out = self.memo.get(key)
+            if out is None:
+                out = self.memo[key] = self._outcome(vecs, raws, n_frames, extras, positions)
+        fields, suffix = out
+        return Decision(body=body, t_start=float(t_start), t_end=float(t_end),
+                        t_decided=float(t_decided), reason=f'{reason}{suffix}',
+                        n_windows=len(vecs), **fields)
+
+    def _memo_key(self, vecs: np.ndarray, raws: Sequence[np.ndarray],
+                  n_frames: Sequence[int], extras: Sequence[tuple],
+                  positions: np.ndarray | None) -> tuple:
+        """What a run's outcome depends on, by content (batch stage 2: the frames)."""
+        if self.stage2.config.features == 'batch':
+            return 'batch', array_digest(vecs), array_digest(positions)
+        return ('superposed', array_digest(vecs), array_digest(*raws),
+                tuple(int(n) for n in n_frames),
+                array_digest(*(g for e in extras for g in e)))
+
+    def _outcome(self, vecs: np.ndarray, raws: Sequence[np.ndarray], n_frames: Sequence[int],
+                 extras: Sequence[tuple], positions: np.ndarray | None) -> tuple[dict, str]:
+        """``(Decision fields, reason suffix)`` of one run, whatever its times and body."""
         s1 = self.stage1.classify(vecs)
         novelty = self.novelty.config.enabled
-        common = dict(body=body, t_start=float(t_start), t_end=float(t_end),
-                      t_decided=float(t_decided), margin=s1.margin, n_windows=len(vecs),
-                      stage1_label=s1.label)
+        common = dict(margin=s1.margin, stage1_label=s1.label)
         why = self.route(s1.decided, s1.margin)
         if why:
             z2, proba, classes = self.stage2.run_proba(raws=raws, n_frames=n_frames,
@@ -105,13 +139,11 @@ class RunClassifier(FittedState):
             k = int(np.argmax(proba))
             fam = self.novelty.familiarity(z2[0])
             if novelty and fam < self.novelty.threshold():
-                return Decision(label=UNKNOWN, confidence=0.0, stage=2,
-                                reason=f'{reason}+{why}+novelty', familiarity=fam,
-                                rejected_label=str(classes[k]), **common)
-            return Decision(label=str(classes[k]), confidence=float(proba[k]),
-                            stage=2, reason=f'{reason}+{why}', familiarity=fam, **common)
+                return dict(label=UNKNOWN, confidence=0.0, stage=2, familiarity=fam,
+                            rejected_label=str(classes[k]), **common), f'+{why}+novelty'
+            return dict(label=str(classes[k]), confidence=float(proba[k]), stage=2,
+                        familiarity=fam, **common), f'+{why}'
         if novelty and np.max(s1.per_window) < self.stage1.novelty_threshold_:
-            return Decision(label=UNKNOWN, confidence=0.0, stage=1, reason=f'{reason}+novelty',
-                            rejected_label=s1.label, **common)
-        return Decision(label=s1.label, confidence=s1.confidence, stage=1, reason=reason,
-                        **common)
+            return dict(label=UNKNOWN, confidence=0.0, stage=1, rejected_label=s1.label,
+                        **common), '+novelty'
+        return dict(label=s1.label, confidence=s1.confidence, stage=1, **common), ''

@@ -16,6 +16,7 @@ import numpy as np
 from mhstp_ros.errors import ConfigError
 from mhstp_ros.learn.reduction import linear_map
 from mhstp_ros.online.calibration import calibrate_routing
+from mhstp_ros.online.progress import PhaseTimer
 from mhstp_ros.online.training import (
     TrainingClip,
     TrainingRuns,
@@ -30,13 +31,15 @@ __all__ = ['fit_stages']
 
 
 def fit_stages(rec: OnlineRecognizer, clips: Sequence[TrainingClip], n_edge: int, cache: dict,
-               *, cross_fit_novelty: bool = False) -> dict:
+               *, cross_fit_novelty: bool = False, timer: PhaseTimer | None = None) -> dict:
     """Fit neutral SVM, stage 1, stage 2, novelty and routing of ``rec`` on ``clips``.
 
     ``n_edge``: edge windows of the automatic neutral labels. ``cache`` keeps window
     vectors and stage-2 rows between the calibrations' refits on the same windows.
     ``cross_fit_novelty``: refit the stage-2 PCA per subject fold for the novelty threshold
-    (the final model; the inner ones do not use novelty).
+    (the final model; the inner ones do not use novelty). ``timer``: times the phases
+    ``neutral SVM``, ``action graph``, ``stage 2`` and ``routing``
+    (:data:`mhstp_ros.online.progress.PHASES`); the inner refits pass none.
 
     Returns:
         Counts for the model's training report (windows, neutral windows, runs).
@@ -55,17 +58,24 @@ def fit_stages(rec: OnlineRecognizer, clips: Sequence[TrainingClip], n_edge: int
             f'({len(runs.index)} of {len(clips)} samples have any) with labels '
             f'{c.segmentation.labels!r} and n_edge {n_edge}: nothing to learn the actions '
             'from; use shorter windows, a smaller n_edge, or labels motion / ground-truth')
-    rec.segmenter_.fit_neutral(vecs, neutral)
+    timer = timer if timer is not None else PhaseTimer()
+    with timer.phase('neutral SVM'):
+        rec.segmenter_.fit_neutral(vecs, neutral)
     cl = rec.classifier_
     lengths = runs.lengths
-    cl.stage1.fit(vecs[flat], lengths, runs.labels, novelty_quantile=c.novelty.quantile)
-    fit2, predict2 = _fit_stage2(rec, runs, clips, cache, cross_fit_novelty)
+    with timer.phase('action graph'):
+        cl.stage1.fit(vecs[flat], lengths, runs.labels, novelty_quantile=c.novelty.quantile)
+    with timer.phase('stage 2'):
+        fit2, predict2 = _fit_stage2(rec, runs, clips, cache, cross_fit_novelty)
     threshold, report = float(c.routing.relative_threshold), None
     if c.mode == '3b' and c.routing.method == 'calibrated':
-        threshold, report = calibrate_routing(
-            cl.stage1, cl.stage1.reduce(vecs[flat]), lengths, np.asarray(runs.labels),
-            np.asarray(runs.subjects), fit2, predict2, n_folds=c.inner_folds,
-            fallback=c.routing.relative_threshold)
+        with timer.phase('routing', int(c.inner_folds)) as step:
+            threshold, report = calibrate_routing(
+                cl.stage1, cl.stage1.reduce(vecs[flat]), lengths, np.asarray(runs.labels),
+                np.asarray(runs.subjects), fit2, predict2, n_folds=c.inner_folds,
+                fallback=c.routing.relative_threshold, step=step)
+    else:
+        timer.skip('routing')
     cl.set_routing(threshold, report)
     return {'n_windows': int(len(vecs)), 'n_neutral_windows': int(neutral.sum()),
             'n_runs': len(runs.index)}

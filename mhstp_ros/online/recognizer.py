@@ -31,7 +31,7 @@ from mhstp_ros.core.skeleton import Dataset, Sample
 from mhstp_ros.core.streaming import ShortWindow
 from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.io.model_files import load_model, save_model
-from mhstp_ros.online.calibration import calibrate_segmentation
+from mhstp_ros.online.calibration import calibrate_segmentation, segmentation_steps
 from mhstp_ros.online.classification import RunClassifier
 from mhstp_ros.online.config import (
     DEFAULT_CELLS,
@@ -43,10 +43,17 @@ from mhstp_ros.online.config import (
 )
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.fitting import fit_stages
+from mhstp_ros.online.progress import PhaseTimer, ProgressCallback
 from mhstp_ros.online.runs import RunTracker
 from mhstp_ros.online.segmentation import Segmenter
 from mhstp_ros.online.session import RecognitionSession
-from mhstp_ros.online.training import TrainingClip, training_clips, training_sequences
+from mhstp_ros.online.training import (
+    TrainingClip,
+    share_frame_features,
+    training_clips,
+    training_sequences,
+    unshare_frame_features,
+)
 from mhstp_ros.online.windows import WindowStage, window_frames
 
 __all__ = ['DEFAULT_CELLS', 'MODEL_KIND', 'MODES', 'ROUTINGS', 'STAGE2_CLASSIFIERS',
@@ -106,18 +113,27 @@ class OnlineRecognizer:
         return self.classifier_.classes_
 
     # ------------------------------------------------------------------------- fit
-    def fit(self, data: Dataset | Iterable[Sample], *, verbose: bool = False) -> OnlineRecognizer:
+    def fit(self, data: Dataset | Iterable[Sample], *, verbose: bool = False,
+            progress: ProgressCallback | None = None) -> OnlineRecognizer:
         """Train every stage on ``data`` (a :class:`Dataset` or its samples).
 
         Samples with ``start_s``/``end_s`` (continuous streams) contribute their interval
         plus up to 1 s of context each side. Training runs on one BLAS thread: the
         calibrations' many small eigendecompositions are slower with threads that fight
         over shared cores.
+
+        Args:
+            data: the training samples.
+            verbose: print the training report when done.
+            progress: called as each phase of :data:`mhstp_ros.online.progress.PHASES`
+                starts, advances and ends (:data:`~mhstp_ros.online.progress.ProgressCallback`);
+                ``None`` shows nothing. Each phase's wall time is in
+                ``train_info_['phase_seconds']`` either way.
         """
         with threadpool_limits(1):
-            return self._fit(data, verbose=verbose)
+            return self._fit(data, verbose=verbose, timer=PhaseTimer(progress))
 
-    def _fit(self, data, *, verbose: bool) -> OnlineRecognizer:
+    def _fit(self, data, *, verbose: bool, timer: PhaseTimer) -> OnlineRecognizer:
         c = self.config.validate()
         samples = list(data.samples if isinstance(data, Dataset) else data)
         if not samples:
@@ -129,31 +145,47 @@ class OnlineRecognizer:
             raise ConfigError(f'stage2.pool {c.stage2.pool} does not divide the grid '
                               f'{grid.shape}')
         seqs = training_sequences(samples)
-        self.windows_.fit([q.positions for q, _ in seqs])
-        clips, n_rejected = training_clips(
-            self.windows_, samples, seqs,
-            need_intervals=c.segmentation.labels == 'ground-truth')
+        with timer.phase('features', len(samples)) as step:
+            self.windows_.fit([q.positions for q, _ in seqs])
+            clips, n_rejected = training_clips(
+                self.windows_, samples, seqs,
+                need_intervals=c.segmentation.labels == 'ground-truth', step=step)
         seg = self.segmenter_
         rules, report = seg.configured_rules(), None
+        # window vectors and stage-2 rows of the calibration's refits serve the final fit
+        cache: dict = {}
         if seg.needs_calibration():
-            rules, report = calibrate_segmentation(self, clips)
+            with timer.phase('calibration', segmentation_steps(self, clips)) as step:
+                rules, report = calibrate_segmentation(self, clips, cache, step=step)
+            for key in [k for k in cache if k[0] == 's2model']:
+                del cache[key]                   # the inner stage-2 models
+        else:
+            timer.skip('calibration')
         seg.set_rules(rules, report)
-        info = self.fit_stages(clips, seg.n_edge_, {}, cross_fit_novelty=True)
+        stage2 = self.classifier_.stage2
+        share_frame_features(stage2, cache)
+        try:
+            info = self.fit_stages(clips, seg.n_edge_, cache, cross_fit_novelty=True,
+                                   timer=timer)
+        finally:
+            unshare_frame_features(stage2)
         self.train_info_ = {
             'n_samples': len(samples), 'n_used': len(clips), **info,
             'rejected_frames': int(n_rejected), 'neutral_cv_accuracy': seg.neutral_.cv_accuracy_,
             'neutral_params': seg.neutral_.best_params_, 'n_edge': seg.n_edge_,
             'confirm_windows': seg.confirm_windows_, 'min_run_windows': seg.min_run_windows_,
             'train_seconds': round(time.perf_counter() - t0, 3),
+            'phase_seconds': dict(timer.seconds),
         }
         if verbose:
             print(f'trained online model: {self.train_info_}')
         return self
 
     def fit_stages(self, clips: Sequence[TrainingClip], n_edge: int, cache: dict, *,
-                   cross_fit_novelty: bool = False) -> dict:
+                   cross_fit_novelty: bool = False, timer: PhaseTimer | None = None) -> dict:
         """Fit every stage but the windows on windowed clips (:func:`.fitting.fit_stages`)."""
-        return fit_stages(self, clips, n_edge, cache, cross_fit_novelty=cross_fit_novelty)
+        return fit_stages(self, clips, n_edge, cache, cross_fit_novelty=cross_fit_novelty,
+                          timer=timer)
 
     # ---------------------------------------------------------------------- decide
     def _check_fitted(self) -> None:

@@ -2,12 +2,15 @@
 
 Training computes the short windows of every clip once (:func:`training_clips`); the inner
 calibrations refit the stages on many subsets of them, so window vectors and stage-2 rows
-are cached by the identity of the window or clip they come from (``cache`` dicts).
+are cached by the identity of the window or clip they come from (``cache`` dicts), and
+the batch stage 2's run features by the content of the run's frames
+(:func:`share_frame_features`), since the held-out streams' runs recur across candidates.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import hashlib
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,8 +20,9 @@ from mhstp_ros.core.streaming import ShortWindow
 from mhstp_ros.errors import ConfigError
 from mhstp_ros.online.windows import WindowStage
 
-__all__ = ['CONTEXT_S', 'TrainingClip', 'TrainingRuns', 'cached_vector', 'training_clips',
-           'training_runs', 'training_sequences']
+__all__ = ['CONTEXT_S', 'TrainingClip', 'TrainingRuns', 'array_digest', 'cached_vector',
+           'share_frame_features', 'training_clips', 'training_runs', 'training_sequences',
+           'unshare_frame_features']
 
 #: Seconds of stream kept each side of a sample cut from a continuous recording.
 CONTEXT_S = 1.0
@@ -59,10 +63,12 @@ def training_sequences(samples: Sequence[Sample]
 
 def training_clips(windows: WindowStage, samples: Sequence[Sample],
                    sequences: Sequence[tuple[SkeletonSequence, tuple[float, float] | None]], *,
-                   need_intervals: bool = False) -> tuple[list[TrainingClip], int]:
+                   need_intervals: bool = False,
+                   step: Callable[[], None] | None = None) -> tuple[list[TrainingClip], int]:
     """Short windows of every training sequence; samples without a window are left out.
 
     ``need_intervals``: every sample must come with an interval (ground-truth labels).
+    ``step``: called after each sample (progress display).
 
     Returns:
         ``(clips, n_rejected_frames)``.
@@ -72,6 +78,8 @@ def training_clips(windows: WindowStage, samples: Sequence[Sample],
     for (seq, interval), s in zip(sequences, samples, strict=True):
         wins, bounds, rej = windows.sample_windows(seq.times, seq.positions, engine)
         n_rejected += rej
+        if step is not None:
+            step()
         if not wins:
             continue
         if need_intervals and interval is None:
@@ -89,6 +97,49 @@ def cached_vector(windows: WindowStage, w: ShortWindow, cache: dict) -> np.ndarr
     if key not in cache:
         cache[key] = windows.vector(w.raw)
     return cache[key]
+
+
+def array_digest(*arrays: np.ndarray | None) -> bytes:
+    """16-byte digest of arrays' dtypes, shapes and values (``None`` counts as a value).
+
+    A memo key by content: equal arrays give equal digests whatever object holds them.
+    """
+    h = hashlib.blake2b(digest_size=16)
+    for a in arrays:
+        if a is None:
+            h.update(b'None;')
+            continue
+        a = np.ascontiguousarray(a)
+        h.update(f'{a.dtype.str}{a.shape};'.encode())
+        h.update(a.tobytes())
+    return h.digest()
+
+
+def share_frame_features(stage2: object, cache: dict) -> None:
+    """Memoise a batch stage 2's run features (``vector``) in ``cache`` by frame content.
+
+    The batch stage 2's featurizer is not learned (the window stage's bone lengths, the
+    configured views), so a run's features depend only on its frames: every model refitted
+    on the same window stage computes the same row and can share it. Sets an instance
+    attribute that shadows the method; :func:`unshare_frame_features` removes it.
+    Stage 2s without a ``positions`` feature (the superposed one) are left alone.
+    """
+    if getattr(getattr(stage2, 'config', None), 'features', None) != 'batch':
+        return
+    compute = type(stage2).vector.__get__(stage2)
+
+    def vector(positions: np.ndarray) -> np.ndarray:
+        key = ('s2frames', array_digest(positions))
+        if key not in cache:
+            cache[key] = compute(positions)
+        return cache[key]
+
+    stage2.vector = vector
+
+
+def unshare_frame_features(stage2: object) -> None:
+    """Undo :func:`share_frame_features` (the model computes its own features again)."""
+    stage2.__dict__.pop('vector', None)
 
 
 @dataclass
