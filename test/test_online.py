@@ -897,7 +897,7 @@ def test_progress_reports_every_phase_once_in_order(samples):
         mine = [(done, total, sec) for phase, done, total, sec in calls if phase == name]
         done = [d for d, _, _ in mine]
         assert done == sorted(done) and done[-1] == mine[-1][1]
-        assert all(b[2] >= a[2] for a, b in zip(mine, mine[1:]))
+        assert all(b[2] >= a[2] for a, b in zip(mine, mine[1:], strict=False))
     features = [c for c in calls if c[0] == 'features']
     assert features[-1][2] == len(samples) and len(features) == len(samples) + 1
     assert list(rec.train_info_['phase_seconds']) == list(PHASES)

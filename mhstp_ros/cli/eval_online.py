@@ -66,6 +66,7 @@ def register(eval_subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the online evaluation and print the tables."""
+    from mhstp_ros.cli.training_progress import training_progress
     from mhstp_ros.evaluation import online as ev
 
     if args.repeats < 1:
@@ -78,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
                                                        option='--labels-only'),
                           dataset.recordings, dataset.nominal_fps)
     progress = None if args.quiet else (lambda msg: print('  ' + msg, flush=True))
+    fit_progress = training_progress(quiet=args.quiet, prefix='training: ')
     print(f'{dataset.name}: {len(dataset.samples)} samples, {len(dataset.labels)} actions, '
           f'{len(dataset.subjects)} subjects; protocol {args.protocol}; preset {preset}; '
           f'mode {cfg.mode}; decoder {cfg.graph.decoder}; labels {cfg.segmentation.labels}; '
@@ -99,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_segmented:
         seg = ev.evaluate_segmented(dataset, args.protocol, cfg, repeats=args.repeats,
                                     seed=seed, progress=progress,
-                                    split_by=args.split_by)
+                                    split_by=args.split_by, fit_progress=fit_progress)
         print('segmented samples (thesis Tables 9-17 layout; % of samples, stage-2 miscls '
               '% of stage-2 decisions):')
         print(ev.format_segmented(seg, args.protocol))
@@ -122,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_stream:
         streams = ev.evaluate_streams(dataset, args.protocol, cfg, repeats=args.repeats,
                                       seed=seed, gap_s=args.gap_s,
-                                      progress=progress)
+                                      progress=progress, fit_progress=fit_progress)
         print(f'continuous streams (test samples concatenated with {args.gap_s:g} s neutral '
               'gaps, or skeleton-csv recordings):')
         print(ev.format_streams(streams))

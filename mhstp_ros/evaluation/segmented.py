@@ -131,8 +131,11 @@ def segment_decisions(rec: OnlineRecognizer, samples: Sequence[Sample]) -> list[
 
 def evaluate_segmented(dataset: Dataset, protocol: str, config: OnlineConfig, *,
                        repeats: int = 1, seed: int = 0, mhstp_config=None,
-                       progress=None, split_by: str = 'class') -> list[SegmentedResult]:
+                       progress=None, split_by: str = 'class',
+                       fit_progress=None) -> list[SegmentedResult]:
     """Thesis 6.3 breakdown of ``config.mode`` under ``protocol`` (see the module docstring).
+
+    ``fit_progress``: passed to every split's :meth:`OnlineRecognizer.fit` (its phases).
 
     ``split_by``: how the thesis protocol's Tests 1-2 are drawn
     (:func:`mhstp_ros.evaluation.protocols.splits_for`; ``'instance'`` is the thesis' 6.3 design).
@@ -143,7 +146,8 @@ def evaluate_segmented(dataset: Dataset, protocol: str, config: OnlineConfig, *,
         for sp, rs in jobs:
             cfg = dataclasses.replace(config, random_state=rs)
             t0 = time.perf_counter()
-            rec = OnlineRecognizer(cfg, mhstp_config).fit([samples[i] for i in sp.train])
+            rec = OnlineRecognizer(cfg, mhstp_config).fit([samples[i] for i in sp.train],
+                                                          progress=fit_progress)
             res.train_seconds.append(time.perf_counter() - t0)
             seg = rec.segmenter_
             res.thresholds.append(rec.classifier_.relative_threshold_)

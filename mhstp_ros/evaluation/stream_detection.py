@@ -184,8 +184,11 @@ def build_test_streams(dataset: Dataset, test_idx: Sequence[int], *, gap_s: floa
 
 def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
                      repeats: int = 1, seed: int = 0, gap_s: float = 1.0, mhstp_config=None,
-                     progress=None) -> list[StreamResult]:
-    """Continuous-stream detection under ``protocol`` (cross-subject splits only)."""
+                     progress=None, fit_progress=None) -> list[StreamResult]:
+    """Continuous-stream detection under ``protocol`` (cross-subject splits only).
+
+    ``fit_progress``: passed to every split's :meth:`OnlineRecognizer.fit` (its phases).
+    """
     out = []
     for subset, test, samples, jobs in split_jobs(dataset, protocol, repeats, seed):
         if protocol == 'thesis' and test != 'Test 3':
@@ -194,7 +197,8 @@ def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
         sub_ds = Dataset(dataset.name, samples, dataset.recordings, dataset.nominal_fps)
         for sp, rs in jobs:
             cfg = dataclasses.replace(config, random_state=rs)
-            rec = OnlineRecognizer(cfg, mhstp_config).fit([samples[i] for i in sp.train])
+            rec = OnlineRecognizer(cfg, mhstp_config).fit([samples[i] for i in sp.train],
+                                                          progress=fit_progress)
             before = (sum(res.tp.values()), sum(res.fp.values()), sum(res.fn.values()))
             for stream in build_test_streams(sub_ds, sp.test, gap_s=gap_s, seed=rs):
                 decisions, cost, _ = run_stream(rec, stream)

@@ -1,0 +1,73 @@
+"""The training-phase display of the command line, and the memoised calibration on real data."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+
+from mhstp_ros.cli.training_progress import training_progress
+from mhstp_ros.online.calibration import calibrate_segmentation
+from mhstp_ros.online.config import GraphConfig, OnlineConfig, SegmentationConfig
+from mhstp_ros.online.progress import PHASES, PhaseTimer
+from mhstp_ros.online.recognizer import OnlineRecognizer
+from mhstp_ros.online.training import training_clips, training_sequences
+
+
+def _drive(callback) -> dict[str, float]:
+    timer = PhaseTimer(callback)
+    for name in PHASES:
+        if name == 'calibration':
+            timer.skip(name)
+            continue
+        with timer.phase(name, 3) as step:
+            for _ in range(3):
+                step()
+    return timer.seconds
+
+
+def test_lines_per_phase_without_a_terminal():
+    lines: list[str] = []
+    stream = io.StringIO()                       # not a terminal: no bars
+    progress = training_progress(say=lines.append, stream=stream, prefix='fold 1: ')
+    seconds = _drive(progress)
+    assert [line.split(':')[1].strip() for line in lines] == list(PHASES)
+    assert lines[PHASES.index('calibration')] == 'fold 1: calibration: skipped'
+    assert all(line.endswith(' s') for i, line in enumerate(lines)
+               if PHASES[i] != 'calibration')
+    assert list(seconds) == list(PHASES) and stream.getvalue() == ''
+
+
+def test_bars_on_request_and_nothing_when_quiet():
+    stream = io.StringIO()
+    _drive(training_progress(stream=stream, bars=True))
+    out = stream.getvalue()
+    assert all(name in out for name in PHASES if name != 'calibration')
+    assert training_progress(quiet=True, say=print) is None
+    assert training_progress(stream=io.StringIO()) is None      # no terminal, no lines
+
+
+@pytest.mark.dataset
+@pytest.mark.slow
+def test_memoised_calibration_chooses_as_a_fresh_one_on_real_kard(datasets):
+    """3 KARD subjects, 3 actions: the memo and shared features change no figure."""
+    from mhstp_ros.io.datasets import load_dataset
+
+    ds = load_dataset(f'kard:{datasets / "KARD"}')
+    labels = ('bend', 'sit_down', 'high_arm_wave')
+    subjects = sorted(ds.subjects, key=int)[:3]
+    samples = [s for s in ds.samples if s.label in labels and s.subject in subjects]
+    cfg = OnlineConfig(graph=GraphConfig(n_poses=10),
+                       segmentation=SegmentationConfig(n_edge_candidates=(3, 1),
+                                                       min_run_candidates=(2, 4)))
+    rec = OnlineRecognizer(cfg)
+    rec._new_stages()
+    seqs = training_sequences(samples)
+    rec.windows_.fit([q.positions for q, _ in seqs])
+    clips, _ = training_clips(rec.windows_, samples, seqs)
+    fresh = calibrate_segmentation(rec, clips, {}, memoise=False)
+    steps: list[int] = []
+    memo = calibrate_segmentation(rec, clips, {}, step=lambda: steps.append(1))
+    assert fresh[1]['by'] == 'subject' and len(fresh[1]['stream_f1']) == 2 * 2 * 2
+    assert memo == fresh
+    assert len(steps) == 3 * (1 + 2)          # per fold: its streams, one refit per edge
