@@ -98,6 +98,9 @@ def test_cli_train_and_eval_online(datasets, tmp_path, capsys):
     out = tmp_path / 'm.npz'
     assert main(['train', '--dataset', spec, '--out', str(out), '--subjects', '1', '2', '3',
                  '--labels-only', 'bend', 'sit_down', '--set', 'graph.n_poses=8']) == 0
+    printed = capsys.readouterr()
+    assert 'phases: features ' in printed.out and ', routing ' in printed.out
+    assert printed.err == ''                     # not a terminal: no progress bars
     rec = OnlineRecognizer.load(out)
     assert rec.classes_ == ['bend', 'sit_down']
     js = tmp_path / 'r.json'
