@@ -258,7 +258,6 @@ def test_segmentation_is_calibrated_on_inner_fold_streams(recognizer, samples, t
     assert cv['by'] == 'subject' and cv['folds'] == 3 and cv['objective'] == 'stream_f1'
     # every n_edge x confirm_windows x min_run_windows candidate was replayed
     assert len(cv['stream_f1']) == 3 * 2 * 3
-    assert cv['inner_routing'] == {'relative_threshold': 100.0}
     best = max(cv['stream_f1'].values())
     ch = cv['chosen']
     key = f"{ch['n_edge']}/{ch['confirm_windows']}/{ch['min_run_windows']}"

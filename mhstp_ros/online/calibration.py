@@ -108,20 +108,15 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
 
     The training subjects are dealt into ``inner_folds`` folds (one per subject when there
     are fewer; with a single subject the configured values are kept and the report says
-    why). For each ``n_edge`` candidate the model (neutral SVM, graph, stage 2) is refitted
-    on the other folds; the held-out subjects' clips are joined into one continuous stream
-    per subject (:func:`mhstp_ros.online.streams.concatenate_samples`) and replayed through
-    a live session for every ``confirm_windows`` x ``min_run_windows`` candidate. The
-    objective is the pooled detection F1 on those streams (a detection counts when its label
-    is right and its span overlaps the clip): what a robot lives on. Accuracy on the pre-cut
-    clips alone would prefer the narrowest edge, which leaves the neutral SVM blind to the
-    rest between actions. Ties go to the earlier candidates. ``rec`` has its window stage
-    fitted on the whole training set.
-
-    The inner models route with the configured ``routing.relative_threshold`` instead of
-    calibrating it on folds of their own (a nested calibration per refit that cost more
-    than the refit): the routing is chosen for the final model once its segmentation is
-    fixed, and which runs the segmentation cuts depends on the neutral SVM, not on it.
+    why). For each ``n_edge`` candidate the whole model (neutral SVM, graph, stage 2,
+    routing) is refitted on the other folds; the held-out subjects' clips are joined into
+    one continuous stream per subject (:func:`mhstp_ros.online.streams.concatenate_samples`)
+    and replayed through a live session for every ``confirm_windows`` x ``min_run_windows``
+    candidate. The objective is the pooled detection F1 on those streams (a detection counts
+    when its label is right and its span overlaps the clip): what a robot lives on.
+    Accuracy on the pre-cut clips alone would prefer the narrowest edge, which leaves the
+    neutral SVM blind to the rest between actions. Ties go to the earlier candidates.
+    ``rec`` has its window stage fitted on the whole training set.
 
     Every refit reads window vectors and stage-2 rows from ``cache`` (the final fit can
     pass the same dict on); every run an inner model decides is memoised
@@ -150,9 +145,8 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
     cache = {} if cache is None else cache
     streams = _held_out_streams(rec, clips, folds, cache, step)
     counts: dict[tuple[int, int, int], np.ndarray] = {}     # (tp, fp, fn)
-    routing = replace(c.routing, method='threshold')
     for edge in edges:
-        inner_cfg = replace(c, routing=routing, segmentation=replace(
+        inner_cfg = replace(c, segmentation=replace(
             seg, n_edge=edge, n_edge_candidates=(), confirm_candidates=(),
             min_run_candidates=(),
             neutral_max_samples=min(seg.neutral_max_samples, INNER_NEUTRAL_SAMPLES)))
@@ -188,13 +182,8 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
         'by': 'subject', 'folds': k, 'objective': 'stream_f1',
         'stream_f1': {'/'.join(map(str, key)): round(v, 4) for key, v in f1.items()},
         'key': 'n_edge/confirm_windows/min_run_windows',
-        'inner_routing': {'relative_threshold': _plain_threshold(routing.relative_threshold)},
         'chosen': {'n_edge': chosen[0], 'confirm_windows': chosen[1],
                    'min_run_windows': chosen[2]}}
-
-
-def _plain_threshold(t: float) -> float | str:
-    return 'inf' if math.isinf(t) else float(t)
 
 
 def calibrate_routing(stage1: Stage1, z: np.ndarray, lengths: np.ndarray, labels: np.ndarray,
