@@ -3,10 +3,10 @@
 The same node classes as the separate executables, in graph order: skeleton_adapter ->
 mhstp_features -> segmenter -> action_classifier -> danger_alert. They still talk over
 their topics (so observers, ``-r __ns:=/robot1`` and parameter files work exactly as with
-separate processes), spun by one ``MultiThreadedExecutor`` with a thread per node. Each
-node's callbacks are in that node's own (mutually exclusive) callback group, so a slow node
-never holds up another, and the classifier decides runs on its own worker thread: a decision
-never blocks the skeleton input. Ctrl-C / SIGTERM shut the nodes down upstream first:
+separate processes), spun by one ``SingleThreadedExecutor``: every callback is short, and
+the classifier decides runs on its own worker thread, so a decision never blocks the
+skeleton input (rclpy's ``MultiThreadedExecutor`` busy-polls a ready subscription whose
+callback group is busy, which starved this graph). Ctrl-C / SIGTERM shut the nodes down upstream first:
 pending windows and runs are decided and their actions and alerts published before exit
 (:func:`mhstp_ros.ros.run.run_nodes`).
 """

@@ -1,7 +1,7 @@
 """The ``main`` of every node executable: start, spin, shut down in graph order, report errors.
 
 :func:`run_nodes` runs one node (a stage executable) or several in one process (the composed
-pipeline, one ``MultiThreadedExecutor``). Ctrl-C / SIGTERM only set a flag: the ROS context
+pipeline, one ``SingleThreadedExecutor``). Ctrl-C / SIGTERM only set a flag: the ROS context
 stays valid, so each node's ``shutdown()`` still publishes what it holds (pending actions
 decided), upstream first, before the nodes are destroyed; rclpy's own signal handlers would
 shut the context down first and lose them. A parameter or configuration error at start is one
@@ -27,7 +27,6 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import (
     Executor,
     ExternalShutdownException,
-    MultiThreadedExecutor,
     SingleThreadedExecutor,
 )
 from rclpy.node import Node
@@ -114,9 +113,11 @@ def run_nodes(factories: Sequence[NodeFactory], argv: Sequence[str] | None = Non
                 nodes.append(factory())
         except (MhstpError, ParameterException) as exc:
             _fail(prog, f'{where}{exc}')
-        # one thread per node: a slow node (stage 2) never holds up the others
-        executor = (MultiThreadedExecutor(num_threads=len(nodes)) if len(nodes) > 1
-                    else SingleThreadedExecutor())
+        # One thread for every node, composed or not: stage 2 runs on the classifier's own
+        # worker thread, so no callback is slow. rclpy's MultiThreadedExecutor re-polls a
+        # ready subscription whose callback group is busy without blocking, and that loop
+        # holding the GIL starved the composed graph's callbacks (decisions seconds late).
+        executor = SingleThreadedExecutor()
         for node in nodes:
             executor.add_node(node)
         while rclpy.ok() and not _Stop.event.is_set():
@@ -126,7 +127,6 @@ def run_nodes(factories: Sequence[NodeFactory], argv: Sequence[str] | None = Non
         pass
     finally:
         if executor is not None:  # first: no callback may run on a destroyed node
-            _wait_for_callbacks(executor, 5.0)
             executor.shutdown(timeout_sec=5.0)
         for node in reversed(nodes):
             node.destroy_node()
@@ -146,18 +146,6 @@ def _shutdown_in_order(nodes: Sequence[Node], executor: Executor) -> None:
                 node.get_logger().error(f'shutdown failed: {type(exc).__name__}: {exc}')
         if i + 1 < len(nodes):
             spin_for(executor, DRAIN_S)
-
-
-def _wait_for_callbacks(executor: Executor, timeout_s: float) -> None:
-    """Wait for callbacks a MultiThreadedExecutor still runs on its pool threads.
-
-    ``Executor.shutdown`` of Jazzy does not wait for them, and destroying a node under a
-    running callback makes that callback fail (``cannot use Destroyable``).
-    """
-    deadline = time.monotonic() + timeout_s
-    for task in list(getattr(executor, '_futures', ())):
-        while not task.done() and time.monotonic() < deadline:
-            time.sleep(0.01)
 
 
 def spin_for(executor: Executor, seconds: float) -> None:
