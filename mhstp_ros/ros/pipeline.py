@@ -6,9 +6,9 @@ their topics (so observers, ``-r __ns:=/robot1`` and parameter files work exactl
 separate processes), spun by one ``SingleThreadedExecutor``: every callback is short, and
 the classifier decides runs on its own worker thread, so a decision never blocks the
 skeleton input (rclpy's ``MultiThreadedExecutor`` busy-polls a ready subscription whose
-callback group is busy, which starved this graph). Ctrl-C / SIGTERM shut the nodes down upstream first:
-pending windows and runs are decided and their actions and alerts published before exit
-(:func:`mhstp_ros.ros.run.run_nodes`).
+callback group is busy, which starved this graph). Ctrl-C / SIGTERM shut the nodes down
+upstream first: pending windows and runs are decided and their actions and alerts published
+before exit (:func:`mhstp_ros.ros.run.run_nodes`).
 """
 
 from __future__ import annotations
