@@ -78,7 +78,6 @@ class FallConfig:
         lying_head, lying_tilt_deg, down_s: lying near the floor for ``down_s`` is a
             ``down`` fall.
         rearm_s: time up after an alert before the body can raise another.
-        lost_window_s: a body lost within this time of going down fast is a ``lost`` fall.
         history_s: frames kept per body for the floor and length estimates.
         floor_quantile: quantile of the lowest foot height that is the floor.
         refresh_s: how often the floor and length estimates are recomputed.
@@ -98,7 +97,6 @@ class FallConfig:
     lying_tilt_deg: float = 60.0
     down_s: float = 4.0
     rearm_s: float = 1.0
-    lost_window_s: float = 0.5
     history_s: float = 10.0
     floor_quantile: float = 0.1
     refresh_s: float = 0.25
