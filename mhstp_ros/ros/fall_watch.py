@@ -17,13 +17,11 @@ from typing import Any
 
 from rclpy.node import Node
 
-from mhstp_ros.errors import DataError
 from mhstp_ros.msg_adapters.adapted_frame import AdapterOptions
 from mhstp_ros.msg_adapters.short_mhstp import CloudClasses
-from mhstp_ros.msg_adapters.skeleton_cloud import decode_skeleton_cloud
 from mhstp_ros.online.falls import FallDetector, FallEvent
 from mhstp_ros.ros.node_diagnostics import NodeDiagnostics
-from mhstp_ros.ros.node_support import SKELETONS_QOS, steady_timer
+from mhstp_ros.ros.node_support import SKELETONS_QOS, decode_skeletons, steady_timer
 
 __all__ = ['FALL_LABEL', 'FALL_STAGE', 'FallWatch', 'fall_action']
 
@@ -70,13 +68,9 @@ class FallWatch:
         """Feed one frame's valid bodies; raise the falls they complete."""
         self.diag.received()
         with self.diag.timed():
-            try:
-                frame = decode_skeleton_cloud(msg, self.options)
-            except (DataError, ValueError, TypeError, AttributeError) as exc:
-                self.diag.reject('malformed_skeletons', f'{type(exc).__name__}: {exc}')
+            frame = decode_skeletons(self.diag, msg, self.options)
+            if frame is None:
                 return
-            for r in frame.rejections:
-                self.diag.reject(r.reason, r.detail)
             if frame.stamp_ns is None or not frame.bodies:
                 return
             now = time.monotonic()

@@ -21,13 +21,13 @@ from rclpy.node import Node
 from mhstp_ros.errors import DataError
 from mhstp_ros.msg_adapters.adapted_frame import DEFAULT_MIN_JOINTS, AdapterOptions
 from mhstp_ros.msg_adapters.short_mhstp import CloudClasses, encode_window_message
-from mhstp_ros.msg_adapters.skeleton_cloud import decode_skeleton_cloud
 from mhstp_ros.online.feeds import WindowFeed
 from mhstp_ros.ros.node_support import (
     MHSTP_QOS,
     SKELETONS_QOS,
     declare,
     declare_diagnostics,
+    decode_skeletons,
     run_nodes,
     steady_timer,
 )
@@ -85,13 +85,9 @@ class FeaturesNode(Node):
         """Feed every valid body of one message; publish the windows and events."""
         self.diag.received()
         with self.diag.timed():
-            try:
-                frame = decode_skeleton_cloud(msg, self.options)
-            except (DataError, ValueError, TypeError, AttributeError) as exc:
-                self.diag.reject('malformed_message', f'{type(exc).__name__}: {exc}')
+            frame = decode_skeletons(self.diag, msg, self.options)
+            if frame is None:
                 return
-            for r in frame.rejections:
-                self.diag.reject(r.reason, r.detail)
             now = time.monotonic()
             for body, positions in frame.bodies.items():
                 try:

@@ -13,9 +13,14 @@ Parameters every stage node declares the same way: :func:`declare_diagnostics`.
 
 from __future__ import annotations
 
+from typing import Any
+
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
+from mhstp_ros.errors import DataError
+from mhstp_ros.msg_adapters.adapted_frame import AdaptedFrame, AdapterOptions
+from mhstp_ros.msg_adapters.skeleton_cloud import decode_skeleton_cloud
 from mhstp_ros.ros.node_diagnostics import ERROR, OK, WARN, NodeDiagnostics
 from mhstp_ros.ros.parameters import ParameterError, ParamSpec, declare, format_value, given
 from mhstp_ros.ros.qos import (
@@ -36,7 +41,8 @@ __all__ = [
     'ACKS_QOS', 'ACTIONS_QOS', 'ALERTS_QOS', 'ERROR', 'EVENTS_QOS', 'MHSTP_QOS', 'OK',
     'OPEN_ALERTS_QOS', 'SKELETONS_QOS',
     'SKELETON_QOS_CHOICES', 'WARN', 'NodeDiagnostics', 'ParamSpec', 'ParameterError',
-    'declare', 'declare_diagnostics', 'declare_skeleton_qos', 'format_value', 'given',
+    'declare', 'declare_diagnostics', 'declare_skeleton_qos', 'decode_skeletons',
+    'format_value', 'given',
     'request_stop',
     'run_nodes', 'skeleton_qos', 'spin_for', 'steady_clock', 'steady_timer',
 ]
@@ -67,3 +73,20 @@ def declare_skeleton_qos(node: Node, depth: int = 600) -> QoSProfile:
                    'reliable publishers only) or best_effort (matches both, e.g. drivers '
                    'publishing with the sensor-data profile).', choices=SKELETON_QOS_CHOICES)
     return skeleton_qos(name, depth)
+
+
+def decode_skeletons(diag: NodeDiagnostics, msg: Any,
+                     options: AdapterOptions) -> AdaptedFrame | None:
+    """A ``skeletons`` cloud decoded, each rejected body counted on ``diag``.
+
+    A cloud that cannot be decoded at all is counted as ``malformed_message`` and gives
+    ``None``; the node keeps serving.
+    """
+    try:
+        frame = decode_skeleton_cloud(msg, options)
+    except (DataError, ValueError, TypeError, AttributeError) as exc:
+        diag.reject('malformed_message', f'{type(exc).__name__}: {exc}')
+        return None
+    for r in frame.rejections:
+        diag.reject(r.reason, r.detail)
+    return frame

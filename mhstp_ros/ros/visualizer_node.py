@@ -23,17 +23,16 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from mhstp_ros.errors import DataError
 from mhstp_ros.msg_adapters.adapted_frame import AdapterOptions
 from mhstp_ros.msg_adapters.scene_markers import SCENE_TYPES, BodyLabel, scene_markers
 from mhstp_ros.msg_adapters.short_mhstp import CloudClasses
-from mhstp_ros.msg_adapters.skeleton_cloud import decode_skeleton_cloud
 from mhstp_ros.ros.node_support import (
     ACTIONS_QOS,
     ALERTS_QOS,
     SKELETONS_QOS,
     declare,
     declare_diagnostics,
+    decode_skeletons,
     run_nodes,
 )
 
@@ -124,13 +123,9 @@ class SceneVisualizerNode(Node):
         """Publish one marker array for the frame (rate-limited; every message is checked)."""
         self.diag.received()
         with self.diag.timed():
-            try:
-                frame = decode_skeleton_cloud(msg, self.options)
-            except (DataError, ValueError, TypeError, AttributeError) as exc:
-                self.diag.reject('malformed_message', f'{type(exc).__name__}: {exc}')
+            frame = decode_skeletons(self.diag, msg, self.options)
+            if frame is None:
                 return
-            for r in frame.rejections:
-                self.diag.reject(r.reason, r.detail)
             now = time.monotonic()
             if frame.stamp_ns is None or now - self.last_publish < self.min_period_s:
                 return
