@@ -104,6 +104,21 @@ class Dashboard:
         self.node.destroy_node()
 
 
+def finish(dash: Dashboard, proc: subprocess.Popen,
+           monitor: subprocess.Popen | None = None) -> None:
+    """Stop the monitor (if still running) and danger_alert, then the dashboard node."""
+    if monitor is not None and monitor.poll() is None:
+        monitor.kill()
+        monitor.communicate()
+    proc.terminate()
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    dash.close()
+
+
 def test_kill_9_and_restart_loses_no_open_alert_and_duplicates_none(ros_context, tmp_path):
     journal, log = tmp_path / 'alerts.jsonl', tmp_path / 'danger_alert.log'
     dash = Dashboard(ros_context)
@@ -193,9 +208,7 @@ def test_an_acknowledged_alert_stops_escalating(ros_context, tmp_path):
         assert counters == sorted(counters) and counters[-1] == resends(a2)
         assert proc.poll() is None
     finally:
-        proc.terminate()
-        proc.wait(timeout=20)
-        dash.close()
+        finish(dash, proc)
     out = log.read_text()
     assert 'ack_missing_id' in out and proc.returncode == 0, out
 
@@ -217,12 +230,7 @@ def test_monitor_ack_all_is_a_dashboard_that_acknowledges(ros_context, tmp_path)
                         'the monitor to acknowledge the alert')
         mon_out, mon_err = monitor.communicate(timeout=60)
     finally:
-        if monitor is not None and monitor.poll() is None:
-            monitor.kill()
-            monitor.communicate()
-        proc.terminate()
-        proc.wait(timeout=20)
-        dash.close()
+        finish(dash, proc, monitor)
     acked = [a for a in dash.alerts if a['state'] == 'acknowledged']
     assert len(acked) == 1 and acked[0]['acknowledged_by'] == 'nurse'
     assert acked[0]['id'] == dash.alerts[0]['id']
@@ -262,12 +270,7 @@ def test_monitor_ack_acknowledges_the_sequence_number_typed(ros_context, tmp_pat
             raise AssertionError(monitor.communicate()[1]) from None
         rest, mon_err = monitor.communicate(timeout=60)
     finally:
-        if monitor is not None and monitor.poll() is None:
-            monitor.kill()
-            monitor.communicate()
-        proc.terminate()
-        proc.wait(timeout=20)
-        dash.close()
+        finish(dash, proc, monitor)
     acked = [a for a in dash.alerts if a['state'] == 'acknowledged']
     assert [(a['seq'], a['acknowledged_by']) for a in acked] == [(2, 'nurse')]
     assert monitor.returncode == 0, mon_err
@@ -305,9 +308,4 @@ def test_a_fall_streamed_as_skeletons_raises_one_fall_alert(ros_context, tmp_pat
             ('raised', 2, 'fall_rule:impact')]
         assert 0.0 <= falls[0]['t_decided'] - (7.0 + t_floor) <= 1.0
     finally:
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-        dash.node.destroy_node()
+        finish(dash, proc)
