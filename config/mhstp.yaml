@@ -50,7 +50,7 @@
     danger_labels: [bend, sit_down, stand_up]   # KARD names: fall-risk actions
     alert_on_unknown: false      # also alert on actions seen but not recognised
 
-    # -- danger_alert: alert records (README "Alerts for a dashboard", docs/ros_nodes.md) ---
+    # -- danger_alert: alert records (docs/ros_nodes.md, "Alert records") ---------
     source_id: ""                # robot / camera id in every alert; "" = this host's name
     alert_policy: ""             # YAML of per-class severity / min_confidence / debounce_s /
                                  # cooldown_s (e.g. config/alert_policy.yaml); "" = all high

@@ -2,7 +2,7 @@
 
 An alert is one JSON object on ``alerts`` (and one line of the journal). Every message
 about the same alert carries the same ``id``; ``event`` says what this message reports and
-``state`` where the alert stands afterwards. The README's ROS API section documents every
+``state`` where the alert stands afterwards. docs/ros_nodes.md ("Alert records") documents every
 field; :data:`FIELDS` is the list the code checks a journal line against.
 """
 
@@ -34,7 +34,7 @@ ACK_STATES = ('acknowledged', 'resolved')
 
 @dataclass(frozen=True)
 class AlertRecord:
-    """One alert as published (see the README's alert schema for each field's meaning)."""
+    """One alert as published (docs/ros_nodes.md, "Alert records", gives each field's meaning)."""
 
     id: str
     seq: int
