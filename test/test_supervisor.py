@@ -23,7 +23,14 @@ import pytest
 
 from mhstp_ros.cli.main import main as cli_main
 from mhstp_ros.errors import ConfigError
-from mhstp_ros.ros.graph import COMPOSED, STAGES, VISUALIZER, child_specs
+from mhstp_ros.ros.graph import (
+    COMPOSED,
+    STAGE_TOPICS,
+    STAGES,
+    VISUALIZER,
+    child_specs,
+    stages_connected,
+)
 from mhstp_ros.ros.supervisor import ChildSpec, Supervisor
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -269,3 +276,26 @@ def test_children_get_sigterm_when_the_supervisor_is_killed(tmp_path):
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+class _GraphView:
+    """Discovered endpoint counts per relative topic, as an rclpy node reports them."""
+
+    def __init__(self, subs: dict[str, int], pubs: dict[str, int]):
+        self.subs, self.pubs = subs, pubs
+
+    def count_subscribers(self, topic: str) -> int:
+        return self.subs.get(topic, 0)
+
+    def count_publishers(self, topic: str) -> int:
+        return self.pubs.get(topic, 0)
+
+
+def test_graph_is_connected_only_when_every_stage_link_is_seen():
+    subs = {t: 1 for t in STAGE_TOPICS} | {'actions': 2}
+    pubs = {t: 1 for t in STAGE_TOPICS} | {'actions': 1, 'alerts': 1}
+    assert stages_connected(_GraphView(subs, pubs), action_listeners=2)
+    assert not stages_connected(_GraphView(subs, pubs), action_listeners=3)
+    for topic in STAGE_TOPICS:   # one stage not yet subscribed: frames would be lost to it
+        assert not stages_connected(_GraphView(subs | {topic: 0}, pubs), action_listeners=2)
+    assert not stages_connected(_GraphView(subs, pubs | {'alerts': 0}), action_listeners=2)

@@ -38,6 +38,7 @@ from mhstp_ros.evaluation.splits import alternating_subject_split
 from mhstp_ros.io.datasets import SYNTHETIC_PREFIX, load_dataset
 from mhstp_ros.io.marker_conventions import AZURE
 from mhstp_ros.ros import discovery
+from mhstp_ros.ros.graph import stages_connected
 
 DEFAULT_DANGER = ('bend', 'sit_down', 'stand_up')
 
@@ -226,19 +227,6 @@ def _bringup_line(line: str) -> bool:
         or 'error:' in line
 
 
-def _graph_up(node) -> bool:
-    """Whether the whole graph is up.
-
-    Every stage subscribed downstream of the driver topic, and the demo's listener matched
-    with the publishers of actions and alerts.
-    """
-    return (node.count_subscribers('skeletons') > 0
-            and node.count_subscribers('short_mhstp') > 0
-            and node.count_subscribers('labelled_mhstp') > 0
-            and node.count_subscribers('actions') >= 2      # danger_alert and the demo
-            and node.count_publishers('actions') > 0 and node.count_publishers('alerts') > 0)
-
-
 def _run_pipeline(args: argparse.Namespace, model_path: Path, bag: Path, truth: list,
                   danger: list[str], say: DemoPrinter) -> int:
     import rclpy
@@ -299,7 +287,7 @@ def _run_pipeline(args: argparse.Namespace, model_path: Path, bag: Path, truth: 
         # listener matched before the first frame: the topics are volatile, so a frame or
         # an action published earlier is lost to a late subscriber.
         deadline = time.monotonic() + 120.0
-        while not _graph_up(node):
+        while not stages_connected(node, action_listeners=2):  # danger_alert, us
             if pipeline.poll() is not None:
                 raise MhstpError(f'bringup exited with code {pipeline.returncode}')
             if time.monotonic() > deadline:

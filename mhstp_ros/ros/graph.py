@@ -47,6 +47,25 @@ COMPOSED = Stage('mhstp_pipeline', 'mhstp_ros.ros.pipeline:main', True, True)
 #: The optional RViz markers node (``--visualize``), its own process in either way of running.
 VISUALIZER = Stage('scene_visualizer', 'mhstp_ros.ros.visualizer_node:main', False)
 
+#: Topics between the stages (relative names): each needs a subscriber before frames flow.
+STAGE_TOPICS: tuple[str, ...] = ('skeletons', 'short_mhstp', 'labelled_mhstp')
+
+
+def stages_connected(node, *, action_listeners: int = 1) -> bool:
+    """Whether ``node`` sees every link of the graph, so frames may flow.
+
+    Each stage topic has a subscriber and a publisher, ``actions`` a publisher and
+    ``action_listeners`` subscribers, ``alerts`` a publisher. The stage topics are volatile:
+    a stage that subscribes late misses what was published before, and a run whose first
+    frames are missing may be decided otherwise than the pure core decides it. ``node`` is
+    any rclpy node of the graph's domain and namespace (counts are over the discovered graph).
+    """
+    return (all(node.count_subscribers(t) > 0 and node.count_publishers(t) > 0
+                for t in STAGE_TOPICS)
+            and node.count_publishers('actions') > 0
+            and node.count_subscribers('actions') >= action_listeners
+            and node.count_publishers('alerts') > 0)
+
 
 def python_command(stage: Stage, python: str) -> list[str]:
     """``python -c`` running ``stage``'s entry point as if it were its console script."""

@@ -53,6 +53,7 @@ from mhstp_ros.io.bag_format import MARKER_ARRAY, jazzy_typestore
 from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
 from mhstp_ros.online.recognizer import OnlineRecognizer
 from mhstp_ros.online.session import RecognitionSession
+from mhstp_ros.ros.graph import stages_connected
 from mhstp_ros.ros.supervisor import ChildSpec, Supervisor
 
 #: Stamp of the first bench frame (1 s: ROS treats time 0 as unset).
@@ -202,10 +203,10 @@ class BenchProbe(Node):
                                                      + int(kv.value))
 
     def graph_ready(self) -> bool:
-        """Every stage node is visible, the adapter subscribes, the classifier publishes."""
+        """Every stage node is visible, the adapter subscribes and every stage link holds."""
         names = set(self.get_node_names())
         return (all(n in names for n in GRAPH_NODES) and self.pub.get_subscription_count() > 0
-                and self.count_publishers(self.resolve_topic_name('actions')) > 0)
+                and stages_connected(self, action_listeners=2))  # danger_alert, the probe
 
 
 def run_once(specs: Sequence[ChildSpec], env: Mapping[str, str], *, mode: str,
