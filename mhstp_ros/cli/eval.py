@@ -12,7 +12,7 @@ import sys
 import time
 from pathlib import Path
 
-from mhstp_ros.cli import eval_falls, eval_online
+from mhstp_ros.cli import eval_early, eval_falls, eval_online
 from mhstp_ros.cli.common import add_split_by, select_samples, split_note
 from mhstp_ros.configuration import add_config_arguments, config_from_args, to_dict
 from mhstp_ros.errors import ConfigError
@@ -45,6 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _register_offline(sub)
     eval_online.register(sub)
     eval_falls.register(sub)
+    eval_early.register(sub)
 
 
 def _register_offline(sub: argparse._SubParsersAction) -> None:

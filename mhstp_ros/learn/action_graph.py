@@ -362,6 +362,31 @@ class ActionGraph(FittedArrays, BaseEstimator):
         scores = path_log_prob(self._log_start, self._log_trans, log_b, path)
         return scores + self.class_log_prior_, path
 
+    def forward_scores(self, X: np.ndarray) -> np.ndarray:
+        """(n_actions,) ``log p(psi) + log p(x_1..x_T | psi)`` by the forward algorithm.
+
+        Sums over every pose path of each action's own graph instead of following one
+        decoded path, so it is defined on any prefix of a run (the running score of a run
+        still going on) and an action is ``-inf`` only when no path of it explains ``X``.
+        """
+        check_is_fitted(self, 'transmat_')
+        X = np.asarray(X, dtype=np.float64)
+        if X.ndim != 2 or X.shape[1] != self.n_features_in_ or X.shape[0] < 1:
+            raise ValueError(f'X must have shape (T>=1, {self.n_features_in_}), got {X.shape}')
+        log_b = self.log_emission(X)
+        top = log_b.max(axis=1)                    # scaled forward pass, in probability space
+        b = np.exp(log_b - top[:, None])
+        alpha = self.startprob_ * b[0][None, :]                        # (C, K)
+        log_l = top.sum() + self.class_log_prior_
+        for t in range(len(b)):
+            if t:
+                alpha = (alpha[:, None, :] @ self.transmat_)[:, 0, :] * b[t][None, :]
+            c = alpha.sum(axis=1)
+            with np.errstate(divide='ignore'):
+                log_l = log_l + np.log(c)
+            alpha = alpha / np.where(c > 0, c, 1.0)[:, None]
+        return log_l
+
     def classify_run(self, X: np.ndarray, decoder: str | None = None) -> GraphResult:
         """Stage-1 decision for one run; ``label=None`` when unknown (all ``-inf`` or tie)."""
         scores, path = self.score_run(X, decoder)

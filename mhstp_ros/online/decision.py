@@ -37,6 +37,10 @@ class Decision:
         rejected_label: the label stage 2 would have given a run that novelty rejection
             turned into ``'unknown'`` (else ``''``); the recognizer node still alerts when
             it is a danger label.
+        provisional: an early warning about a run still going on (reason ``open+early``,
+            :mod:`mhstp_ros.online.early_warning`); its run's final decision follows.
+        suspected_label: on a final decision, the label of the provisional decision its
+            run had (``''``: none): the same label confirms it, another withdraws it.
     """
 
     body: int
@@ -52,3 +56,5 @@ class Decision:
     reason: str = ''
     familiarity: float = math.nan
     rejected_label: str = ''
+    provisional: bool = False
+    suspected_label: str = ''

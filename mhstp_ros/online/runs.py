@@ -174,6 +174,22 @@ class RunTracker:
         st = self._bodies.get(body)
         return None if st is None or st.run is None else st.run.t_start
 
+    def open_run(self, body: int) -> Run | None:
+        """A snapshot of the body's open run so far (reason ``open``), ``None`` without one.
+
+        The run stays open; the snapshot holds its windows up to the last non-neutral one
+        (what the early warning scores, :mod:`mhstp_ros.online.early_warning`).
+        """
+        st = self._bodies.get(body)
+        run = None if st is None else st.run
+        if run is None or not run.vecs:
+            return None
+        return Run(body=body, vecs=np.stack(run.vecs), raws=list(run.raws),
+                   n_frames=list(run.n_frames), extras=list(run.extras),
+                   frames=list(run.frames), after=[], t_start=run.t_start, t_end=run.t_end,
+                   t_decided=run.t_end, reason='open',
+                   short=len(run.vecs) < self.min_run_windows)
+
     def forget(self, body: int, t: float) -> list[Run]:
         """The body left: end its pending run at ``t`` and drop its state."""
         st = self._bodies.pop(body, None)

@@ -16,9 +16,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mhstp_ros.core.stage_messages import FORGET, WindowMessage
+from mhstp_ros.core.stage_messages import FORGET, WINDOW, WindowMessage
 from mhstp_ros.core.streaming import ShortWindow, StreamEngine
 from mhstp_ros.online.decision import Decision
+from mhstp_ros.online.early_warning import EarlySettings, EarlyWarning
 from mhstp_ros.online.feeds import RunDecider, SegmentFeed, WindowFeed
 from mhstp_ros.online.runs import RunTracker
 
@@ -39,17 +40,24 @@ class RecognitionSession:
             fragments; with labels here they are classified, and a decision with one of
             these labels is reported anyway (``reason`` ending ``+short``). The recognizer
             node passes its danger labels, so a short dangerous motion is not lost.
+        early: early-warning settings; with them, open runs are scored while they go on
+            and :meth:`push` also returns provisional decisions (``provisional=True``;
+            :mod:`mhstp_ros.online.early_warning`). ``None`` (default): off.
+        early_labels: the classes that may raise a provisional decision (``None``: all).
     """
 
     def __init__(self, recognizer: OnlineRecognizer, *, confirm_windows: int | None = None,
                  min_run_windows: int | None = None, max_run_windows: int | None = None,
-                 keep_short_labels: Iterable[str] = ()):
+                 keep_short_labels: Iterable[str] = (), early: EarlySettings | None = None,
+                 early_labels: Iterable[str] | None = None):
         self.recognizer = recognizer
         self.segments = SegmentFeed(recognizer, confirm_windows=confirm_windows,
                                     min_run_windows=min_run_windows,
                                     max_run_windows=max_run_windows)
         self.decider = RunDecider(recognizer, keep_short_labels)
         self.feed = WindowFeed(recognizer)
+        self.early = None if early is None else EarlyWarning(
+            recognizer, early, early_labels, min_run_windows=self.tracker.min_run_windows)
 
     @property
     def engine(self) -> StreamEngine:
@@ -116,7 +124,9 @@ class RecognitionSession:
         self.tracker.see(body)                  # a body exists from its first frame
         out: list[Decision] = []
         for m in messages:                       # a gap event first, then the window
-            out += self.decider.decide(self.segments.feed(m)[0])
+            out += self._decide(self.segments.feed(m)[0])
+            if m.kind == WINDOW:
+                out += self._check_open(body, m.window)
         return out
 
     def push_window(self, body: int, win: ShortWindow, vec: np.ndarray | None = None, *,
@@ -128,15 +138,32 @@ class RecognitionSession:
         and ``neutral``: the neutral SVM's decision on it, if already computed.
         """
         runs, _ = self.segments.feed_window(body, win, vec, neutral=neutral)
-        return self.decider.decide(runs)
+        return self._decide(runs) + self._check_open(body, win)
 
     def flush(self, t: float) -> list[Decision]:
         """End of stream: decide every body's pending run (decided at time ``t``)."""
-        return self.decider.decide(self.segments.flush_all(t)[0])
+        return self._decide(self.segments.flush_all(t)[0])
 
     def forget(self, body: int) -> list[Decision]:
         """The body left: decide its pending run and drop its state."""
         events = self.feed.forget(body)
         # a body the engine never saw (windows pushed directly) still has a run to end
         m = events[0] if events else WindowMessage(FORGET, body, math.nan)
-        return self.decider.decide(self.segments.feed(m)[0])
+        out = self._decide(self.segments.feed(m)[0])
+        if self.early is not None:
+            self.early.forget(body)
+        return out
+
+    def _decide(self, runs) -> list[Decision]:
+        decisions = self.decider.decide(runs)
+        return decisions if self.early is None else self.early.settle(decisions)
+
+    def _check_open(self, body: int, win: ShortWindow) -> list[Decision]:
+        """The early warning's provisional decision after ``win`` joined an open run."""
+        if self.early is None:
+            return []
+        run = self.tracker.open_run(body)
+        if run is None or run.t_end != win.t_end:   # neutral window: the run did not grow
+            return []
+        d = self.early.check(run, win.t_end)
+        return [] if d is None else [d]
