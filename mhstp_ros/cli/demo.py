@@ -283,6 +283,10 @@ def _run_pipeline(args: argparse.Namespace, model_path: Path, bag: Path, truth: 
 
     def on_action(msg: String) -> None:
         d = json.loads(msg.data)
+        if d.get('provisional'):     # an early warning (early_warning:=true): not a decision
+            say(f'  t={d["t_decided"] - t0:7.2f}s body {d["body"]}: suspected {d["label"]} '
+                f'(run from {d["t_start"] - t0:.2f} s, still going on)')
+            return
         decisions.append(d)
         say(f'  t={d["t_start"] - t0:7.2f}..{d["t_end"] - t0:6.2f}s body {d["body"]}: '
             f'{d["label"]:<20} conf {d["confidence"]:.2f} stage {d["stage"]}'

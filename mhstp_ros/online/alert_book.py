@@ -11,6 +11,14 @@ folded into it (event ``repeated``); an open alert is re-sent every ``escalation
 with ``resends`` + 1 (event ``resent``) until an acknowledgement moves it to
 ``acknowledged`` or ``resolved``. At start every open alert of the journal is handed out
 again (event ``restored``) and the sequence numbers continue.
+
+Early warnings: a provisional danger action (its run still going on) opens a ``suspected``
+alert (:meth:`AlertBook.on_suspect`), open like a raised one (journaled, escalated,
+restored). The run's final decision names it (``suspected_label``, same body and run
+start): the same label turns it into ``raised`` (event ``confirmed``, same id), another
+into ``withdrawn`` (event ``withdrawn``), and a final danger label then opens its own
+alert (:meth:`AlertBook.on_final`). A suspected alert a caregiver already acknowledged or
+resolved keeps that state; the message still says ``confirmed`` or ``withdrawn``.
 """
 
 from __future__ import annotations
@@ -50,8 +58,12 @@ class AlertBook:
         self._next_seq = journal.next_seq if journal else 1
         self._last_sent: dict[str, float] = {}
         self._latest: dict[tuple[int, str], str] = {}
+        #: (body, run start) -> id of the run's suspected alert, until its final decision
+        self._suspected: dict[tuple[int, float | None], str] = {}
         for r in sorted(self.records.values(), key=lambda r: r.seq):
             self._latest[(r.body, r.label)] = r.id
+            if r.state == 'suspected':
+                self._suspected[(r.body, r.t_start)] = r.id
 
     # -- queries -------------------------------------------------------------------------
     def open_alerts(self) -> list[AlertRecord]:
@@ -90,6 +102,60 @@ class AlertBook:
         self._next_seq += 1
         self._latest[(new.body, label)] = new.id
         return self._commit(new, steady)
+
+    def on_suspect(self, action: Mapping[str, Any], now: float, steady: float
+                   ) -> AlertRecord:
+        """The ``suspected`` alert for a provisional danger action (its run goes on).
+
+        Arguments as :meth:`on_action`; within the debounce of an open alert of the same
+        body and class it is a repeat of that alert instead.
+        """
+        label = str(action['label'])
+        cls = self.policy.for_label(label)
+        new = record_from_action(action, alert_id=uuid.uuid4().hex, seq=self._next_seq,
+                                 source_id=self.source_id,
+                                 severity=cls.severity_for(_number(action.get('confidence'))),
+                                 now=now).evolve(state='suspected', event='suspected')
+        old = self.records.get(self._latest.get((new.body, label), ''))
+        if old is not None and old.is_open and \
+                self._joins(old, new, cls.debounce_s, cls.cooldown_s):
+            return self.on_action(action, now, steady)
+        self._next_seq += 1
+        self._latest[(new.body, label)] = new.id
+        self._suspected[(new.body, new.t_start)] = new.id
+        return self._commit(new, steady)
+
+    def on_final(self, action: Mapping[str, Any], now: float, steady: float, *,
+                 alert: bool) -> list[AlertRecord]:
+        """The messages for a final decision whose run had a provisional one.
+
+        ``action`` carries ``suspected_label``; ``alert``: whether the final decision is a
+        danger action itself. Returns the confirmation, or the withdrawal followed (when
+        ``alert``) by the final decision's own alert; without a suspected alert of this run
+        (e.g. it was folded into another), what :meth:`on_action` gives.
+        """
+        record = record_from_action(action, alert_id='', seq=1, source_id=self.source_id,
+                                    severity='info', now=now)
+        old = self.records.get(self._suspected.pop((record.body, record.t_start), ''))
+        if old is None:
+            return [self.on_action(action, now, steady)] if alert else []
+        times = dict(updated=now, t_end=record.t_end, t_decided=record.t_decided)
+        if record.label == old.label:
+            cls = self.policy.for_label(old.label)
+            confirmed = old.evolve(
+                state='raised' if old.state == 'suspected' else old.state, event='confirmed',
+                confidence=record.confidence, stage=record.stage, reason=record.reason,
+                severity=max(old.severity, cls.severity_for(record.confidence),
+                             key=SEVERITIES.index), **times)
+            return [self._commit(confirmed, steady)]
+        self._last_sent.pop(old.id, None)
+        withdrawn = old.evolve(
+            state='resolved' if old.state == 'resolved' else 'withdrawn', event='withdrawn',
+            reason=f'{record.reason}; decided {record.label}', **times)
+        out = [self._commit(withdrawn, steady)]
+        if alert:
+            out.append(self.on_action(action, now, steady))
+        return out
 
     @staticmethod
     def _joins(old: AlertRecord, new: AlertRecord, debounce_s: float, cooldown_s: float

@@ -20,14 +20,17 @@ from mhstp_ros.errors import DataError
 ALERT_SCHEMA = 1
 #: ``schema`` of an acknowledgement this code reads (absent = 1).
 ACK_SCHEMA = 1
-#: States of an alert. ``suspected`` and ``withdrawn`` are reserved for early warnings
-#: (raised while an action is still going on, withdrawn if the final decision disagrees).
+#: States of an alert. ``suspected`` and ``withdrawn`` are the early warning's: an alert
+#: opened while the action is still going on, withdrawn if the final decision disagrees.
 STATES = ('suspected', 'raised', 'withdrawn', 'acknowledged', 'resolved')
 #: States in which an alert needs a caregiver (re-published on restart and by escalation).
 OPEN_STATES = frozenset({'suspected', 'raised'})
 #: What one message reports: a new alert, a repeat folded into it (debounce / cooldown), an
-#: escalation re-send, a state change, or a re-publication after a restart.
-EVENTS = ('raised', 'repeated', 'resent', 'acknowledged', 'resolved', 'restored')
+#: escalation re-send, a state change, or a re-publication after a restart; an early
+#: warning opens an alert with ``suspected``, which the action's final decision turns into
+#: ``confirmed`` (state ``raised``) or ``withdrawn``.
+EVENTS = ('raised', 'repeated', 'resent', 'acknowledged', 'resolved', 'restored',
+          'suspected', 'confirmed', 'withdrawn')
 #: States an acknowledgement may ask for.
 ACK_STATES = ('acknowledged', 'resolved')
 

@@ -8,6 +8,12 @@ novelty). Decisions run on a worker thread, so a slow stage 2 never blocks the s
 each is published on ``actions`` as ``std_msgs/String`` JSON
 (:func:`mhstp_ros.online.danger.decision_to_dict` plus ``"schema"``: :data:`ACTIONS_SCHEMA`).
 At shutdown the runs still queued are decided and published first.
+
+With ``early_warning`` the open run of each body is scored every ``early_every`` windows
+while it goes on (:class:`~mhstp_ros.online.early_warning.EarlyWarning`, on the same worker
+thread, in order with the decisions); the first time a danger class leads it, a provisional
+action (``"provisional": true``) is published, and the run's final decision then carries
+``suspected_label``.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from mhstp_ros.errors import ConfigError, DataError, MhstpError
 from mhstp_ros.msg_adapters.short_mhstp import decode_window_message
 from mhstp_ros.online.danger import DangerPolicy, decision_to_dict
 from mhstp_ros.online.decision import UNKNOWN, Decision
+from mhstp_ros.online.early_warning import SCORERS, EarlySettings, EarlyWarning
 from mhstp_ros.online.feeds import RunDecider, SegmentFeed
 from mhstp_ros.online.runs import Run
 from mhstp_ros.ros.node_support import (
@@ -48,8 +55,8 @@ from mhstp_ros.ros.stage_params import (
 
 INPUT_TOPIC = 'labelled_mhstp'
 OUTPUT_TOPIC = 'actions'
-#: ``"schema"`` of the ``actions`` JSON.
-ACTIONS_SCHEMA = 1
+#: ``"schema"`` of the ``actions`` JSON (2: ``provisional`` and ``suspected_label``).
+ACTIONS_SCHEMA = 2
 #: Runs waiting for a decision above which diagnostics WARN (decisions fall behind).
 BACKLOG_WARN_RUNS = 20
 #: How long :meth:`ClassifierNode.shutdown` waits for the queued runs to be decided (s).
@@ -95,6 +102,7 @@ class ClassifierNode(Node):
                               '(danger_labels:=[] keeps no short run)')
         if quantile != -1.0 and not 0.0 <= quantile < 1.0:
             raise ParameterError('novelty_quantile', quantile, '-1.0 or a float in [0, 1)')
+        early = declare_early(self)
         overrides = declare_segmentation(self)
         self.diag = declare_diagnostics(self)
         self.diag.extra = self._diagnostic_values
@@ -111,9 +119,13 @@ class ClassifierNode(Node):
         self.shapes = grid_shapes(recognizer)
         self.segments = SegmentFeed(recognizer, **overrides)
         self.decider = RunDecider(recognizer, keep)
+        self.early = None if early is None else EarlyWarning(
+            recognizer, early, self.policy.danger_labels,
+            min_run_windows=self.segments.tracker.min_run_windows)
         self.n_actions = 0
         self.last_decision_s = 0.0
-        self._queue: queue.Queue[list[Run] | None] = queue.Queue()
+        #: ended runs to decide, or an open run to score ``(run, t)``, in arrival order
+        self._queue: queue.Queue[list[Run] | tuple[Run, float] | None] = queue.Queue()
         self._closed = False
         self.pub = self.diag.create_publisher(String, OUTPUT_TOPIC, ACTIONS_QOS)
         self.sub = self.diag.create_subscription(PointCloud2, INPUT_TOPIC, self.on_window,
@@ -124,7 +136,8 @@ class ClassifierNode(Node):
         self.get_logger().info(
             f'{self.sub.topic_name} -> {self.pub.topic_name}: {len(recognizer.classes_)} '
             f'actions, novelty {"on" if recognizer.config.novelty.enabled else "off"}, '
-            f'short runs kept for {keep or "no label"}')
+            f'short runs kept for {keep or "no label"}, early warning '
+            f'{"off" if early is None else early}')
 
     # -- callbacks ---------------------------------------------------------------------
     def on_window(self, msg: PointCloud2) -> None:
@@ -140,6 +153,12 @@ class ClassifierNode(Node):
             except MhstpError as exc:  # a window without the frames the model needs
                 self.diag.reject('bad_window', str(exc))
                 return
+            if self.early is not None and m.window is not None and not runs \
+                    and not self._closed:
+                run = self.segments.tracker.open_run(m.body)
+                if run is not None and run.t_end == m.window.t_end and \
+                        self.early.due(len(run.vecs)):
+                    self._queue.put((run, float(m.window.t_end)))
             if not runs:
                 return
             if self._closed:             # after shutdown (composed graph still draining)
@@ -162,10 +181,24 @@ class ClassifierNode(Node):
     # -- worker ------------------------------------------------------------------------
     def _work(self) -> None:
         while True:
-            runs = self._queue.get()
-            if runs is None:
+            item = self._queue.get()
+            if item is None:
                 return
-            self._decide(runs)
+            if isinstance(item, tuple):
+                self._check_open(*item)
+            else:
+                self._decide(item)
+
+    def _check_open(self, run: Run, t: float) -> None:
+        """Score an open run; publish its provisional action when a danger class leads."""
+        try:
+            d = self.early.check(run, t)
+        except Exception as exc:  # noqa: BLE001 - a core bug must not stop the node
+            self.diag.reject('internal_error', f'early warning of body {run.body}: '
+                                               f'{type(exc).__name__}: {exc}')
+            return
+        if d is not None:
+            self._publish(d)
 
     def _decide(self, runs: list[Run]) -> None:
         started = time.perf_counter()
@@ -176,12 +209,17 @@ class ClassifierNode(Node):
                                                f'{type(exc).__name__}: {exc}')
             return
         self.last_decision_s = time.perf_counter() - started
+        if self.early is not None:
+            decisions = self.early.settle(decisions)
         for d in decisions:
-            text = encode_action(d, danger=self.policy.is_alert(d.label, d.rejected_label))
-            self.pub.publish(String(data=text))
-            self.diag.published()
-            self.n_actions += 1
-            self.get_logger().info(f'action {text}')
+            self._publish(d)
+
+    def _publish(self, d: Decision) -> None:
+        text = encode_action(d, danger=self.policy.is_alert(d.label, d.rejected_label))
+        self.pub.publish(String(data=text))
+        self.diag.published()
+        self.n_actions += 1
+        self.get_logger().info(f'action {text}')
 
     def _diagnostic_values(self) -> dict[str, Any]:
         return {'bodies': len(self.segments.tracker.bodies), 'actions': self.n_actions,
@@ -189,7 +227,38 @@ class ClassifierNode(Node):
                 'last_decision_ms': round(self.last_decision_s * 1e3, 3),
                 'short_runs_dropped': self.decider.n_discarded_runs,
                 'short_runs_kept': self.decider.n_kept_short_runs,
-                'windows_missing': self.segments.n_missing_windows}
+                'windows_missing': self.segments.n_missing_windows,
+                'early_checks': self.early.n_checks if self.early else 0,
+                'early_provisional': self.early.n_provisional if self.early else 0}
+
+
+def declare_early(node: Node) -> EarlySettings | None:
+    """The early-warning parameters (``None`` when ``early_warning`` is off)."""
+    d = EarlySettings()
+    on = declare(node, 'early_warning', False,
+                 'Score each open run while it goes on and publish a provisional action '
+                 '("provisional": true) once a danger class leads it (docs/online.md, '
+                 '"Early warning").')
+    scorer = declare(node, 'early_scorer', d.scorer,
+                     'What scores an open run: stage2 (stage 2 on its frames so far) or '
+                     "stage1 (the action graph's forward posterior, cheaper).",
+                     choices=SCORERS)
+    threshold = declare(node, 'early_threshold', d.threshold,
+                        'Probability the leading danger class must reach.', range=(0.0, 1.0))
+    first = declare(node, 'early_min_windows', d.min_windows,
+                    "Windows of the run before its first check (at least the model's "
+                    'min_run_windows).', range=(1, 1000))
+    every = declare(node, 'early_every', d.every, 'Windows between two checks of a run.',
+                    range=(1, 1000))
+    agree = declare(node, 'early_agree', d.agree,
+                    'Consecutive checks that must agree on the danger class.', range=(1, 100))
+    if not on:
+        return None
+    try:
+        return EarlySettings(scorer, float(threshold), int(first), int(every),
+                             int(agree)).validate()
+    except ConfigError as exc:
+        raise ParameterError('early_threshold', threshold, str(exc)) from None
 
 
 def main(args: list[str] | None = None) -> None:

@@ -13,6 +13,11 @@ With ``fall_detection`` (the default) the node also subscribes ``skeletons`` and
 ``fall`` alert from the kinematic fall rule (:mod:`mhstp_ros.ros.fall_watch`,
 docs/falls.md), without waiting for the classifier and whatever ``danger_labels`` says.
 
+A provisional action (``"provisional": true``, the classifier's early warning) of a danger
+class opens a ``suspected`` alert; the run's final decision (``suspected_label``) confirms
+it (state ``raised``, same id) or withdraws it (:meth:`AlertBook.on_final
+<mhstp_ros.online.alert_book.AlertBook.on_final>`).
+
 Every alert message is appended to the journal (``journal_path``, JSON lines, fsync per
 record) before it is published: a restarted node re-publishes each open alert (event
 ``restored``) and continues the sequence numbers
@@ -60,8 +65,9 @@ from mhstp_ros.ros.node_support import (
     steady_timer,
 )
 
-#: Highest ``schema`` of the ``actions`` JSON this node reads (absent = 1).
-ACTIONS_SCHEMA = 1
+#: Highest ``schema`` of the ``actions`` JSON this node reads (absent = 1; 2 adds
+#: ``provisional`` and ``suspected_label``).
+ACTIONS_SCHEMA = 2
 
 
 def model_classes(path: str) -> list[str]:
@@ -74,7 +80,8 @@ def model_classes(path: str) -> list[str]:
 def parse_action(text: str) -> tuple[dict[str, Any] | None, str, str]:
     """``(action, reason, detail)`` of one ``actions`` message; ``action`` is None if refused.
 
-    Reasons: ``malformed_json``, ``not_an_object``, ``missing_label``, ``unsupported_schema``.
+    Reasons: ``malformed_json``, ``not_an_object``, ``missing_label``, ``unsupported_schema``,
+    ``bad_provisional``.
     """
     try:
         action = json.loads(text, parse_constant=lambda c: math.nan)
@@ -90,9 +97,12 @@ def parse_action(text: str) -> tuple[dict[str, Any] | None, str, str]:
     label = action.get('label')
     if not isinstance(label, str) or not label:
         return None, 'missing_label', f'no string "label": {text[:80]!r}'
-    rejected = action.get('rejected_label')
-    if rejected is not None and not isinstance(rejected, str):
-        return None, 'missing_label', f'"rejected_label" is not a string: {text[:80]!r}'
+    for key in ('rejected_label', 'suspected_label'):
+        value = action.get(key)
+        if value is not None and not isinstance(value, str):
+            return None, 'missing_label', f'"{key}" is not a string: {text[:80]!r}'
+    if not isinstance(action.get('provisional', False), bool):
+        return None, 'bad_provisional', f'"provisional" is not a boolean: {text[:80]!r}'
     return action, '', ''
 
 
@@ -236,9 +246,26 @@ class DangerAlertNode(Node):
             if action is None:
                 self.diag.reject(reason, detail)
                 return
-            if not self.policy.is_alert(action['label'], action.get('rejected_label') or ''):
+            alert = self.policy.is_alert(action['label'], action.get('rejected_label') or '')
+            if action.get('provisional'):
+                if alert:             # an early warning: the action is still going on
+                    self._publish_all([self.book.on_suspect(action, self._now(),
+                                                            time.monotonic())])
                 return
-            self._raise(action)
+            if action.get('suspected_label'):
+                self._publish_all(self.book.on_final(action, self._now(), time.monotonic(),
+                                                     alert=alert))
+                return
+            if alert:
+                self._raise(action)
+
+    def _publish_all(self, records: list[AlertRecord]) -> None:
+        for record in records:
+            if record.event in ('raised', 'suspected'):
+                self.n_alerts += 1
+            self._publish(record)
+        if records:
+            self._publish_open()
 
     def _raise(self, action: dict[str, Any]) -> None:
         """Open (or fold into an open alert) and publish the alert of one danger action."""

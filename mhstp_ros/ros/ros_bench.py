@@ -188,6 +188,8 @@ class BenchProbe(Node):
             d = json.loads(msg.data)
         except json.JSONDecodeError:
             d = {'label': '?', 'reason': 'unreadable'}
+        if d.get('provisional'):
+            return                    # an early warning, not a decided action
         with self._lock:
             self.actions.append((now, d))
 
