@@ -244,3 +244,21 @@ def test_a_torn_journal_line_is_skipped_and_the_node_starts(ros_context, tmp_pat
     assert [r.id for r in again.book.open_alerts()] == [records(sent)[0]['id']]
     assert again.journal.next_seq == 2 and 'cut sh' not in path.read_text()
     again.destroy_node()
+
+
+def test_a_provisional_action_opens_a_suspected_alert_that_the_decision_settles(
+        ros_context, tmp_path):
+    node, sent = make_node(ros_context, labels('bend', 'sit_down'),
+                           journal_param(tmp_path / 'j.jsonl'))
+    node.on_action(action('walk', provisional=True, schema=2))      # not a danger class
+    node.on_action(action('bend', provisional=True, schema=2, t_end=1.8))
+    node.on_action(action('bend', schema=2, suspected_label='bend'))
+    node.on_action(action('sit_down', provisional=True, schema=2, t_start=5.0))
+    node.on_action(action('walk', schema=2, t_start=5.0, suspected_label='sit_down'))
+    got = records(sent)
+    assert [(a['label'], a['state'], a['event']) for a in got] == [
+        ('bend', 'suspected', 'suspected'), ('bend', 'raised', 'confirmed'),
+        ('sit_down', 'suspected', 'suspected'), ('sit_down', 'withdrawn', 'withdrawn')]
+    assert got[0]['id'] == got[1]['id'] and got[2]['id'] == got[3]['id']
+    assert [a.id for a in node.book.open_alerts()] == [got[0]['id']]
+    node.destroy_node()

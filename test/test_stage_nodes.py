@@ -23,6 +23,8 @@ import pytest
 from ros_helpers import stop
 from test_stage_feeds import two_body_stream
 
+from mhstp_ros.ros.classifier_node import ACTIONS_SCHEMA
+
 pytestmark = [pytest.mark.ros, pytest.mark.dataset, pytest.mark.slow]
 
 KEEP = ('bend',)
@@ -47,8 +49,8 @@ def _stamped(frames):
     return [(int(round(t * 1e9)) * 1e-9, int(round(t * 1e9)), b, p) for t, b, p in frames]
 
 
-def _expected(rec, frames, forget=(), flush=True):
-    session = rec.new_session(keep_short_labels=KEEP)
+def _expected(rec, frames, forget=(), flush=True, **early):
+    session = rec.new_session(keep_short_labels=KEEP, **early)
     out = []
     for t, _, body, p in frames:
         out += session.push(body, t, p)
@@ -118,13 +120,64 @@ def test_nodes_chained_in_process_decide_as_the_session(kard_stage_model, ros_co
     expected = _expected(rec, frames, forget=(5,))
     assert len(expected) >= 4
     assert [_key(a) for a in actions] == [_key(d) for d in expected]
-    assert all(a['schema'] == 1 for a in actions)
+    assert all(a['schema'] == ACTIONS_SCHEMA for a in actions)
     assert all(a['danger'] == (a['label'] in KEEP or a['rejected_label'] in KEEP)
                for a in actions)
     assert {a['reason'].split('+')[0] for a in actions} >= {'forget', 'flush', 'gap'}
     ends = [s for s in segments if s['event'] == 'end']
     assert len(ends) >= len(actions)
     assert all(s['schema'] == 1 for s in segments)
+
+
+def test_classifier_early_warning_publishes_as_the_session(kard_stage_model, ros_context):
+    """With early_warning on, provisional actions come in order with the decisions."""
+    from rclpy.parameter import Parameter
+
+    from mhstp_ros.msg_adapters.skeleton_cloud import (
+        CloudClasses,
+        encode_skeleton_points,
+        skeleton_points,
+    )
+    from mhstp_ros.online.early_warning import EarlySettings
+    from mhstp_ros.ros.classifier_node import ClassifierNode
+    from mhstp_ros.ros.features_node import FeaturesNode
+    from mhstp_ros.ros.segmenter_node import SegmenterNode
+
+    rec, path, held_out = kard_stage_model
+    watch = ['bend', 'hand_clap']
+    settings = EarlySettings('stage2', 0.5, 2, 2, 1)
+    model = Parameter('model_path', Parameter.Type.STRING, str(path))
+    features = FeaturesNode(context=ros_context, parameter_overrides=[model])
+    segmenter = SegmenterNode(context=ros_context, parameter_overrides=[model])
+    classifier = ClassifierNode(context=ros_context, parameter_overrides=[
+        model, Parameter('danger_labels', Parameter.Type.STRING_ARRAY, watch),
+        Parameter('early_warning', value=True), Parameter('early_threshold', value=0.5),
+        Parameter('early_min_windows', value=2), Parameter('early_every', value=2)])
+    actions = []
+    try:
+        features.pub = _Forward(segmenter.on_window)
+        segmenter.pub = _Forward(classifier.on_window)
+        segmenter.events_pub = _Forward(lambda m: None)
+        classifier.pub = _Forward(lambda m: actions.append(json.loads(m.data)))
+        frames = _stamped(two_body_stream(held_out[:8]))
+        classes = CloudClasses.for_rclpy()
+        for _, ns, body, p in frames:
+            features.on_skeletons(encode_skeleton_points(ns, skeleton_points({body: p}),
+                                                         classes))
+        features.shutdown()
+        segmenter.shutdown()
+        classifier.shutdown()
+    finally:
+        for node in (features, segmenter, classifier):
+            node.destroy_node()
+    expected = _expected(rec, frames, early=settings, early_labels=watch)
+    key = lambda d: _key(d) + tuple(  # noqa: E731
+        d[k] if isinstance(d, dict) else getattr(d, k)
+        for k in ('provisional', 'suspected_label'))
+    assert [key(a) for a in actions] == [key(d) for d in expected]
+    early = [a for a in actions if a['provisional']]
+    assert early and all(a['label'] in watch and a['danger'] for a in early)
+    assert classifier.early.n_provisional == len(early)
 
 
 def test_a_bad_labelled_window_is_refused_and_counted(kard_stage_model, ros_context):
@@ -278,7 +331,7 @@ def test_separate_processes_publish_the_core_decisions(kard_stage_model, ros_con
     assert len(expected) >= 3
     assert [_key(a) for a in actions] == [_key(d) for d in expected]
     assert expected[-1].reason.startswith('flush')     # decided at shutdown
-    assert all(a['schema'] == 1 for a in actions)
+    assert all(a['schema'] == ACTIONS_SCHEMA for a in actions)
     ends = [s for s in segments if s['event'] == 'end']
     assert [(s['t_start'], s['t_end']) for s in ends][-1] == \
         (actions[-1]['t_start'], actions[-1]['t_end'])
