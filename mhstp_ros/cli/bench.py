@@ -287,6 +287,10 @@ def register_benchmarks(add: Callable[[Benchmark], None]) -> None:
                   'thesis reports no per-frame online figure',
                   'RecognitionSession.push per frame and body (MH-STP window, SVM, graph, '
                   'stage-2 decisions included), mean per sequence', FRAME_REF))
+    add(Benchmark('online.push.early', rec.bench_push_early, 'ms/frame', None,
+                  '-', 'online.push with the early warning on (default settings), every due '
+                  'check of every open run scored (no class watched)',
+                  FRAME_REF))
     add(Benchmark('online.stage2.decision', rec.bench_stage2_decision, 'ms/decision', None,
                   '-', 'one session call (push or flush) that returned a stage-2 decision '
                   '(full MH-STP of the run + batch recogniser) on the test runs (p50, p99)',

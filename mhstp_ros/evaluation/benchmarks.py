@@ -27,6 +27,7 @@ from mhstp_ros.features.frame_matching import STEPS, FrameNBNNClassifier, frame_
 from mhstp_ros.learn.classifiers import MeanCosineClassifier
 from mhstp_ros.learn.reduction import OrthogonalClassLearning
 from mhstp_ros.online.config import OnlineConfig
+from mhstp_ros.online.early_warning import EarlySettings
 from mhstp_ros.online.recognizer import OnlineRecognizer
 
 __all__ = ['reference_frame', 'reference_dense', 'bench_offline_fit', 'bench_offline_classify',
@@ -200,6 +201,17 @@ def bench_push(ctx) -> list[float]:
     """
     rec, test = _online_model(ctx)
     return [ms / max(n, 1) for ms, n in _replay(rec.new_session(), test)]
+
+
+def bench_push_early(ctx) -> list[float]:
+    """:func:`bench_push` with the early warning on (default :class:`EarlySettings`).
+
+    No class is watched, so no provisional decision ends a run's checks: every due check of
+    every open run is scored, the upper bound of what the early warning adds per frame.
+    """
+    rec, test = _online_model(ctx)
+    session = rec.new_session(early=EarlySettings(), early_labels=[])
+    return [ms / max(n, 1) for ms, n in _replay(session, test)]
 
 
 def bench_stage2_decision(ctx) -> list[float]:

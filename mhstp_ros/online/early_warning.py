@@ -13,13 +13,15 @@ the same and *withdraws* it otherwise; the ``danger_alert`` node turns the two i
 
 Two scorers (:data:`SCORERS`):
 
-* ``stage2`` (default): stage 2 (the run classifier's second stage) on the frames of the run
-  so far, with its context windows before: its ``predict_proba``. The stage that decides
-  every run on the shipped datasets; one call costs about one stage-2 decision.
-* ``stage1``: the action graph's running posterior, a softmax of the forward-algorithm log
-  likelihood of the windows so far per window (:meth:`ActionGraph.forward_scores
+* ``stage1`` (default): the action graph's running posterior, a softmax of the
+  forward-algorithm log likelihood of the windows so far per window
+  (:meth:`ActionGraph.forward_scores
   <mhstp_ros.learn.action_graph.ActionGraph.forward_scores>`), with stage 1's fitted
-  temperature: a fraction of a millisecond.
+  temperature: about a millisecond per check.
+* ``stage2``: stage 2 (the run classifier's second stage) on the frames of the run so far,
+  with its context windows before: its ``predict_proba``. The stage that decides every run
+  on the shipped datasets, but trained on whole clips; one check costs about one stage-2
+  decision.
 
 The class set is the caller's: ``labels`` (the node passes its danger labels; ``None`` =
 every class). The settings are not part of the model file: :class:`EarlySettings` holds the
@@ -68,11 +70,11 @@ class EarlySettings:
             at ``threshold`` or above (1 = the first such check raises).
     """
 
-    scorer: str = 'stage2'
-    threshold: float = 0.9
+    scorer: str = 'stage1'
+    threshold: float = 0.98
     min_windows: int = 4
-    every: int = 2
-    agree: int = 1
+    every: int = 1
+    agree: int = 3
 
     def validate(self) -> EarlySettings:
         """Return ``self``; :class:`ConfigError` naming the setting that is wrong."""

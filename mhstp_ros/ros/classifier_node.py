@@ -240,8 +240,9 @@ def declare_early(node: Node) -> EarlySettings | None:
                  '("provisional": true) once a danger class leads it (docs/online.md, '
                  '"Early warning").')
     scorer = declare(node, 'early_scorer', d.scorer,
-                     'What scores an open run: stage2 (stage 2 on its frames so far) or '
-                     "stage1 (the action graph's forward posterior, cheaper).",
+                     "What scores an open run: stage1 (the action graph's forward "
+                     'posterior) or stage2 (stage 2 on its frames so far, about one stage-2 '
+                     'decision per check).',
                      choices=SCORERS)
     threshold = declare(node, 'early_threshold', d.threshold,
                         'Probability the leading danger class must reach.', range=(0.0, 1.0))
