@@ -5,7 +5,8 @@ topics a user watches. Subscriptions use the graph's QoS: ``actions`` reliable a
 ``alerts`` reliable and transient-local (depth 100), so a monitor started after an alert
 still prints the last 100 alerts first.
 
-A line (:func:`format_line`) holds the receive time (local wall clock), ``ALERT`` or
+A line (:func:`format_line`) holds the receive time (local wall clock), ``ALERT``, ``early``
+(a provisional action: the early warning) or
 ``action``, the decision time on the stream clock (``t_decided``, s), the body id, the
 label, the confidence, the stage that decided, the run's span and why it ended; an alert
 record adds its sequence number, severity, state, event, re-send count and id. A message
@@ -84,7 +85,7 @@ def format_line(text: str, *, alert: bool, received: float | None = None) -> str
     received = time.time() if received is None else received
     millis = int(received % 1 * 1000)
     clock = f'{time.strftime("%H:%M:%S", time.localtime(received))}.{millis:03d}'
-    kind = 'ALERT ' if alert else 'action'
+    kind = 'ALERT ' if alert else ('early ' if d.get('provisional') else 'action')
     body = d.get('body', '?')
     line = (f'{clock}  {kind}  t={_num(d.get("t_decided"), ".3f")} s  body {body}  '
             f'{d["label"]}  conf {_num(d.get("confidence"), ".2f")}  '
