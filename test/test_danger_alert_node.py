@@ -262,3 +262,12 @@ def test_a_provisional_action_opens_a_suspected_alert_that_the_decision_settles(
     assert got[0]['id'] == got[1]['id'] and got[2]['id'] == got[3]['id']
     assert [a.id for a in node.book.open_alerts()] == [got[0]['id']]
     node.destroy_node()
+
+
+def test_provisional_and_suspected_fields_are_checked():
+    ok, reason, _ = parse_action('{"schema": 2, "label": "bend", "provisional": true}')
+    assert ok and not reason
+    for text, why in (('{"schema": 2, "label": "bend", "provisional": "yes"}', 'bad_provisional'),
+                      ('{"schema": 2, "label": "bend", "suspected_label": 3}', 'missing_label'),
+                      ('{"schema": 3, "label": "bend"}', 'unsupported_schema')):
+        assert parse_action(text)[1] == why

@@ -22,7 +22,6 @@ from mhstp_ros.online.alert_policy import AlertPolicy
 from mhstp_ros.online.decision import Decision
 from mhstp_ros.online.early_warning import EARLY_REASON, EarlySettings, EarlyWarning
 from mhstp_ros.online.recognizer import OnlineRecognizer
-from mhstp_ros.ros.danger_alert_node import parse_action
 
 EARLY = EarlySettings(scorer='stage2', threshold=0.5, min_windows=2, every=1, agree=1)
 
@@ -194,11 +193,3 @@ def test_an_acknowledged_suspicion_keeps_its_state_when_confirmed(tmp_path):
     assert (c.id, c.state, c.event, c.acknowledged_by) == (s.id, 'acknowledged', 'confirmed',
                                                            'nurse')
 
-
-def test_provisional_and_suspected_fields_are_checked():
-    ok, reason, _ = parse_action('{"schema": 2, "label": "bend", "provisional": true}')
-    assert ok and not reason
-    for text, why in (('{"schema": 2, "label": "bend", "provisional": "yes"}', 'bad_provisional'),
-                      ('{"schema": 2, "label": "bend", "suspected_label": 3}', 'missing_label'),
-                      ('{"schema": 3, "label": "bend"}', 'unsupported_schema')):
-        assert parse_action(text)[1] == why
