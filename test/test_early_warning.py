@@ -20,7 +20,12 @@ from mhstp_ros.online.alert_book import AlertBook
 from mhstp_ros.online.alert_journal import AlertJournal
 from mhstp_ros.online.alert_policy import AlertPolicy
 from mhstp_ros.online.decision import Decision
-from mhstp_ros.online.early_warning import EARLY_REASON, EarlySettings, EarlyWarning
+from mhstp_ros.online.early_warning import (
+    EARLY_REASON,
+    EarlySettings,
+    EarlyWarning,
+    both_leader,
+)
 from mhstp_ros.online.recognizer import OnlineRecognizer
 
 EARLY = EarlySettings(scorer='stage2', threshold=0.5, min_windows=2, every=1, agree=1)
@@ -37,7 +42,7 @@ def _split(decisions):
     return ([d for d in decisions if d.provisional], [d for d in decisions if not d.provisional])
 
 
-@pytest.mark.parametrize('scorer', ['stage2', 'stage1'])
+@pytest.mark.parametrize('scorer', ['stage2', 'stage1', 'both'])
 def test_provisional_label_comes_before_the_run_ends_and_is_confirmed(recognizer, scorer):
     pos, times, truth = _stream(np.random.default_rng(1))
     session = recognizer.new_session(early=EarlySettings(scorer, 0.5, 2, 1, 1))
@@ -59,6 +64,27 @@ def test_a_wrong_provisional_label_is_withdrawn_by_the_final_decision(recognizer
     assert [d.label for d in early] == ['raise_left', 'raise_left']       # one per run
     assert [d.label for d in final] == ['raise_right', 'raise_right']
     assert all(d.suspected_label == 'raise_left' for d in final)          # withdrawn
+
+
+@pytest.mark.parametrize('s1, s2, expected, asked', [
+    (('bend', 0.99), ('bend', 0.95), ('bend', 0.95, 2), True),
+    (('bend', 0.99), ('walk', 1.0), ('', 0.0, 2), True),
+    (('bend', 0.5), ('bend', 1.0), ('bend', 0.5, 1), False),    # stage 1 cannot raise
+    (('walk', 0.99), ('walk', 1.0), ('walk', 0.99, 1), False),  # not watched
+])
+def test_both_asks_stage2_only_when_stage1_could_raise(recognizer, monkeypatch, s1, s2,
+                                                       expected, asked):
+    calls = []
+
+    def best(self, run, scorer):
+        calls.append(scorer)
+        return s1 if scorer == 'stage1' else s2
+
+    monkeypatch.setattr(EarlyWarning, '_best', best)
+    w = EarlyWarning(recognizer, EarlySettings('both', 0.9, 1, 1, 1), ['bend'])
+    assert w.leader(None) == expected and ('stage2' in calls) == asked
+    got = both_leader(s1, s2)           # what the evaluation composes from its records
+    assert w.raises(*got) == w.raises(*expected[:2])
 
 
 def test_only_watched_labels_and_off_by_default(recognizer):

@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mhstp_ros.online.decision import Decision
-from mhstp_ros.online.early_warning import SCORERS, EarlySettings, EarlyWarning
+from mhstp_ros.online.early_warning import SCORERS, EarlySettings, EarlyWarning, both_leader
 from mhstp_ros.online.recognizer import OnlineRecognizer
 from mhstp_ros.online.streams import Stream, match_decisions
 
@@ -60,8 +60,19 @@ class Replay:
     check_ms: dict[str, list[float]] = field(default_factory=dict)
 
 
+#: The scorers a replay records (``both`` is composed from them, :func:`leader_of`).
+RECORDED: tuple[str, ...] = ('stage2', 'stage1')
+
+
+def leader_of(check: Check, scorer: str) -> tuple[str, float]:
+    """A recorded check's ``(label, probability)`` under ``scorer``."""
+    if scorer == 'both':
+        return both_leader(check.leaders['stage1'], check.leaders['stage2'])
+    return check.leaders[scorer]
+
+
 def replay_stream(rec: OnlineRecognizer, stream: Stream,
-                  scorers: Sequence[str] = SCORERS) -> Replay:
+                  scorers: Sequence[str] = RECORDED) -> Replay:
     """Replay ``stream`` (one body) recording every open-run check of every scorer."""
     import time
 
@@ -105,7 +116,7 @@ def provisional(checks: Iterable[Check], settings: EarlySettings, danger: frozen
         if c.run_start in done or c.n_windows < first or \
                 (c.n_windows - first) % settings.every:
             continue
-        label, conf = c.leaders[settings.scorer]
+        label, conf = leader_of(c, settings.scorer)
         if label not in danger or not conf >= settings.threshold:
             streak = (c.run_start, '', 0)
             continue
@@ -159,7 +170,7 @@ def outcome(replays: Sequence[Replay], settings: EarlySettings, danger: Iterable
         used: set[int] = set()
         early_at: dict[int, float] = {}
         for c in early:
-            label = c.leaders[settings.scorer][0]
+            label = leader_of(c, settings.scorer)[0]
             hit = next((i for i, (lab, a, b) in truth if lab == label and i not in used
                         and min(b, c.t_end) - max(a, c.run_start) >= 0), None)
             d = final.get(c.run_start)

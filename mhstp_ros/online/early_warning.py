@@ -22,6 +22,9 @@ Two scorers (:data:`SCORERS`):
   with its context windows before: its ``predict_proba``. The stage that decides every run
   on the shipped datasets, but trained on whole clips; one check costs about one stage-2
   decision.
+* ``both``: the two must name the same class, with the smaller of their probabilities;
+  stage 2 is only asked when stage 1's leader could raise on its own, so most checks cost
+  what a ``stage1`` check costs.
 
 The class set is the caller's: ``labels`` (the node passes its danger labels; ``None`` =
 every class). The settings are not part of the model file: :class:`EarlySettings` holds the
@@ -48,10 +51,15 @@ from mhstp_ros.online.runs import Run
 if TYPE_CHECKING:  # annotations only: the recognizer imports the session, which imports this
     from mhstp_ros.online.recognizer import OnlineRecognizer
 
-__all__ = ['EARLY_REASON', 'SCORERS', 'EarlySettings', 'EarlyWarning']
+__all__ = ['EARLY_REASON', 'SCORERS', 'EarlySettings', 'EarlyWarning', 'both_leader']
 
-#: What scores an open run.
-SCORERS: tuple[str, ...] = ('stage2', 'stage1')
+#: What scores an open run (``both``: stage 1 and stage 2 must name the same class).
+SCORERS: tuple[str, ...] = ('stage2', 'stage1', 'both')
+
+
+def both_leader(s1: tuple[str, float], s2: tuple[str, float]) -> tuple[str, float]:
+    """The ``both`` scorer's leader from the two stages' ``(label, probability)``."""
+    return (s1[0], min(s1[1], s2[1])) if s1[0] == s2[0] else ('', 0.0)
 #: ``reason`` of a provisional decision.
 EARLY_REASON = 'open+early'
 
@@ -118,24 +126,37 @@ class EarlyWarning:
         s = self.settings
         return n_windows >= self.first and (n_windows - self.first) % s.every == 0
 
-    def scores(self, run: Run) -> tuple[np.ndarray, list[str], int]:
-        """``(proba, classes, stage)`` of an open run (see the module docstring)."""
+    def scores(self, run: Run, scorer: str) -> tuple[np.ndarray, list[str]]:
+        """``(proba, classes)`` of an open run by ``stage1`` or ``stage2``."""
         cl = self.recognizer.classifier_
-        if self.settings.scorer == 'stage1':
+        if scorer == 'stage1':
             s1 = cl.stage1
             log_l = s1.graph_.forward_scores(s1.reduce(run.vecs)) / len(run.vecs)
             if not np.any(np.isfinite(log_l)):
-                return np.zeros(len(log_l)), s1.classes_, 1
-            return softmax(log_l / s1.temperature_), s1.classes_, 1
+                return np.zeros(len(log_l)), s1.classes_
+            return softmax(log_l / s1.temperature_), s1.classes_
         _, proba, classes = cl.stage2.run_proba(raws=run.raws, n_frames=run.n_frames,
                                                 extras=run.extras, positions=run.positions())
-        return np.asarray(proba, dtype=np.float64), list(classes), 2
+        return np.asarray(proba, dtype=np.float64), list(classes)
+
+    def _best(self, run: Run, scorer: str) -> tuple[str, float]:
+        proba, classes = self.scores(run, scorer)
+        k = int(np.argmax(proba))
+        return str(classes[k]), float(proba[k])
 
     def leader(self, run: Run) -> tuple[str, float, int]:
-        """``(label, probability, stage)`` of the leading class of an open run."""
-        proba, classes, stage = self.scores(run)
-        k = int(np.argmax(proba))
-        return str(classes[k]), float(proba[k]), stage
+        """``(label, probability, stage)`` of the leading class of an open run.
+
+        ``both``: stage 2 is only asked when stage 1's leader could raise; the leader is
+        their common label with the smaller probability, or ``''`` when they differ.
+        """
+        scorer = self.settings.scorer
+        if scorer != 'both':
+            return (*self._best(run, scorer), 1 if scorer == 'stage1' else 2)
+        label, conf = self._best(run, 'stage1')
+        if not self.raises(label, conf):
+            return label, conf, 1
+        return (*both_leader((label, conf), self._best(run, 'stage2')), 2)
 
     def raises(self, label: str, confidence: float) -> bool:
         """Whether a leading ``label`` with this probability makes a provisional decision."""
