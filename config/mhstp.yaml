@@ -44,11 +44,12 @@
     novelty_quantile: -1.0       # -1 = the model's; else in [0, 1) (docs/online.md)
     early_warning: false         # provisional actions while a run goes on (docs/online.md,
                                  # "Early warning"); danger_alert makes them suspected alerts
-    early_scorer: stage1         # stage1 (action graph, forward) | stage2 (frames so far)
-    early_threshold: 0.98        # probability the leading danger class must reach
+    early_scorer: both           # both (stage 1 and 2 agree) | stage1 (action graph,
+                                 # forward) | stage2 (stage 2 on the frames so far)
+    early_threshold: 0.5         # probability the leading danger class must reach
     early_min_windows: 4         # windows of the run before its first check
     early_every: 1               # windows between two checks of a run
-    early_agree: 3               # consecutive checks that must agree on the class
+    early_agree: 1               # consecutive checks that must agree on the class
 
     # -- danger_alert and action_classifier -------------------------------------------------
     # Both refuse to start without danger_labels ([] explicitly: no alerts). They must be

@@ -13,7 +13,7 @@ the same and *withdraws* it otherwise; the ``danger_alert`` node turns the two i
 
 Two scorers (:data:`SCORERS`):
 
-* ``stage1`` (default): the action graph's running posterior, a softmax of the
+* ``stage1``: the action graph's running posterior, a softmax of the
   forward-algorithm log likelihood of the windows so far per window
   (:meth:`ActionGraph.forward_scores
   <mhstp_ros.learn.action_graph.ActionGraph.forward_scores>`), with stage 1's fitted
@@ -22,7 +22,7 @@ Two scorers (:data:`SCORERS`):
   with its context windows before: its ``predict_proba``. The stage that decides every run
   on the shipped datasets, but trained on whole clips; one check costs about one stage-2
   decision.
-* ``both``: the two must name the same class, with the smaller of their probabilities;
+* ``both`` (default): the two must name the same class, with the smaller of their probabilities;
   stage 2 is only asked when stage 1's leader could raise on its own, so most checks cost
   what a ``stage1`` check costs.
 
@@ -78,11 +78,11 @@ class EarlySettings:
             at ``threshold`` or above (1 = the first such check raises).
     """
 
-    scorer: str = 'stage1'
-    threshold: float = 0.98
+    scorer: str = 'both'
+    threshold: float = 0.5
     min_windows: int = 4
     every: int = 1
-    agree: int = 3
+    agree: int = 1
 
     def validate(self) -> EarlySettings:
         """Return ``self``; :class:`ConfigError` naming the setting that is wrong."""

@@ -241,8 +241,9 @@ def declare_early(node: Node) -> EarlySettings | None:
                  '"Early warning").')
     scorer = declare(node, 'early_scorer', d.scorer,
                      "What scores an open run: stage1 (the action graph's forward "
-                     'posterior) or stage2 (stage 2 on its frames so far, about one stage-2 '
-                     'decision per check).',
+                     'posterior), stage2 (stage 2 on its frames so far, about one stage-2 '
+                     'decision per check) or both (the two must name the same class; '
+                     'stage 2 only asked when stage 1 could raise).',
                      choices=SCORERS)
     threshold = declare(node, 'early_threshold', d.threshold,
                         'Probability the leading danger class must reach.', range=(0.0, 1.0))
