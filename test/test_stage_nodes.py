@@ -151,8 +151,9 @@ def test_classifier_early_warning_publishes_as_the_session(kard_stage_model, ros
     segmenter = SegmenterNode(context=ros_context, parameter_overrides=[model])
     classifier = ClassifierNode(context=ros_context, parameter_overrides=[
         model, Parameter('danger_labels', Parameter.Type.STRING_ARRAY, watch),
-        Parameter('early_warning', value=True), Parameter('early_threshold', value=0.5),
-        Parameter('early_min_windows', value=2), Parameter('early_every', value=2)])
+        Parameter('early_warning', value=True), Parameter('early_scorer', value='stage2'),
+        Parameter('early_threshold', value=0.5), Parameter('early_min_windows', value=2),
+        Parameter('early_every', value=2), Parameter('early_agree', value=1)])
     actions = []
     try:
         features.pub = _Forward(segmenter.on_window)
@@ -164,13 +165,15 @@ def test_classifier_early_warning_publishes_as_the_session(kard_stage_model, ros
         for _, ns, body, p in frames:
             features.on_skeletons(encode_skeleton_points(ns, skeleton_points({body: p}),
                                                          classes))
+        features.received_at[5] -= features.body_timeout_s + 1.0   # body 5 times out
+        features.on_stale_timer()
         features.shutdown()
         segmenter.shutdown()
         classifier.shutdown()
     finally:
         for node in (features, segmenter, classifier):
             node.destroy_node()
-    expected = _expected(rec, frames, early=settings, early_labels=watch)
+    expected = _expected(rec, frames, forget=(5,), early=settings, early_labels=watch)
     key = lambda d: _key(d) + tuple(  # noqa: E731
         d[k] if isinstance(d, dict) else getattr(d, k)
         for k in ('provisional', 'suspected_label'))
