@@ -55,6 +55,9 @@ def register(eval_subparsers: argparse._SubParsersAction) -> None:
                         'or a range drawn per gap, e.g. 0:2')
     p.add_argument('--labels-only', nargs='+', metavar='LABEL',
                    help='evaluate only these action labels')
+    p.add_argument('--reliability-png', metavar='OUT.png',
+                   help='write the reliability diagram of the segmented decisions (stage 1, '
+                        'stage 2, published; before and after confidence calibration)')
     p.add_argument('--json', metavar='OUT', help='write the results as JSON')
     p.add_argument('--quiet', action='store_true', help='no per-split progress lines')
     p.add_argument('--mode', choices=MODES, default=None,
@@ -70,9 +73,18 @@ def run(args: argparse.Namespace) -> int:
     """Run the online evaluation and print the tables."""
     from mhstp_ros.cli.training_progress import training_progress
     from mhstp_ros.evaluation import online as ev
+    from mhstp_ros.evaluation.calibration import (
+        ConfidenceRecords,
+        calibration_summary,
+        format_calibration,
+        render_reliability,
+    )
 
     if args.repeats < 1:
         raise ConfigError(f'--repeats must be >= 1, got {args.repeats}')
+    if args.reliability_png and args.no_segmented:
+        raise ConfigError('--reliability-png needs the segmented evaluation (drop '
+                          '--no-segmented)')
     preset, cfg = online_config(args, () if args.mode is None else (f'mode={args.mode}',))
     seed = args.seed if args.seed is not None else getattr(cfg, 'random_state', 0)
     t0 = time.perf_counter()
@@ -123,6 +135,14 @@ def run(args: argparse.Namespace) -> int:
             print('  segmentation n_edge/confirm_windows/min_run_windows (fixed values, or '
                   'chosen on inner-fold streams): '
                   + ', '.join(f'{k} in {n} split(s)' for k, n in sorted(got.items())))
+        records = ConfidenceRecords()
+        for r in seg:
+            records.extend(r.confidences)
+        print(format_calibration(calibration_summary(records)))
+        if args.reliability_png:
+            out = render_reliability(records, args.reliability_png,
+                                     f'{dataset.name}, {args.protocol}: held-out test samples')
+            print(f'wrote {out}')
     if not args.no_stream:
         streams = ev.evaluate_streams(dataset, args.protocol, cfg, repeats=args.repeats,
                                       seed=seed, gap_s=args.gap_s,

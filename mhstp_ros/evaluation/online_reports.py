@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mhstp_ros.evaluation.calibration import N_BINS, calibration_summary
 from mhstp_ros.evaluation.neutral_report import NeutralReport
 from mhstp_ros.evaluation.novelty_rejection import NoveltyResult
 from mhstp_ros.evaluation.segmented import THESIS_LOSO_3B_ACCURACY, THESIS_ONLINE, SegmentedResult
@@ -154,7 +155,8 @@ def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult]
                 'train_seconds_median': float(np.median(r.train_seconds)),
                 'relative_thresholds': [None if math.isinf(t) else t for t in r.thresholds],
                 'segmentation': list(r.segmentation),
-                'seconds_per_test_sample': float(np.median(r.decide_seconds))}
+                'seconds_per_test_sample': float(np.median(r.decide_seconds)),
+                'calibration': {'n_bins': N_BINS, **calibration_summary(r.confidences)}}
         key = r.test if protocol == 'thesis' else 'Test 3'
         ref = THESIS_ONLINE.get(r.mode, {}).get(key)
         if ref and protocol in ('thesis', 'cross-subject'):

@@ -6,7 +6,9 @@ by frame through the stream engine; its non-neutral windows (by the trained SVM)
 run, decided by :meth:`~mhstp_ros.online.recognizer.OnlineRecognizer.decide`. Reported per
 test, as the thesis does: stage-1 misclassifications (share of all samples), unknown / low
 confidence (share sent to stage 2 or reported unknown), stage-2 misclassifications (share
-of the samples stage 2 decided) and the total error; ``accuracy = 1 - total``.
+of the samples stage 2 decided) and the total error; ``accuracy = 1 - total``. Each
+decision's confidence, before and after calibration, is kept with its outcome
+(:class:`~mhstp_ros.evaluation.calibration.ConfidenceRecords`) for the calibration report.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mhstp_ros.core.skeleton import Dataset, Sample, SkeletonSequence
+from mhstp_ros.evaluation.calibration import ConfidenceRecords
 from mhstp_ros.evaluation.protocols import split_jobs
 from mhstp_ros.online.config import OnlineConfig
 from mhstp_ros.online.decision import UNKNOWN, Decision
@@ -62,9 +65,11 @@ class SegmentedResult:
     decide_seconds: list[float] = field(default_factory=list)
     thresholds: list[float] = field(default_factory=list)   # fitted 3b relative thresholds
     segmentation: list[str] = field(default_factory=list)   # fitted 'n_edge/confirm/min_run'
+    confidences: ConfidenceRecords = field(default_factory=ConfidenceRecords)
 
     def add(self, decisions: Sequence[Decision], truth: Sequence[str]) -> None:
         """Count one split's decisions against its true labels."""
+        self.confidences.add(decisions, truth)
         correct = 0
         for d, y in zip(decisions, truth, strict=True):
             self.n_total += 1

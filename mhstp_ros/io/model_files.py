@@ -34,8 +34,11 @@ from mhstp_ros.learn.fitted_state import restore_state, state_arrays
 __all__ = ['SCHEMA_VERSION', 'MIN_SCHEMA_VERSION', 'save_model', 'load_model',
            'state_arrays', 'restore_state']
 
-#: Schema version written by this code.
-SCHEMA_VERSION = 3
+#: Schema version written by this code. Schema 4 adds the online model's confidence
+#: calibration (``routing.confidence_``); a schema-3 online model loads without it (its
+#: training-fit temperatures, :mod:`mhstp_ros.online.confidence`); offline files are alike
+#: in 3 and 4.
+SCHEMA_VERSION = 4
 #: Oldest schema version this code can read: files of schema 1 and 2 (linear reducers over
 #: every input column, the kernel SVM's normalisation stored) must be retrained.
 MIN_SCHEMA_VERSION = 3

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -32,8 +32,8 @@ if TYPE_CHECKING:  # annotations only: the recognizer imports this module and pa
     from mhstp_ros.online.recognizer import OnlineRecognizer
     from mhstp_ros.online.session import RecognitionSession
 
-__all__ = ['INNER_NEUTRAL_SAMPLES', 'calibrate_routing', 'calibrate_segmentation', 'counted',
-           'segmentation_folds', 'segmentation_steps']
+__all__ = ['INNER_NEUTRAL_SAMPLES', 'HeldOutRuns', 'calibrate_routing',
+           'calibrate_segmentation', 'counted', 'segmentation_folds', 'segmentation_steps']
 
 #: The inner refits' neutral SVM is fitted on at most this many windows (RBF fit ~ n^2).
 INNER_NEUTRAL_SAMPLES = 1500
@@ -186,24 +186,63 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
                    'min_run_windows': chosen[2]}}
 
 
+@dataclass
+class HeldOutRuns:
+    """What the routing calibration's inner models said about the runs they did not see.
+
+    Attributes:
+        labels: (n,) true label of each held-out run.
+        folds: (n,) its inner fold.
+        stage1_scores: (n, K) per-window action log scores of the inner action graph,
+            columns the final model's classes (``-inf``: impossible or unknown to it).
+        stage1_decided: (n,) whether stage 1 would publish its label for the run (decided
+            and, in ``3b``, margin at least the chosen relative threshold).
+        stage2_scores: (n, K) class scores of the inner stage 2 (``-inf``: a class it was
+            not trained on).
+        classes: the K class labels, sorted.
+    """
+
+    labels: np.ndarray
+    folds: np.ndarray
+    stage1_scores: np.ndarray
+    stage1_decided: np.ndarray
+    stage2_scores: np.ndarray
+    classes: list[str]
+
+
+def _columns(scores: np.ndarray, have: Sequence[str], classes: Sequence[str]) -> np.ndarray:
+    """Score rows over ``have`` as columns of ``classes`` (``-inf`` where missing)."""
+    scores = np.atleast_2d(np.asarray(scores, dtype=np.float64))
+    out = np.full((len(scores), len(classes)), -np.inf)
+    col = {c: i for i, c in enumerate(classes)}
+    for j, c in enumerate(have):
+        out[:, col[str(c)]] = scores[:, j]
+    return out
+
+
 def calibrate_routing(stage1: Stage1, z: np.ndarray, lengths: np.ndarray, labels: np.ndarray,
                       groups: np.ndarray, fit2: Callable, predict2: Callable, *,
                       n_folds: int, fallback: float,
-                      step: Callable[[], None] | None = None) -> tuple[float, dict]:
+                      step: Callable[[], None] | None = None
+                      ) -> tuple[float, dict, HeldOutRuns | None]:
     """Choose the 3b relative threshold on inner folds of the training runs.
 
     The training runs ``z`` (graph features, runs concatenated, ``lengths`` windows each)
     are dealt into ``n_folds`` folds by subject ``groups`` (by run order when there are
     fewer subjects than folds); for each fold a graph (``stage1``'s settings, transitions as
     counted) and a stage 2 (``fit2(train run indices)``; ``predict2(model, test run
-    indices)`` returns its labels) are refitted on the other folds, the held-out runs are
-    decided by both stages, and the candidate of :data:`ROUTING_CANDIDATES` with the highest
-    held-out accuracy wins (ties: the smallest, i.e. the most stage-1 decisions). The
-    neutral segmentation and the graph's PCA are kept. ``fallback`` is used when no fold
-    can be evaluated. ``step``: called after each fold (progress display).
+    indices)`` returns ``(scores, classes)``: its class scores of those runs, (n, K_fold),
+    and the K_fold classes it was trained on) are refitted on the other folds, the held-out
+    runs are decided by both stages, and the candidate of :data:`ROUTING_CANDIDATES` with
+    the highest held-out accuracy wins (ties: the smallest, i.e. the most stage-1
+    decisions). The neutral segmentation and the graph's PCA are kept. ``fallback`` is used
+    when no fold can be evaluated. ``step``: called after each fold (progress display).
 
     Returns:
-        ``(threshold, report)``; ``threshold = inf`` sends every run to stage 2.
+        ``(threshold, report, held_out)``; ``threshold = inf`` sends every run to stage 2;
+        ``held_out`` (:class:`HeldOutRuns`, ``None`` when no fold could be evaluated) keeps
+        both stages' held-out scores for the confidence calibration
+        (:func:`mhstp_ros.online.confidence.calibrate_confidence`).
     """
     n_runs = len(labels)
     k = int(n_folds)
@@ -211,39 +250,57 @@ def calibrate_routing(stage1: Stage1, z: np.ndarray, lengths: np.ndarray, labels
         folds, by = subject_folds(groups, k), 'subject'
     else:
         folds, by = subject_folds(range(n_runs), k), 'run'   # each run its own group
+    classes = stage1.classes_
     starts = np.concatenate([[0], np.cumsum(lengths)[:-1]])
     s1_label = np.full(n_runs, UNKNOWN, dtype=object)
     margin = np.full(n_runs, np.nan)
     s2_label = np.full(n_runs, UNKNOWN, dtype=object)
+    s1_scores = np.full((n_runs, len(classes)), -np.inf)
+    s2_scores = np.full((n_runs, len(classes)), -np.inf)
+    fold_of = np.full(n_runs, -1)
     used = np.zeros(n_runs, dtype=bool)
-    for test in counted(folds, step):
+    for f, test in enumerate(counted(folds, step)):
         train = np.setdiff1d(np.arange(n_runs), test)
         if test.size == 0 or len(set(labels[train])) < 2:
             continue
         win = np.concatenate([np.arange(starts[i], starts[i] + lengths[i]) for i in train])
         graph = stage1.new_graph(len(win), transitions='counts').fit(
             z[win], lengths[train], labels[train])
-        pred2 = predict2(fit2(train), test)
-        for i, p2 in zip(test, pred2, strict=True):
+        scores2, have2 = predict2(fit2(train), test)
+        s2_scores[test] = _columns(scores2, have2, classes)
+        have2 = np.asarray(have2)
+        for i, row in zip(test, np.atleast_2d(scores2), strict=True):
             res = graph.classify_run(z[starts[i]:starts[i] + lengths[i]])
             s1_label[i] = UNKNOWN if res.label is None else res.label
             margin[i] = res.margin
-            s2_label[i] = p2
+            s1_scores[i] = _columns(res.scores[None] / lengths[i], graph.classes_, classes)[0]
+            s2_label[i] = str(have2[int(np.argmax(row))])
+            fold_of[i] = f
             used[i] = True
     if not used.any():
         return float(fallback), {'by': by, 'runs': 0,
-                                 'chosen': 'inf' if math.isinf(fallback) else fallback}
+                                 'chosen': 'inf' if math.isinf(fallback) else fallback}, None
     y = labels[used]
     s1, m, s2 = s1_label[used], margin[used], s2_label[used]
     accuracy = {}
     for thr in ROUTING_CANDIDATES:
-        to2 = (s1 == UNKNOWN) | ~(m >= math.log(thr)) if math.isfinite(thr) \
-            else np.ones(len(y), dtype=bool)
-        accuracy[thr] = float(np.mean(np.where(to2, s2 == y, s1 == y)))
+        accuracy[thr] = float(np.mean(np.where(_to_stage2(s1, m, thr), s2 == y, s1 == y)))
     best = max(accuracy.values())
     chosen = min(t for t, a in accuracy.items() if a >= best - 1e-12)
     report = {'by': by, 'folds': k, 'runs': int(used.sum()),
               'accuracy': {('inf' if math.isinf(t) else f'{t:g}'): round(a, 4)
                            for t, a in accuracy.items()},
               'chosen': 'inf' if math.isinf(chosen) else chosen}
-    return float(chosen), report
+    held = HeldOutRuns(labels=np.asarray(y).astype(str), folds=fold_of[used],
+                       stage1_scores=s1_scores[used],
+                       stage1_decided=~_to_stage2(s1, m, chosen),
+                       stage2_scores=s2_scores[used], classes=list(classes))
+    return float(chosen), report, held
+
+
+def _to_stage2(s1_label: np.ndarray, margin: np.ndarray, threshold: float) -> np.ndarray:
+    """Which runs the relative ``threshold`` sends to stage 2 (3b routing)."""
+    if not math.isfinite(threshold):
+        return np.ones(len(s1_label), dtype=bool)
+    with np.errstate(invalid='ignore'):
+        return (s1_label == UNKNOWN) | ~(margin >= math.log(threshold))

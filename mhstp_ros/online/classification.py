@@ -6,7 +6,9 @@
 action is less than ``relative_threshold_`` times as likely as the second best (fitted on
 inner folds by default, :func:`mhstp_ros.online.calibration.calibrate_routing`). With
 novelty rejection on, a run unlike every training clip is reported ``'unknown'``
-(:class:`~mhstp_ros.online.novelty.Novelty`).
+(:class:`~mhstp_ros.online.novelty.Novelty`). The published ``confidence`` is the deciding
+stage's class scores through its calibrated map (:mod:`mhstp_ros.online.confidence`);
+``raw_confidence`` is the same stage's training-fit softmax, kept for calibration reports.
 
 The training-time calibration replays the same held-out streams under several run rules,
 so most runs it decides recur; :attr:`RunClassifier.memo` (a dict, off by default) keeps
@@ -19,8 +21,11 @@ import math
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.special import softmax
 
 from mhstp_ros.errors import ModelError
+from mhstp_ros.learn.confidence import ConfidenceMap
+from mhstp_ros.online.confidence import confidence_maps
 from mhstp_ros.online.config import NoveltyConfig, OnlineConfig
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.novelty import Novelty
@@ -40,8 +45,9 @@ class RunClassifier(FittedState):
             ``novelty`` sections are read).
 
     Collaborators: ``stage1``, ``stage2`` and ``novelty``, each with its own fitted state.
-    Fitted state of its own: ``relative_threshold_`` and ``routing_cv_`` (the routing
-    calibration report, ``None`` when the threshold was given).
+    Fitted state of its own: ``relative_threshold_``, ``routing_cv_`` (the routing
+    calibration report, ``None`` when the threshold was given) and ``confidence_`` (each
+    stage's confidence map and the report of their fit, :mod:`mhstp_ros.online.confidence`).
 
     ``memo``: ``None`` (default), or a dict in which :meth:`decide` keeps each run's outcome
     by the content of its window vectors and stage-2 inputs (a run decided again gives the
@@ -50,7 +56,7 @@ class RunClassifier(FittedState):
     """
 
     FITTED = ('relative_threshold_',)
-    FITTED_META = ('routing_cv_',)
+    FITTED_META = ('routing_cv_', 'confidence_')
 
     def __init__(self, config: OnlineConfig | None = None):
         config = config or OnlineConfig()
@@ -73,6 +79,17 @@ class RunClassifier(FittedState):
         self.relative_threshold_ = float(threshold)
         self.routing_cv_ = report
         return self
+
+    def set_confidence(self, state: dict, where: str = 'confidence calibration'
+                       ) -> RunClassifier:
+        """Set ``confidence_`` (see :func:`mhstp_ros.online.confidence.calibrate_confidence`)."""
+        self._maps = confidence_maps(state, where)
+        self.confidence_ = state
+        return self
+
+    def confidence_map(self, stage: int) -> ConfidenceMap:
+        """The calibrated confidence map of stage ``1`` or ``2``."""
+        return self._maps[f'stage{stage}']
 
     def set_novelty(self, enabled: bool | None = None, quantile: float | None = None) -> None:
         """Switch novelty rejection on or off and / or change its quantile."""
@@ -134,16 +151,23 @@ class RunClassifier(FittedState):
         common = dict(margin=s1.margin, stage1_label=s1.label)
         why = self.route(s1.decided, s1.margin)
         if why:
-            z2, proba, classes = self.stage2.run_proba(raws=raws, n_frames=n_frames,
-                                                       extras=extras, positions=positions)
-            k = int(np.argmax(proba))
+            z2, scores, classes = self.stage2.run_scores(raws=raws, n_frames=n_frames,
+                                                         extras=extras, positions=positions)
+            k = int(np.argmax(scores))
             fam = self.novelty.familiarity(z2[0])
             if novelty and fam < self.novelty.threshold():
-                return dict(label=UNKNOWN, confidence=0.0, stage=2, familiarity=fam,
-                            rejected_label=str(classes[k]), **common), f'+{why}+novelty'
-            return dict(label=str(classes[k]), confidence=float(proba[k]), stage=2,
-                        familiarity=fam, **common), f'+{why}'
+                return dict(label=UNKNOWN, confidence=0.0, raw_confidence=0.0, stage=2,
+                            familiarity=fam, rejected_label=str(classes[k]),
+                            **common), f'+{why}+novelty'
+            raw = float(softmax(scores / self.stage2.temperature)[k])
+            return dict(label=str(classes[k]), confidence=self.confidence_map(2).confidence(
+                scores, k), raw_confidence=raw, stage=2, familiarity=fam, **common), f'+{why}'
         if novelty and np.max(s1.per_window) < self.stage1.novelty_threshold_:
-            return dict(label=UNKNOWN, confidence=0.0, stage=1, rejected_label=s1.label,
-                        **common), '+novelty'
-        return dict(label=s1.label, confidence=s1.confidence, stage=1, **common), ''
+            return dict(label=UNKNOWN, confidence=0.0, raw_confidence=0.0, stage=1,
+                        rejected_label=s1.label, **common), '+novelty'
+        conf = 0.0
+        if s1.decided:
+            conf = self.confidence_map(1).confidence(s1.per_window,
+                                                     self.classes_.index(s1.label))
+        return dict(label=s1.label, confidence=conf, raw_confidence=s1.confidence, stage=1,
+                    **common), ''

@@ -17,8 +17,9 @@ class Decision:
 
     Attributes:
         body: body id. label: action name or ``'unknown'``.
-        confidence: 0..1, calibrated (stage 1: temperature-scaled softmax of the
-            per-window action scores; stage 2: the stage-2 classifier's ``predict_proba``).
+        confidence: 0..1, the probability that ``label`` is right: the deciding stage's
+            class scores through its confidence map, fitted on held-out runs of the
+            training subjects (:mod:`mhstp_ros.online.confidence`); 0 when unknown.
         stage: 1 or 2 (which stage produced ``label``).
         t_start, t_end: time span of the run's windows (s); t_decided: stream time of the
             frame that triggered the decision (s).
@@ -37,6 +38,9 @@ class Decision:
         rejected_label: the label stage 2 would have given a run that novelty rejection
             turned into ``'unknown'`` (else ``''``); the recognizer node still alerts when
             it is a danger label.
+        raw_confidence: the deciding stage's uncalibrated softmax (stage 1: temperature
+            fitted on the training runs themselves; stage 2: the classifier's own), for
+            calibration reports (``nan`` when no stage decided).
     """
 
     body: int
@@ -52,3 +56,4 @@ class Decision:
     reason: str = ''
     familiarity: float = math.nan
     rejected_label: str = ''
+    raw_confidence: float = math.nan

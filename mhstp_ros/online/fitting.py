@@ -16,6 +16,7 @@ import numpy as np
 from mhstp_ros.errors import ConfigError
 from mhstp_ros.learn.reduction import linear_map
 from mhstp_ros.online.calibration import calibrate_routing
+from mhstp_ros.online.confidence import calibrate_confidence, uncalibrated
 from mhstp_ros.online.progress import PhaseTimer
 from mhstp_ros.online.training import (
     TrainingClip,
@@ -67,16 +68,22 @@ def fit_stages(rec: OnlineRecognizer, clips: Sequence[TrainingClip], n_edge: int
         cl.stage1.fit(vecs[flat], lengths, runs.labels, novelty_quantile=c.novelty.quantile)
     with timer.phase('stage 2'):
         fit2, predict2 = _fit_stage2(rec, runs, clips, cache, cross_fit_novelty)
-    threshold, report = float(c.routing.relative_threshold), None
+    threshold, report, held = float(c.routing.relative_threshold), None, None
     if c.mode == '3b' and c.routing.method == 'calibrated':
         with timer.phase('routing', int(c.inner_folds)) as step:
-            threshold, report = calibrate_routing(
+            threshold, report, held = calibrate_routing(
                 cl.stage1, cl.stage1.reduce(vecs[flat]), lengths, np.asarray(runs.labels),
                 np.asarray(runs.subjects), fit2, predict2, n_folds=c.inner_folds,
                 fallback=c.routing.relative_threshold, step=step)
     else:
         timer.skip('routing')
     cl.set_routing(threshold, report)
+    # the routing's held-out runs calibrate the published confidences (no extra refit)
+    t1, t2 = cl.stage1.temperature_, cl.stage2.temperature
+    cl.set_confidence(
+        calibrate_confidence(held, t1, t2) if held is not None else uncalibrated(
+            t1, t2, 'no held-out runs (routing not calibrated on inner folds): the '
+                    'training-fit temperatures are kept'))
     return {'n_windows': int(len(vecs)), 'n_neutral_windows': int(neutral.sum()),
             'n_runs': len(runs.index)}
 
@@ -107,7 +114,7 @@ def _fit_stage2(rec: OnlineRecognizer, runs: TrainingRuns, clips: Sequence[Train
 
         def predict2(model, test):
             x = np.vstack([s2.run_rows(runs.windows, *spans[i], cache) for i in test])
-            return model.predict_features(x)
+            return model.scores_features(x), [str(k) for k in model.classes_]
     else:
         # the classifier on superposed training runs
         full = np.stack([s2.run_vector(runs.windows[ix[0]:ix[-1] + 1], cache)
@@ -119,5 +126,7 @@ def _fit_stage2(rec: OnlineRecognizer, runs: TrainingRuns, clips: Sequence[Train
             return s2.fit_models(full[train], labels[train])
 
         def predict2(model, test):
-            return model[1].predict(linear_map(model[0], full[test]))
+            clf = model[1]
+            return (clf.class_scores(linear_map(model[0], full[test])),
+                    [str(k) for k in clf.classes_])
     return fit2, predict2

@@ -33,6 +33,7 @@ from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.io.model_files import load_model, save_model
 from mhstp_ros.online.calibration import calibrate_segmentation, segmentation_steps
 from mhstp_ros.online.classification import RunClassifier
+from mhstp_ros.online.confidence import uncalibrated
 from mhstp_ros.online.config import (
     DEFAULT_CELLS,
     MODES,
@@ -308,9 +309,14 @@ class OnlineRecognizer:
         """Read a model written by :meth:`save` (refuses pickle, other kinds, bad schema).
 
         A file that lacks a stage, a field of the config or a fitted attribute is refused
-        with a :class:`ModelError` naming the file: it was written by other code.
+        with a :class:`ModelError` naming the file: it was written by other code. A
+        schema-3 file (no confidence calibration) loads with its training-fit temperatures
+        and says so in ``classifier_.confidence_['report']``.
         """
         arrays, meta = load_model(path, MODEL_KIND)
+        version = meta['schema_version']
+        if version < 4 and isinstance(meta.get('routing'), dict):
+            meta['routing'].setdefault('confidence_', None)
         try:
             for key in ('config', 'train_info'):
                 if key not in meta:
@@ -325,9 +331,15 @@ class OnlineRecognizer:
                 if name not in meta:
                     raise ModelError(f'{path}: model metadata lacks the {name!r} stage')
                 part.restore(arrays, meta[name], f'{name}__', path=path)
-            if not self.classifier_.relative_threshold_ >= 1.0:
-                raise ModelError(f'{path}: relative_threshold '
-                                 f'{self.classifier_.relative_threshold_} < 1')
+            cl = self.classifier_
+            if not cl.relative_threshold_ >= 1.0:
+                raise ModelError(f'{path}: relative_threshold {cl.relative_threshold_} < 1')
+            state = cl.confidence_
+            if state is None and version < 4:
+                state = uncalibrated(cl.stage1.temperature_, cl.stage2.temperature,
+                                     f'schema {version} model file: no confidence '
+                                     'calibration (retrain with `mhstp train` for one)')
+            cl.set_confidence(state, f'{path}: routing__confidence_')
             self.mhstp_config = self.windows_.mhstp_config
             self.train_info_ = meta['train_info']
         except ModelError:

@@ -2,8 +2,10 @@
 
 The run's non-neutral window vectors are reduced by PCA (fitted on the training runs'
 windows) and decoded by the :class:`~mhstp_ros.learn.action_graph.ActionGraph` (thesis 4.3.2,
-hmmlearn-style log space). The confidence is a softmax of the per-window action scores with a
-temperature fitted on the training runs (NLL).
+hmmlearn-style log space). :attr:`Stage1Result.confidence` is a softmax of the per-window
+action scores with a temperature fitted on the training runs themselves (NLL): the graph has
+seen those runs, so it is over-confident on new people; the published confidence maps the
+same scores through a calibration fitted on held-out runs (:mod:`mhstp_ros.online.confidence`).
 """
 
 from __future__ import annotations
@@ -43,7 +45,8 @@ class Stage1Result:
         margin: log-likelihood margin best minus second best (``inf`` if only one action
             is possible, ``nan`` if none is).
         per_window: (n_classes,) action log scores divided by the run's windows.
-        confidence: temperature-scaled softmax probability of ``label`` (0 if unknown).
+        confidence: softmax probability of ``label`` with the training-fit temperature
+            (0 if unknown); uncalibrated.
     """
 
     label: str

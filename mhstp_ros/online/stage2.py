@@ -9,8 +9,10 @@ Two ways to build it (``Stage2Config.features``):
 * :class:`SuperposedStage2` (the thesis' way): the run's raw short MH-STPs superposed into one
   full MH-STP (thesis Figure 33, :func:`superposed_vector`), reduced and classified.
 
-Both give, for one run, its reduced MH-STP row (what novelty compares), the class
-probabilities and the class labels (:meth:`BatchStage2.run_proba`).
+Both give, for one run, its reduced MH-STP row (what novelty compares), the class scores
+and the class labels (:meth:`BatchStage2.run_scores`); ``softmax(scores / temperature)`` is
+the classifier's own probability (``temperature`` fitted on its training scores), which
+:mod:`mhstp_ros.online.confidence` recalibrates on held-out runs.
 """
 
 from __future__ import annotations
@@ -18,12 +20,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.special import softmax
 
 from mhstp_ros.core import mhstp
 from mhstp_ros.core.skeleton import Sample
 from mhstp_ros.core.streaming import ShortWindow, superpose_windows
 from mhstp_ros.errors import ConfigError, ModelError
-from mhstp_ros.learn.classifiers import make_classifier, proba_unchecked
+from mhstp_ros.learn.classifiers import make_classifier, scores_unchecked
 from mhstp_ros.learn.reduction import linear_map, make_reducer
 from mhstp_ros.offline.config import recognizer_params
 from mhstp_ros.offline.recognizer import OfflineRecognizer
@@ -146,17 +149,29 @@ class BatchStage2(FittedState):
             cache[key] = self.vector(window_frames(wins[a:b + 1]))
         return cache[key]
 
-    def run_proba(self, *, positions: np.ndarray | None = None, **_) -> tuple[
-            np.ndarray, np.ndarray, list[str]]:
-        """``(z, proba, classes)`` of one run from its frames with context ``positions``.
+    @property
+    def temperature(self) -> float:
+        """Softmax temperature of the recogniser's scores, fitted on its training scores."""
+        m = self.model_
+        return float(m.fusion_temperature_ if m.uses_fusion else m.classifier_.temperature_)
 
-        ``z`` (1, dim) is the reduced MH-STP view, ``proba`` (n_classes,).
+    def run_scores(self, *, positions: np.ndarray | None = None, **_) -> tuple[
+            np.ndarray, np.ndarray, list[str]]:
+        """``(z, scores, classes)`` of one run from its frames with context ``positions``.
+
+        ``z`` (1, dim) is the reduced MH-STP view, ``scores`` (n_classes,) every view's
+        class scores summed.
         """
         if positions is None or len(positions) == 0:
             raise ConfigError('the batch stage 2 needs the frames of the run')
         m = self.model_
         z, *views = m.reduce_views(self.vector(positions))
-        return z, m.proba_reduced(z, *views)[0], self.classes_
+        return z, m.scores_reduced(z, *views)[0], self.classes_
+
+    def run_proba(self, **inputs) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        """``(z, proba, classes)``: :meth:`run_scores` as the classifier's own softmax."""
+        z, scores, classes = self.run_scores(**inputs)
+        return z, softmax(scores / self.temperature), classes
 
 
 class SuperposedStage2(FittedState):
@@ -214,13 +229,23 @@ class SuperposedStage2(FittedState):
         """Class labels, sorted."""
         return [str(x) for x in self.classifier_.classes_]
 
-    def run_proba(self, *, raws: Sequence[np.ndarray] = (), n_frames: Sequence[int] = (),
-                  extras: Sequence[tuple] = (), **_) -> tuple[np.ndarray, np.ndarray,
-                                                               list[str]]:
-        """``(z, proba, classes)`` of one run from its windows (see :meth:`vector`)."""
+    @property
+    def temperature(self) -> float:
+        """Softmax temperature of the classifier, fitted on its training scores."""
+        return float(self.classifier_.temperature_)
+
+    def run_scores(self, *, raws: Sequence[np.ndarray] = (), n_frames: Sequence[int] = (),
+                   extras: Sequence[tuple] = (), **_) -> tuple[np.ndarray, np.ndarray,
+                                                                list[str]]:
+        """``(z, scores, classes)`` of one run from its windows (see :meth:`vector`)."""
         full = self.vector(raws, n_frames, extras)
         z = linear_map(self.reducer_, full[None])
-        return z, proba_unchecked(self.classifier_, z)[0], self.classes_
+        return z, scores_unchecked(self.classifier_, z)[0], self.classes_
+
+    def run_proba(self, **inputs) -> tuple[np.ndarray, np.ndarray, list[str]]:
+        """``(z, proba, classes)``: :meth:`run_scores` as the classifier's own softmax."""
+        z, scores, classes = self.run_scores(**inputs)
+        return z, softmax(scores / self.temperature), classes
 
 
 def make_stage2(config: Stage2Config) -> BatchStage2 | SuperposedStage2:

@@ -1,0 +1,163 @@
+"""How well the published confidence matches how often decisions are right.
+
+For decisions on held-out test subjects with known truth: the expected calibration error
+(ECE, Naeini et al. 2015; Guo et al. 2017) over :data:`N_BINS` equal-width confidence bins,
+
+    ECE = sum over bins b of (n_b / n) * |accuracy_b - mean confidence_b|,
+
+and a reliability diagram (accuracy per bin against its mean confidence; the diagonal is a
+calibrated confidence). Reported for the decisions of stage 1, of stage 2 and for every
+published decision, before (each stage's uncalibrated softmax, ``Decision.raw_confidence``)
+and after calibration (``Decision.confidence``). Decisions labelled ``unknown`` claim no
+class and are left out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from mhstp_ros.online.decision import UNKNOWN, Decision
+
+__all__ = ['GROUPS', 'N_BINS', 'ConfidenceRecords', 'calibration_summary',
+           'expected_calibration_error', 'format_calibration', 'reliability_bins',
+           'render_reliability']
+
+#: Equal-width confidence bins of the ECE and the reliability diagram.
+N_BINS = 15
+#: The decision groups reported, by name: which ``stage`` values each holds.
+GROUPS: dict[str, tuple[int, ...]] = {'stage 1': (1,), 'stage 2': (2,), 'published': (1, 2)}
+
+
+def reliability_bins(confidence: np.ndarray, correct: np.ndarray, n_bins: int = N_BINS
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(count, mean confidence, accuracy)`` per equal-width bin of [0, 1] (``n_bins``,).
+
+    Bin ``b`` holds confidences in ``[b / n_bins, (b + 1) / n_bins)``, the last one also
+    1.0. Empty bins have count 0 and ``nan`` means.
+    """
+    conf = np.asarray(confidence, dtype=np.float64).reshape(-1)
+    right = np.asarray(correct, dtype=np.float64).reshape(-1)
+    if conf.shape != right.shape:
+        raise ValueError(f'{conf.size} confidences but {right.size} outcomes')
+    if conf.size and not (np.all(conf >= 0.0) and np.all(conf <= 1.0)):
+        raise ValueError('confidences must be in [0, 1]')
+    idx = np.minimum((conf * n_bins).astype(np.intp), n_bins - 1)
+    count = np.bincount(idx, minlength=n_bins).astype(np.float64)
+    with np.errstate(invalid='ignore', divide='ignore'):
+        mean_conf = np.bincount(idx, conf, minlength=n_bins) / count
+        accuracy = np.bincount(idx, right, minlength=n_bins) / count
+    return count, mean_conf, accuracy
+
+
+def expected_calibration_error(confidence: np.ndarray, correct: np.ndarray,
+                               n_bins: int = N_BINS) -> float:
+    """ECE of ``confidence`` against the outcomes ``correct`` (``nan`` with none)."""
+    count, mean_conf, accuracy = reliability_bins(confidence, correct, n_bins)
+    n = count.sum()
+    if n == 0:
+        return float('nan')
+    used = count > 0
+    return float(np.sum(count[used] / n * np.abs(accuracy[used] - mean_conf[used])))
+
+
+@dataclass
+class ConfidenceRecords:
+    """Deciding stage, confidence before and after calibration, and outcome per decision."""
+
+    stage: list[int] = field(default_factory=list)
+    before: list[float] = field(default_factory=list)
+    after: list[float] = field(default_factory=list)
+    correct: list[bool] = field(default_factory=list)
+
+    def add(self, decisions: Iterable[Decision], truth: Iterable[str]) -> None:
+        """Record every decision with a class label against its true label."""
+        for d, y in zip(decisions, truth, strict=True):
+            if d.label == UNKNOWN:
+                continue
+            self.stage.append(int(d.stage))
+            self.before.append(float(d.raw_confidence))
+            self.after.append(float(d.confidence))
+            self.correct.append(d.label == y)
+
+    def extend(self, other: ConfidenceRecords) -> None:
+        """Append ``other``'s records."""
+        for name in ('stage', 'before', 'after', 'correct'):
+            getattr(self, name).extend(getattr(other, name))
+
+    def group(self, stages: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(before, after, correct)`` of the decisions of ``stages``."""
+        keep = np.isin(np.asarray(self.stage, dtype=np.intp), stages)
+        return (np.asarray(self.before, dtype=np.float64)[keep],
+                np.asarray(self.after, dtype=np.float64)[keep],
+                np.asarray(self.correct, dtype=bool)[keep])
+
+
+def calibration_summary(records: ConfidenceRecords, n_bins: int = N_BINS) -> dict:
+    """Per group of :data:`GROUPS`: decisions, accuracy, mean confidence and ECE, both ways."""
+    out = {}
+    for name, stages in GROUPS.items():
+        before, after, right = records.group(stages)
+        ok = np.isfinite(before)
+        out[name] = {
+            'n': int(right.size),
+            'accuracy': float(right.mean()) if right.size else float('nan'),
+            'mean_confidence_before': float(before[ok].mean()) if ok.any() else float('nan'),
+            'mean_confidence_after': float(after.mean()) if after.size else float('nan'),
+            'ece_before': expected_calibration_error(before[ok], right[ok], n_bins),
+            'ece_after': expected_calibration_error(after, right, n_bins),
+        }
+    return out
+
+
+def format_calibration(summary: dict, n_bins: int = N_BINS) -> str:
+    """Text table of :func:`calibration_summary`."""
+    lines = [f'confidence calibration (held-out test samples; ECE over {n_bins} equal-width '
+             'bins; before = training-fit softmax, after = published):',
+             f'  {"decisions":<10} {"n":>5} {"accuracy":>8} {"mean conf before":>16} '
+             f'{"after":>6} {"ECE before":>10} {"after":>6}']
+    for name, x in summary.items():
+        lines.append(f'  {name:<10} {x["n"]:>5} {x["accuracy"]:>8.3f} '
+                     f'{x["mean_confidence_before"]:>16.3f} {x["mean_confidence_after"]:>6.3f} '
+                     f'{x["ece_before"]:>10.3f} {x["ece_after"]:>6.3f}')
+    return '\n'.join(lines)
+
+
+def render_reliability(records: ConfidenceRecords, path: str | Path, title: str = '', *,
+                       n_bins: int = N_BINS, dpi: int = 80) -> Path:
+    """Write a reliability-diagram PNG: one panel per group, before and after calibration.
+
+    Each panel plots the accuracy of every non-empty bin against its mean confidence
+    (marker area ~ decisions in the bin) with the diagonal of a calibrated confidence.
+    """
+    from mhstp_ros.evaluation.plots import _pyplot as pyplot
+
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(GROUPS), figsize=(3.2 * len(GROUPS), 3.4),
+                             squeeze=False)
+    for ax, (name, stages) in zip(axes[0], GROUPS.items(), strict=True):
+        before, after, right = records.group(stages)
+        ax.plot([0, 1], [0, 1], color='0.6', lw=1, ls='--')
+        for conf, colour, what in ((before, 'tab:red', 'before'), (after, 'tab:blue', 'after')):
+            ok = np.isfinite(conf)
+            count, mean_conf, acc = reliability_bins(conf[ok], right[ok], n_bins)
+            used = count > 0
+            ece = expected_calibration_error(conf[ok], right[ok], n_bins)
+            ax.plot(mean_conf[used], acc[used], color=colour, lw=1)
+            ax.scatter(mean_conf[used], acc[used], s=8 + 120 * count[used] / max(count.sum(), 1),
+                       color=colour, label=f'{what}: ECE {ece:.3f}')
+        ax.set(xlim=(0, 1), ylim=(0, 1.02), xlabel='confidence', title=f'{name} (n={right.size})')
+        ax.set_aspect('equal')
+        ax.legend(loc='upper left', fontsize=7, frameon=False)
+    axes[0][0].set_ylabel('accuracy')
+    if title:
+        fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
