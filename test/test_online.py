@@ -939,3 +939,68 @@ def test_memoised_decisions_equal_fresh_ones(recognizer):
     assert fresh and _same_decisions(first, fresh) and _same_decisions(again, fresh_short)
     # the runs both rules cut alike were decided once
     assert 0 < n_memo < len(first) + len(again)
+
+
+def _rewrite_meta(path, meta):
+    import json
+    with np.load(path, allow_pickle=False) as npz:
+        data = {k: npz[k] for k in npz.files}
+    data['__meta__'] = np.array(json.dumps(meta))
+    np.savez(path, **data)
+
+
+def test_confidence_calibration_round_trips_and_schema_3_files_load_uncalibrated(
+        recognizer, samples, tmp_path):
+    from mhstp_ros.io import model_files as model_io
+    cl = recognizer.classifier_
+    state = cl.confidence_
+    # fitted on the routing calibration's held-out runs: every training run once
+    assert state['report']['by'] == 'held_out_runs'
+    assert state['report']['runs'] == cl.routing_cv_['runs'] == len(samples)
+    assert {state['stage1']['method'], state['stage2']['method']} <= {'temperature', 'platt'}
+    path = recognizer.save(tmp_path / 'c.npz')
+    back = OnlineRecognizer.load(path)
+    assert back.classifier_.confidence_ == state
+    s = samples[0]
+    a = recognizer.classify_sequence(s.skeleton.times, s.skeleton.positions)
+    b = back.classify_sequence(s.skeleton.times, s.skeleton.positions)
+    assert a == b and 0.0 <= a.confidence <= 1.0
+    # a schema-3 file has no calibration: it loads with the training-fit temperatures
+    _, meta = model_io.load_model(path, 'mhstp-online')
+    old_meta = {**meta, 'schema_version': 3,
+                'routing': {k: v for k, v in meta['routing'].items() if k != 'confidence_'}}
+    _rewrite_meta(path, old_meta)
+    old = OnlineRecognizer.load(path)
+    maps = old.classifier_.confidence_
+    assert maps['report']['by'] == 'none' and 'schema 3' in maps['report']['note']
+    assert maps['stage1'] == {'method': 'identity', 'slope': 1.0, 'offset': 0.0,
+                              'temperature': cl.stage1.temperature_}
+    old.classifier_.trace = []
+    c = old.classify_sequence(s.skeleton.times, s.skeleton.positions)
+    (run,) = old.classifier_.trace
+    assert c.confidence == pytest.approx(run.stage1_before if c.stage == 1
+                                         else run.stage2_before)
+    # a schema-4 file without it, or with a broken map, is refused by name
+    _rewrite_meta(path, {**old_meta, 'schema_version': 4})
+    with pytest.raises(ModelError, match=r'c.npz: model metadata lacks routing__confidence_'):
+        OnlineRecognizer.load(path)
+    bad = {**meta, 'routing': {**meta['routing'], 'confidence_': {
+        **state, 'stage2': {**state['stage2'], 'temperature': -1.0}}}}
+    _rewrite_meta(path, bad)
+    with pytest.raises(ModelError, match=r'c.npz: routing__confidence_ \(stage2 confidence '
+                                         r'map\): temperature must be > 0'):
+        OnlineRecognizer.load(path)
+
+
+def test_fixed_routing_keeps_the_training_fit_temperatures(samples):
+    rec = OnlineRecognizer(_config(routing={'method': 'threshold'})).fit(samples)
+    state = rec.classifier_.confidence_
+    assert state['report']['by'] == 'none'
+    assert state['stage1']['method'] == state['stage2']['method'] == 'identity'
+    rec.classifier_.trace = []
+    for s in samples[:4]:
+        d = rec.classify_sequence(s.skeleton.times, s.skeleton.positions)
+        run = rec.classifier_.trace[-1]
+        assert d.confidence == pytest.approx(run.stage1_before if d.stage == 1
+                                             else run.stage2_before)
+        assert run.label == d.label and run.stage1_label == d.stage1_label

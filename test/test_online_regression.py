@@ -56,6 +56,20 @@ def test_segmented_accuracy_floor(trained):
     assert {d.stage for d in decisions} <= {1, 2}
 
 
+def test_calibrated_confidences_are_not_all_certain(trained):
+    # the in-sample stage-1 temperature gives 1.00 to nearly every decision; the calibrated
+    # maps are fitted on held-out inner-fold runs of the training subjects
+    key, _, rec, test = trained
+    state = rec.classifier_.confidence_
+    assert state['report']['by'] == 'held_out_runs'
+    decisions = [rec.classify_sequence(s.skeleton.times, s.skeleton.positions) for s in test]
+    conf = np.array([d.confidence for d in decisions if d.label != 'unknown'])
+    print(f'{key}: calibrated confidence min {conf.min():.3f} mean {conf.mean():.3f}; maps '
+          f'{state["stage1"]["method"]} / {state["stage2"]["method"]}')
+    assert conf.size and np.all((conf >= 0.0) & (conf <= 1.0))
+    assert np.mean(conf > 0.999) < 0.5
+
+
 def test_stream_detection_floor(trained):
     key, ds, rec, test = trained
     sub = Dataset(ds.name, test, ds.recordings, ds.nominal_fps)

@@ -6,21 +6,21 @@ For decisions on held-out test subjects with known truth: the expected calibrati
     ECE = sum over bins b of (n_b / n) * |accuracy_b - mean confidence_b|,
 
 and a reliability diagram (accuracy per bin against its mean confidence; the diagonal is a
-calibrated confidence). Reported for the decisions of stage 1, of stage 2 and for every
-published decision, before (each stage's uncalibrated softmax, ``Decision.raw_confidence``)
-and after calibration (``Decision.confidence``). Decisions labelled ``unknown`` claim no
-class and are left out.
+calibrated confidence). Reported for stage 1, stage 2 and every published decision
+(:class:`ConfidenceRecords`), before (each stage's training-fit softmax) and after
+calibration (the published ``confidence``), from the run classifier's
+:attr:`~mhstp_ros.online.classification.RunClassifier.trace`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
-from mhstp_ros.online.decision import UNKNOWN, Decision
+from mhstp_ros.online.confidence import RunConfidence
+from mhstp_ros.online.decision import UNKNOWN
 
 __all__ = ['GROUPS', 'N_BINS', 'ConfidenceRecords', 'calibration_summary',
            'expected_calibration_error', 'format_calibration', 'reliability_bins',
@@ -28,8 +28,8 @@ __all__ = ['GROUPS', 'N_BINS', 'ConfidenceRecords', 'calibration_summary',
 
 #: Equal-width confidence bins of the ECE and the reliability diagram.
 N_BINS = 15
-#: The decision groups reported, by name: which ``stage`` values each holds.
-GROUPS: dict[str, tuple[int, ...]] = {'stage 1': (1,), 'stage 2': (2,), 'published': (1, 2)}
+#: The decision groups reported (:class:`ConfidenceRecords`).
+GROUPS: tuple[str, ...] = ('stage 1', 'stage 2', 'published')
 
 
 def reliability_bins(confidence: np.ndarray, correct: np.ndarray, n_bins: int = N_BINS
@@ -64,43 +64,56 @@ def expected_calibration_error(confidence: np.ndarray, correct: np.ndarray,
     return float(np.sum(count[used] / n * np.abs(accuracy[used] - mean_conf[used])))
 
 
-@dataclass
 class ConfidenceRecords:
-    """Deciding stage, confidence before and after calibration, and outcome per decision."""
+    """Per group of :data:`GROUPS`: each decision's confidence before and after, and outcome.
 
-    stage: list[int] = field(default_factory=list)
-    before: list[float] = field(default_factory=list)
-    after: list[float] = field(default_factory=list)
-    correct: list[bool] = field(default_factory=list)
+    * ``stage 1``: every run stage 1 found a label for, published or not (routing may send
+      it to stage 2), with stage 1's confidence in that label;
+    * ``stage 2``: every run stage 2 decided;
+    * ``published``: every published decision with a class label (novelty-rejected runs
+      claim no class and are left out).
+    """
 
-    def add(self, decisions: Iterable[Decision], truth: Iterable[str]) -> None:
-        """Record every decision with a class label against its true label."""
-        for d, y in zip(decisions, truth, strict=True):
-            if d.label == UNKNOWN:
-                continue
-            self.stage.append(int(d.stage))
-            self.before.append(float(d.raw_confidence))
-            self.after.append(float(d.confidence))
-            self.correct.append(d.label == y)
+    def __init__(self) -> None:
+        self.groups: dict[str, tuple[list[float], list[float], list[bool]]] = {
+            name: ([], [], []) for name in GROUPS}
+
+    def _put(self, name: str, before: float, after: float, right: bool) -> None:
+        b, a, c = self.groups[name]
+        b.append(float(before))
+        a.append(float(after))
+        c.append(bool(right))
+
+    def add(self, runs: Iterable[RunConfidence], truth: Iterable[str]) -> None:
+        """Record the :class:`RunConfidence` of decided runs against their true labels."""
+        for r, y in zip(runs, truth, strict=True):
+            if r.stage1_label != UNKNOWN:
+                self._put('stage 1', r.stage1_before, r.stage1_after, r.stage1_label == y)
+            if r.stage2_label:
+                self._put('stage 2', r.stage2_before, r.stage2_after, r.stage2_label == y)
+            if r.stage in (1, 2):
+                before, after = ((r.stage1_before, r.stage1_after) if r.stage == 1
+                                 else (r.stage2_before, r.stage2_after))
+                self._put('published', before, after, r.label == y)
 
     def extend(self, other: ConfidenceRecords) -> None:
         """Append ``other``'s records."""
-        for name in ('stage', 'before', 'after', 'correct'):
-            getattr(self, name).extend(getattr(other, name))
+        for name, lists in other.groups.items():
+            for mine, theirs in zip(self.groups[name], lists, strict=True):
+                mine.extend(theirs)
 
-    def group(self, stages: Sequence[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(before, after, correct)`` of the decisions of ``stages``."""
-        keep = np.isin(np.asarray(self.stage, dtype=np.intp), stages)
-        return (np.asarray(self.before, dtype=np.float64)[keep],
-                np.asarray(self.after, dtype=np.float64)[keep],
-                np.asarray(self.correct, dtype=bool)[keep])
+    def group(self, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(before, after, correct)`` arrays of group ``name``."""
+        b, a, c = self.groups[name]
+        return (np.asarray(b, dtype=np.float64), np.asarray(a, dtype=np.float64),
+                np.asarray(c, dtype=bool))
 
 
 def calibration_summary(records: ConfidenceRecords, n_bins: int = N_BINS) -> dict:
     """Per group of :data:`GROUPS`: decisions, accuracy, mean confidence and ECE, both ways."""
     out = {}
-    for name, stages in GROUPS.items():
-        before, after, right = records.group(stages)
+    for name in GROUPS:
+        before, after, right = records.group(name)
         ok = np.isfinite(before)
         out[name] = {
             'n': int(right.size),
@@ -138,8 +151,8 @@ def render_reliability(records: ConfidenceRecords, path: str | Path, title: str 
     plt = pyplot()
     fig, axes = plt.subplots(1, len(GROUPS), figsize=(3.2 * len(GROUPS), 3.4),
                              squeeze=False)
-    for ax, (name, stages) in zip(axes[0], GROUPS.items(), strict=True):
-        before, after, right = records.group(stages)
+    for ax, name in zip(axes[0], GROUPS, strict=True):
+        before, after, right = records.group(name)
         ax.plot([0, 1], [0, 1], color='0.6', lw=1, ls='--')
         for conf, colour, what in ((before, 'tab:red', 'before'), (after, 'tab:blue', 'after')):
             ok = np.isfinite(conf)

@@ -7,7 +7,7 @@ run, decided by :meth:`~mhstp_ros.online.recognizer.OnlineRecognizer.decide`. Re
 test, as the thesis does: stage-1 misclassifications (share of all samples), unknown / low
 confidence (share sent to stage 2 or reported unknown), stage-2 misclassifications (share
 of the samples stage 2 decided) and the total error; ``accuracy = 1 - total``. Each
-decision's confidence, before and after calibration, is kept with its outcome
+run's confidences, before and after calibration, are kept with their outcome
 (:class:`~mhstp_ros.evaluation.calibration.ConfidenceRecords`) for the calibration report.
 """
 
@@ -69,7 +69,6 @@ class SegmentedResult:
 
     def add(self, decisions: Sequence[Decision], truth: Sequence[str]) -> None:
         """Count one split's decisions against its true labels."""
-        self.confidences.add(decisions, truth)
         correct = 0
         for d, y in zip(decisions, truth, strict=True):
             self.n_total += 1
@@ -160,9 +159,16 @@ def evaluate_segmented(dataset: Dataset, protocol: str, config: OnlineConfig, *,
                 f'{seg.n_edge_}/{seg.confirm_windows_}/{seg.min_run_windows_}')
             test_samples = [samples[i] for i in sp.test]
             t1 = time.perf_counter()
+            rec.classifier_.trace = []
             decisions = segment_decisions(rec, test_samples)
             res.decide_seconds.append((time.perf_counter() - t1) / max(len(test_samples), 1))
-            res.add(decisions, [s.label for s in test_samples])
+            truth = [s.label for s in test_samples]
+            res.add(decisions, truth)
+            # one trace per decided run; a sample without windows has none
+            traced = [y for d, y in zip(decisions, truth, strict=True)
+                      if d.reason != 'no_window']
+            res.confidences.add(rec.classifier_.trace, traced)
+            rec.classifier_.trace = None
             if progress:
                 progress(f'{subset} {test} {sp.name} seed {rs}: {100 * res.accuracies[-1]:.1f}%')
         out.append(res)

@@ -7,8 +7,7 @@ action is less than ``relative_threshold_`` times as likely as the second best (
 inner folds by default, :func:`mhstp_ros.online.calibration.calibrate_routing`). With
 novelty rejection on, a run unlike every training clip is reported ``'unknown'``
 (:class:`~mhstp_ros.online.novelty.Novelty`). The published ``confidence`` is the deciding
-stage's class scores through its calibrated map (:mod:`mhstp_ros.online.confidence`);
-``raw_confidence`` is the same stage's training-fit softmax, kept for calibration reports.
+stage's class scores through its calibrated map (:mod:`mhstp_ros.online.confidence`).
 
 The training-time calibration replays the same held-out streams under several run rules,
 so most runs it decides recur; :attr:`RunClassifier.memo` (a dict, off by default) keeps
@@ -25,7 +24,7 @@ from scipy.special import softmax
 
 from mhstp_ros.errors import ModelError
 from mhstp_ros.learn.confidence import ConfidenceMap
-from mhstp_ros.online.confidence import confidence_maps
+from mhstp_ros.online.confidence import RunConfidence, confidence_maps
 from mhstp_ros.online.config import NoveltyConfig, OnlineConfig
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.novelty import Novelty
@@ -53,6 +52,10 @@ class RunClassifier(FittedState):
     by the content of its window vectors and stage-2 inputs (a run decided again gives the
     same outcome, read back). For a model that is not modified while the memo is set: the
     calibrations' throw-away inner models.
+
+    ``trace``: ``None`` (default), or a list to which :meth:`decide` appends each run's
+    :class:`~mhstp_ros.online.confidence.RunConfidence` (both stages' confidences before
+    and after calibration; the evaluation's calibration report reads it).
     """
 
     FITTED = ('relative_threshold_',)
@@ -66,6 +69,7 @@ class RunClassifier(FittedState):
         self.stage2 = make_stage2(config.stage2)
         self.novelty = Novelty(config.novelty)
         self.memo: dict | None = None
+        self.trace: list[RunConfidence] | None = None
 
     @property
     def classes_(self) -> list[str]:
@@ -128,7 +132,9 @@ class RunClassifier(FittedState):
             out = self.memo.get(key)
             if out is None:
                 out = self.memo[key] = self._outcome(vecs, raws, n_frames, extras, positions)
-        fields, suffix = out
+        fields, suffix, trace = out
+        if self.trace is not None:
+            self.trace.append(trace)
         return Decision(body=body, t_start=float(t_start), t_end=float(t_end),
                         t_decided=float(t_decided), reason=f'{reason}{suffix}',
                         n_windows=len(vecs), **fields)
@@ -144,30 +150,35 @@ class RunClassifier(FittedState):
                 array_digest(*(g for e in extras for g in e)))
 
     def _outcome(self, vecs: np.ndarray, raws: Sequence[np.ndarray], n_frames: Sequence[int],
-                 extras: Sequence[tuple], positions: np.ndarray | None) -> tuple[dict, str]:
-        """``(Decision fields, reason suffix)`` of one run, whatever its times and body."""
+                 extras: Sequence[tuple], positions: np.ndarray | None
+                 ) -> tuple[dict, str, RunConfidence]:
+        """``(Decision fields, reason suffix, confidences)`` of one run, whatever its times."""
         s1 = self.stage1.classify(vecs)
         novelty = self.novelty.config.enabled
         common = dict(margin=s1.margin, stage1_label=s1.label)
+        trace = RunConfidence(stage1_label=s1.label)
+        if s1.decided:
+            trace.stage1_before = s1.confidence
+            trace.stage1_after = self.confidence_map(1).confidence(
+                s1.per_window, self.classes_.index(s1.label))
         why = self.route(s1.decided, s1.margin)
         if why:
             z2, scores, classes = self.stage2.run_scores(raws=raws, n_frames=n_frames,
                                                          extras=extras, positions=positions)
             k = int(np.argmax(scores))
+            trace.stage2_label = str(classes[k])
+            trace.stage2_before = float(softmax(scores / self.stage2.temperature)[k])
+            trace.stage2_after = self.confidence_map(2).confidence(scores, k)
             fam = self.novelty.familiarity(z2[0])
             if novelty and fam < self.novelty.threshold():
-                return dict(label=UNKNOWN, confidence=0.0, raw_confidence=0.0, stage=2,
-                            familiarity=fam, rejected_label=str(classes[k]),
-                            **common), f'+{why}+novelty'
-            raw = float(softmax(scores / self.stage2.temperature)[k])
-            return dict(label=str(classes[k]), confidence=self.confidence_map(2).confidence(
-                scores, k), raw_confidence=raw, stage=2, familiarity=fam, **common), f'+{why}'
+                return dict(label=UNKNOWN, confidence=0.0, stage=2, familiarity=fam,
+                            rejected_label=str(classes[k]), **common), f'+{why}+novelty', trace
+            trace.stage, trace.label = 2, str(classes[k])
+            return dict(label=str(classes[k]), confidence=trace.stage2_after, stage=2,
+                        familiarity=fam, **common), f'+{why}', trace
         if novelty and np.max(s1.per_window) < self.stage1.novelty_threshold_:
-            return dict(label=UNKNOWN, confidence=0.0, raw_confidence=0.0, stage=1,
-                        rejected_label=s1.label, **common), '+novelty'
-        conf = 0.0
-        if s1.decided:
-            conf = self.confidence_map(1).confidence(s1.per_window,
-                                                     self.classes_.index(s1.label))
-        return dict(label=s1.label, confidence=conf, raw_confidence=s1.confidence, stage=1,
-                    **common), ''
+            return dict(label=UNKNOWN, confidence=0.0, stage=1, rejected_label=s1.label,
+                        **common), '+novelty', trace
+        trace.stage, trace.label = 1, s1.label
+        conf = trace.stage1_after if s1.decided else 0.0
+        return dict(label=s1.label, confidence=conf, stage=1, **common), '', trace

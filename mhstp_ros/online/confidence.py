@@ -18,16 +18,41 @@ training-fit temperatures (map ``identity``); the report says so.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
 from mhstp_ros.errors import ModelError
 from mhstp_ros.learn.confidence import MIN_RUNS, ConfidenceMap, fit_confidence_map
 from mhstp_ros.online.calibration import HeldOutRuns
+from mhstp_ros.online.decision import UNKNOWN
 
-__all__ = ['STAGES', 'calibrate_confidence', 'confidence_maps', 'uncalibrated']
+__all__ = ['STAGES', 'RunConfidence', 'calibrate_confidence', 'confidence_maps',
+           'uncalibrated']
 
 #: The stages with a confidence map, by their key in the model metadata.
 STAGES: tuple[str, ...] = ('stage1', 'stage2')
+
+
+@dataclass
+class RunConfidence:
+    """Both stages' confidence in their own label for one decided run.
+
+    ``*_before``: the stage's training-fit softmax; ``*_after``: its calibrated map (what is
+    published). Stage 2's fields are empty (``''``, ``nan``) when it did not run; stage 1's
+    ``nan`` when it found no label. ``stage`` and ``label``: what was published (``0`` and
+    ``'unknown'`` when novelty rejected the run).
+    """
+
+    stage1_label: str
+    stage1_before: float = math.nan
+    stage1_after: float = math.nan
+    stage2_label: str = ''
+    stage2_before: float = math.nan
+    stage2_after: float = math.nan
+    stage: int = 0
+    label: str = UNKNOWN
 
 
 def uncalibrated(stage1_temperature: float, stage2_temperature: float, why: str) -> dict:

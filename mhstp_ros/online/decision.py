@@ -38,9 +38,6 @@ class Decision:
         rejected_label: the label stage 2 would have given a run that novelty rejection
             turned into ``'unknown'`` (else ``''``); the recognizer node still alerts when
             it is a danger label.
-        raw_confidence: the deciding stage's uncalibrated softmax (stage 1: temperature
-            fitted on the training runs themselves; stage 2: the classifier's own), for
-            calibration reports (``nan`` when no stage decided).
     """
 
     body: int
@@ -56,4 +53,3 @@ class Decision:
     reason: str = ''
     familiarity: float = math.nan
     rejected_label: str = ''
-    raw_confidence: float = math.nan
