@@ -135,6 +135,9 @@ def run(args: argparse.Namespace) -> int:
             print('  segmentation n_edge/confirm_windows/min_run_windows (fixed values, or '
                   'chosen on inner-fold streams): '
                   + ', '.join(f'{k} in {n} split(s)' for k, n in sorted(got.items())))
+            for k, n in Counter(r.confidence_maps).items():
+                print(f'  confidence maps (identity = training-fit temperature kept): {k} in {n} '
+                      'split(s)')
         records = ConfidenceRecords()
         for r in seg:
             records.extend(r.confidences)

@@ -156,7 +156,8 @@ def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult]
                 'relative_thresholds': [None if math.isinf(t) else t for t in r.thresholds],
                 'segmentation': list(r.segmentation),
                 'seconds_per_test_sample': float(np.median(r.decide_seconds)),
-                'calibration': {'n_bins': N_BINS, **calibration_summary(r.confidences)}}
+                'calibration': {'n_bins': N_BINS, 'maps': list(r.confidence_maps),
+                                **calibration_summary(r.confidences)}}
         key = r.test if protocol == 'thesis' else 'Test 3'
         ref = THESIS_ONLINE.get(r.mode, {}).get(key)
         if ref and protocol in ('thesis', 'cross-subject'):

@@ -23,6 +23,7 @@ import numpy as np
 from mhstp_ros.core.skeleton import Dataset, Sample, SkeletonSequence
 from mhstp_ros.evaluation.calibration import ConfidenceRecords
 from mhstp_ros.evaluation.protocols import split_jobs
+from mhstp_ros.online.confidence import describe_maps
 from mhstp_ros.online.config import OnlineConfig
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.recognizer import OnlineRecognizer
@@ -66,6 +67,7 @@ class SegmentedResult:
     thresholds: list[float] = field(default_factory=list)   # fitted 3b relative thresholds
     segmentation: list[str] = field(default_factory=list)   # fitted 'n_edge/confirm/min_run'
     confidences: ConfidenceRecords = field(default_factory=ConfidenceRecords)
+    confidence_maps: list[str] = field(default_factory=list)  # fitted maps, per split
 
     def add(self, decisions: Sequence[Decision], truth: Sequence[str]) -> None:
         """Count one split's decisions against its true labels."""
@@ -157,6 +159,7 @@ def evaluate_segmented(dataset: Dataset, protocol: str, config: OnlineConfig, *,
             res.thresholds.append(rec.classifier_.relative_threshold_)
             res.segmentation.append(
                 f'{seg.n_edge_}/{seg.confirm_windows_}/{seg.min_run_windows_}')
+            res.confidence_maps.append(describe_maps(rec.classifier_.confidence_))
             test_samples = [samples[i] for i in sp.test]
             t1 = time.perf_counter()
             rec.classifier_.trace = []

@@ -29,7 +29,7 @@ from mhstp_ros.online.calibration import HeldOutRuns
 from mhstp_ros.online.decision import UNKNOWN
 
 __all__ = ['STAGES', 'RunConfidence', 'calibrate_confidence', 'confidence_maps',
-           'uncalibrated']
+           'describe_maps', 'uncalibrated']
 
 #: The stages with a confidence map, by their key in the model metadata.
 STAGES: tuple[str, ...] = ('stage1', 'stage2')
@@ -100,3 +100,18 @@ def confidence_maps(state: object, where: str) -> dict[str, ConfidenceMap]:
         raise ModelError(f'{where}: confidence calibration lacks {", ".join(missing)}')
     return {s: ConfidenceMap.from_dict(state[s], f'{where} ({s} confidence map)')
             for s in STAGES}
+
+
+def describe_maps(state: dict) -> str:
+    """One line naming each stage's map and its parameters (evaluation output)."""
+    parts = []
+    for stage in STAGES:
+        m = state[stage]
+        text = f'{stage} {m["method"]} T {m["temperature"]:.3g}'
+        if m['method'] == 'platt':
+            text += f' a {m["slope"]:.3g} b {m["offset"]:.3g}'
+        rep = state.get('report', {}).get(stage)
+        if isinstance(rep, dict) and 'runs' in rep:
+            text += f' ({rep["runs"]} {rep.get("fitted_on", "")} held-out runs)'
+        parts.append(text)
+    return '; '.join(parts)
