@@ -118,15 +118,21 @@ def test_cli_train_and_eval_online(datasets, tmp_path, capsys):
     rec = OnlineRecognizer.load(out)
     assert rec.classes_ == ['bend', 'sit_down']
     js = tmp_path / 'r.json'
+    png = tmp_path / 'reliability.png'
     assert main(['eval', 'online', '--dataset', spec, '--labels-only', 'bend', 'sit_down',
-                 '--set', 'graph.n_poses=8', '--quiet', '--json', str(js)]) == 0
+                 '--set', 'graph.n_poses=8', '--quiet', '--json', str(js),
+                 '--reliability-png', str(png)]) == 0
     text = capsys.readouterr().out
     assert 'stage-1 miscls' in text and 'F1 vs latency tolerance' in text
+    assert 'confidence calibration' in text and 'ECE before' in text
+    assert png.read_bytes()[:4] == b'\x89PNG'
     doc = json.loads(js.read_text())
     seg, stream = doc['results']
     for key in ('accuracy_mean', 'accuracy_std', 'n_test', 'unknown_rate', 'stage2_rate'):
         assert key in seg
     assert seg['n_test'] == 30 and 0 <= seg['accuracy_mean'] <= 100
+    published = seg['calibration']['published']
+    assert published['n'] <= 30 and 0 <= published['ece_after'] <= 1
     for key in ('f1_mean', 'precision_mean', 'recall_mean', 'latency_p50_s', 'latency_p95_s'):
         assert key in stream
     assert main(['eval', 'online', '--dataset', spec, '--labels-only', 'nope']) == 2
