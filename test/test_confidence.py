@@ -25,6 +25,7 @@ from mhstp_ros.learn.confidence import (
     top_log_odds,
 )
 from mhstp_ros.online.confidence import RunConfidence
+from mhstp_ros.online.decision import Decision
 
 
 def test_ece_of_a_hand_computed_case():
@@ -149,3 +150,28 @@ def test_records_summary_table_and_reliability_png(tmp_path):
     assert 'ECE before' in format_calibration(x, 10)
     png = render_reliability(rec, tmp_path / 'r.png', 'SYNTHETIC')
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+
+
+def _decision(label, conf):
+    return Decision(0, label, conf, 2, 0.0, 1.0, 1.0, 1.0, 3)
+
+
+def test_stream_decisions_are_recorded_with_the_trace_when_it_lines_up():
+    decisions = [_decision('a', 0.7), _decision('unknown', 0.0), _decision('b', 0.4)]
+    runs = [RunConfidence('a', stage2_label='a', stage2_before=1.0, stage2_after=0.7,
+                          stage=2, label='a'),
+            RunConfidence('a', stage=0),
+            RunConfidence('b', 0.9, 0.4, stage=1, label='b')]
+    rec = ConfidenceRecords()
+    rec.add_published(decisions, [True, False, False], runs)
+    before, after, right = rec.group('published')
+    assert before.tolist() == [1.0, 0.9] and after.tolist() == [0.7, 0.4]
+    assert right.tolist() == [True, False]
+    # a trace that does not line up (e.g. a run decided, then dropped as too short) gives
+    # no before
+    rec = ConfidenceRecords()
+    rec.add_published(decisions, [True, False, False], runs[:2])
+    before, after, _ = rec.group('published')
+    assert np.isnan(before).all() and after.tolist() == [0.7, 0.4]
+    x = calibration_summary(rec, groups=('published',))
+    assert list(x) == ['published'] and np.isnan(x['published']['ece_before'])

@@ -124,7 +124,8 @@ def test_cli_train_and_eval_online(datasets, tmp_path, capsys):
                  '--reliability-png', str(png)]) == 0
     text = capsys.readouterr().out
     assert 'stage-1 miscls' in text and 'F1 vs latency tolerance' in text
-    assert 'confidence calibration' in text and 'ECE before' in text
+    assert 'confidence calibration (held-out test samples' in text and 'ECE before' in text
+    assert 'confidence calibration (stream decisions' in text
     assert png.read_bytes()[:4] == b'\x89PNG'
     doc = json.loads(js.read_text())
     seg, stream = doc['results']
@@ -135,6 +136,7 @@ def test_cli_train_and_eval_online(datasets, tmp_path, capsys):
     assert published['n'] <= 30 and 0 <= published['ece_after'] <= 1
     for key in ('f1_mean', 'precision_mean', 'recall_mean', 'latency_p50_s', 'latency_p95_s'):
         assert key in stream
+    assert stream['calibration']['published']['n'] <= stream['n_decisions']
     assert main(['eval', 'online', '--dataset', spec, '--labels-only', 'nope']) == 2
 
 

@@ -155,6 +155,11 @@ def run(args: argparse.Namespace) -> int:
         print(f'continuous streams (test samples concatenated with {gap} neutral gaps, or '
               'skeleton-csv recordings):')
         print(ev.format_streams(streams))
+        records = ConfidenceRecords()
+        for r in streams:
+            records.extend(r.confidences)
+        print(format_calibration(calibration_summary(records, groups=('published',)),
+                                 what='stream decisions; right = detects a true instance'))
     if args.novel_classes:
         novelty = ev.evaluate_novelty(dataset, args.protocol, cfg, args.novel_classes,
                                       repeats=args.repeats, seed=seed,

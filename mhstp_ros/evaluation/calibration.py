@@ -14,13 +14,14 @@ calibration (the published ``confidence``), from the run classifier's
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import math
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from mhstp_ros.online.confidence import RunConfidence
-from mhstp_ros.online.decision import UNKNOWN
+from mhstp_ros.online.decision import UNKNOWN, Decision
 
 __all__ = ['GROUPS', 'N_BINS', 'ConfidenceRecords', 'calibration_summary',
            'expected_calibration_error', 'format_calibration', 'reliability_bins',
@@ -96,6 +97,24 @@ class ConfidenceRecords:
                                  else (r.stage2_before, r.stage2_after))
                 self._put('published', before, after, r.label == y)
 
+    def add_published(self, decisions: Sequence[Decision], right: Sequence[bool],
+                      runs: Sequence[RunConfidence] | None = None) -> None:
+        """Record published decisions whose outcome is known (e.g. matched in a stream).
+
+        ``runs``: the classifier's trace of the same decisions, one each in order, for the
+        confidence before calibration (``nan`` when it is not given or does not line up).
+        """
+        aligned = runs is not None and len(runs) == len(decisions) and all(
+            r.label == d.label for r, d in zip(runs, decisions, strict=True))
+        for i, (d, ok) in enumerate(zip(decisions, right, strict=True)):
+            if d.label == UNKNOWN:
+                continue
+            before = math.nan
+            if aligned:
+                r = runs[i]
+                before = r.stage1_before if r.stage == 1 else r.stage2_before
+            self._put('published', before, d.confidence, ok)
+
     def extend(self, other: ConfidenceRecords) -> None:
         """Append ``other``'s records."""
         for name, lists in other.groups.items():
@@ -109,10 +128,11 @@ class ConfidenceRecords:
                 np.asarray(c, dtype=bool))
 
 
-def calibration_summary(records: ConfidenceRecords, n_bins: int = N_BINS) -> dict:
-    """Per group of :data:`GROUPS`: decisions, accuracy, mean confidence and ECE, both ways."""
+def calibration_summary(records: ConfidenceRecords, n_bins: int = N_BINS,
+                        groups: Sequence[str] = GROUPS) -> dict:
+    """Per group (of :data:`GROUPS`): decisions, accuracy, mean confidence and ECE, both ways."""
     out = {}
-    for name in GROUPS:
+    for name in groups:
         before, after, right = records.group(name)
         ok = np.isfinite(before)
         out[name] = {
@@ -126,9 +146,10 @@ def calibration_summary(records: ConfidenceRecords, n_bins: int = N_BINS) -> dic
     return out
 
 
-def format_calibration(summary: dict, n_bins: int = N_BINS) -> str:
+def format_calibration(summary: dict, n_bins: int = N_BINS,
+                       what: str = 'held-out test samples') -> str:
     """Text table of :func:`calibration_summary`."""
-    lines = [f'confidence calibration (held-out test samples; ECE over {n_bins} equal-width '
+    lines = [f'confidence calibration ({what}; ECE over {n_bins} equal-width '
              'bins; before = training-fit softmax, after = published):',
              f'  {"decisions":<10} {"n":>5} {"accuracy":>8} {"mean conf before":>16} '
              f'{"after":>6} {"ECE before":>10} {"after":>6}']

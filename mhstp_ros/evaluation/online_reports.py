@@ -178,7 +178,9 @@ def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult]
             'decision_delay_s': r.delay_quantiles(),
             'n_truth': r.n_truth, 'n_decisions': r.n_decisions, 'n_unknown': r.n_unknown,
             'n_frames': r.n_frames, 'push_cost_us': r.push_cost_us(),
-            'counting': r.counting() or None, 'per_class': r.per_class()})
+            'counting': r.counting() or None, 'per_class': r.per_class(),
+            'calibration': {'n_bins': N_BINS, **calibration_summary(
+                r.confidences, groups=('published',))}})
     doc = {'protocol': protocol, 'results': _finite(res), 'params': params}
     if neutral:
         doc['neutral'] = _finite([{'labels': r.method, 'cv_accuracy': r.cv_accuracy,

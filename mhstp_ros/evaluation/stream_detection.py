@@ -13,7 +13,10 @@ closest first (:func:`~mhstp_ros.online.streams.match_action_points`), latency =
 time minus the point, and repetition counting (decisions / points) is reported. Per-class
 precision/recall/F1, F1 as a function of the latency tolerance (Action Points, Nowozin &
 Shotton 2012) and the latency distribution are reported. ``unknown`` decisions are counted,
-never matched.
+never matched. Each published decision's confidence is kept with whether it detected an
+instance (:class:`~mhstp_ros.evaluation.calibration.ConfidenceRecords`, group
+``published``): on a stream a wrong decision is also one that detects nothing, e.g. a
+spurious action between two clips.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mhstp_ros.core.skeleton import Dataset, Sample
+from mhstp_ros.evaluation.calibration import ConfidenceRecords
 from mhstp_ros.evaluation.protocols import split_jobs
 from mhstp_ros.online.config import OnlineConfig
 from mhstp_ros.online.decision import UNKNOWN, Decision
@@ -90,9 +94,14 @@ class StreamResult:
     n_frames: int = 0
     push_seconds: list[np.ndarray] = field(default_factory=list)
     fold_f1: list[float] = field(default_factory=list)
+    confidences: ConfidenceRecords = field(default_factory=ConfidenceRecords)
 
-    def add(self, decisions, truth, cost) -> None:
-        """Count one stream (intervals, or action points within :data:`POINT_WINDOW_S`)."""
+    def add(self, decisions, truth, cost, runs=None) -> None:
+        """Count one stream (intervals, or action points within :data:`POINT_WINDOW_S`).
+
+        ``runs``: the run classifier's trace of ``decisions`` (confidence before
+        calibration), or ``None``.
+        """
         points = bool(truth) and all(is_point(t) for t in truth)
         if points:
             matches, false_pos, missed = match_action_points(decisions, truth, POINT_WINDOW_S)
@@ -117,6 +126,9 @@ class StreamResult:
                 self.fp[lab] = self.fp.get(lab, 0) + 1
         for j in missed:
             self.fn[truth[j][0]] = self.fn.get(truth[j][0], 0) + 1
+        detected = {i for i, _, _ in matches}
+        self.confidences.add_published(decisions, [i in detected for i in range(len(decisions))],
+                                       runs)
         self.decision_delays += [d.t_decided - d.t_end for d in decisions
                                  if d.reason.startswith('neutral')]
         self.n_decisions += len(decisions)
@@ -244,8 +256,10 @@ def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
                                                           progress=fit_progress)
             before = (sum(res.tp.values()), sum(res.fp.values()), sum(res.fn.values()))
             for stream in build_test_streams(sub_ds, sp.test, gap_s=gap_s, seed=rs):
+                rec.classifier_.trace = []
                 decisions, cost, _ = run_stream(rec, stream)
-                res.add(decisions, stream.truth, cost)
+                res.add(decisions, stream.truth, cost, rec.classifier_.trace)
+                rec.classifier_.trace = None
             tp = sum(res.tp.values()) - before[0]
             fp = sum(res.fp.values()) - before[1]
             fn = sum(res.fn.values()) - before[2]
