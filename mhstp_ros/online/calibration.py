@@ -3,7 +3,8 @@
 * :func:`calibrate_segmentation` chooses ``n_edge``, ``confirm_windows`` and
   ``min_run_windows`` by detection F1 on held-out subjects' continuous streams;
 * :func:`calibrate_routing` chooses the 3b relative threshold by held-out accuracy of the
-  two stages on the training runs.
+  two stages on the training runs, and keeps both stages' held-out class scores
+  (:class:`HeldOutRuns`) for the confidence calibration (:mod:`mhstp_ros.online.confidence`).
 
 The thesis fixed these values on its own data; how much rest a clip holds at its ends, how
 long a neutral pose must last to end an action, and how far the action graph can be trusted
