@@ -19,7 +19,8 @@ class Decision:
         body: body id. label: action name or ``'unknown'``.
         confidence: 0..1, the probability that ``label`` is right: the deciding stage's
             class scores through its confidence map, fitted on held-out runs of the
-            training subjects (:mod:`mhstp_ros.online.confidence`); 0 when unknown.
+            training subjects (:mod:`mhstp_ros.online.confidence`; a model without held-out
+            runs keeps the training-fit softmax); 0 when unknown.
         stage: 1 or 2 (which stage produced ``label``).
         t_start, t_end: time span of the run's windows (s); t_decided: stream time of the
             frame that triggered the decision (s).
