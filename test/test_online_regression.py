@@ -56,6 +56,20 @@ def test_segmented_accuracy_floor(trained):
     assert {d.stage for d in decisions} <= {1, 2}
 
 
+def test_calibrated_confidences_are_not_all_certain(trained):
+    # the in-sample stage-1 temperature gives 1.00 to nearly every decision; the calibrated
+    # maps are fitted on held-out inner-fold runs of the training subjects
+    key, _, rec, test = trained
+    state = rec.classifier_.confidence_
+    assert state['report']['by'] == 'held_out_runs'
+    decisions = [rec.classify_sequence(s.skeleton.times, s.skeleton.positions) for s in test]
+    conf = np.array([d.confidence for d in decisions if d.label != 'unknown'])
+    print(f'{key}: calibrated confidence min {conf.min():.3f} mean {conf.mean():.3f}; maps '
+          f'{state["stage1"]["method"]} / {state["stage2"]["method"]}')
+    assert conf.size and np.all((conf >= 0.0) & (conf <= 1.0))
+    assert conf.min() < 0.999                                   # not every one certain
+
+
 def test_stream_detection_floor(trained):
     key, ds, rec, test = trained
     sub = Dataset(ds.name, test, ds.recordings, ds.nominal_fps)
@@ -104,17 +118,25 @@ def test_cli_train_and_eval_online(datasets, tmp_path, capsys):
     rec = OnlineRecognizer.load(out)
     assert rec.classes_ == ['bend', 'sit_down']
     js = tmp_path / 'r.json'
+    png = tmp_path / 'reliability.png'
     assert main(['eval', 'online', '--dataset', spec, '--labels-only', 'bend', 'sit_down',
-                 '--set', 'graph.n_poses=8', '--quiet', '--json', str(js)]) == 0
+                 '--set', 'graph.n_poses=8', '--quiet', '--json', str(js),
+                 '--reliability-png', str(png)]) == 0
     text = capsys.readouterr().out
     assert 'stage-1 miscls' in text and 'F1 vs latency tolerance' in text
+    assert 'confidence calibration (held-out test samples' in text and 'ECE before' in text
+    assert 'confidence calibration (stream decisions' in text
+    assert png.read_bytes()[:4] == b'\x89PNG'
     doc = json.loads(js.read_text())
     seg, stream = doc['results']
     for key in ('accuracy_mean', 'accuracy_std', 'n_test', 'unknown_rate', 'stage2_rate'):
         assert key in seg
     assert seg['n_test'] == 30 and 0 <= seg['accuracy_mean'] <= 100
+    published = seg['calibration']['published']
+    assert published['n'] <= 30 and 0 <= published['ece_after'] <= 1
     for key in ('f1_mean', 'precision_mean', 'recall_mean', 'latency_p50_s', 'latency_p95_s'):
         assert key in stream
+    assert stream['calibration']['published']['n'] <= stream['n_decisions']
     assert main(['eval', 'online', '--dataset', spec, '--labels-only', 'nope']) == 2
 
 

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mhstp_ros.evaluation.calibration import N_BINS, calibration_summary
 from mhstp_ros.evaluation.neutral_report import NeutralReport
 from mhstp_ros.evaluation.novelty_rejection import NoveltyResult
 from mhstp_ros.evaluation.segmented import THESIS_LOSO_3B_ACCURACY, THESIS_ONLINE, SegmentedResult
@@ -154,7 +155,9 @@ def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult]
                 'train_seconds_median': float(np.median(r.train_seconds)),
                 'relative_thresholds': [None if math.isinf(t) else t for t in r.thresholds],
                 'segmentation': list(r.segmentation),
-                'seconds_per_test_sample': float(np.median(r.decide_seconds))}
+                'seconds_per_test_sample': float(np.median(r.decide_seconds)),
+                'calibration': {'n_bins': N_BINS, 'maps': list(r.confidence_maps),
+                                **calibration_summary(r.confidences)}}
         key = r.test if protocol == 'thesis' else 'Test 3'
         ref = THESIS_ONLINE.get(r.mode, {}).get(key)
         if ref and protocol in ('thesis', 'cross-subject'):
@@ -175,7 +178,9 @@ def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult]
             'decision_delay_s': r.delay_quantiles(),
             'n_truth': r.n_truth, 'n_decisions': r.n_decisions, 'n_unknown': r.n_unknown,
             'n_frames': r.n_frames, 'push_cost_us': r.push_cost_us(),
-            'counting': r.counting() or None, 'per_class': r.per_class()})
+            'counting': r.counting() or None, 'per_class': r.per_class(),
+            'calibration': {'n_bins': N_BINS, **calibration_summary(
+                r.confidences, groups=('published',))}})
     doc = {'protocol': protocol, 'results': _finite(res), 'params': params}
     if neutral:
         doc['neutral'] = _finite([{'labels': r.method, 'cv_accuracy': r.cv_accuracy,

@@ -6,7 +6,9 @@ by frame through the stream engine; its non-neutral windows (by the trained SVM)
 run, decided by :meth:`~mhstp_ros.online.recognizer.OnlineRecognizer.decide`. Reported per
 test, as the thesis does: stage-1 misclassifications (share of all samples), unknown / low
 confidence (share sent to stage 2 or reported unknown), stage-2 misclassifications (share
-of the samples stage 2 decided) and the total error; ``accuracy = 1 - total``.
+of the samples stage 2 decided) and the total error; ``accuracy = 1 - total``. Each
+run's confidences, before and after calibration, are kept with their outcome
+(:class:`~mhstp_ros.evaluation.calibration.ConfidenceRecords`) for the calibration report.
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mhstp_ros.core.skeleton import Dataset, Sample, SkeletonSequence
+from mhstp_ros.evaluation.calibration import ConfidenceRecords
 from mhstp_ros.evaluation.protocols import split_jobs
+from mhstp_ros.online.confidence import describe_maps
 from mhstp_ros.online.config import OnlineConfig
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.recognizer import OnlineRecognizer
@@ -62,6 +66,8 @@ class SegmentedResult:
     decide_seconds: list[float] = field(default_factory=list)
     thresholds: list[float] = field(default_factory=list)   # fitted 3b relative thresholds
     segmentation: list[str] = field(default_factory=list)   # fitted 'n_edge/confirm/min_run'
+    confidences: ConfidenceRecords = field(default_factory=ConfidenceRecords)
+    confidence_maps: list[str] = field(default_factory=list)  # fitted maps, per split
 
     def add(self, decisions: Sequence[Decision], truth: Sequence[str]) -> None:
         """Count one split's decisions against its true labels."""
@@ -153,11 +159,19 @@ def evaluate_segmented(dataset: Dataset, protocol: str, config: OnlineConfig, *,
             res.thresholds.append(rec.classifier_.relative_threshold_)
             res.segmentation.append(
                 f'{seg.n_edge_}/{seg.confirm_windows_}/{seg.min_run_windows_}')
+            res.confidence_maps.append(describe_maps(rec.classifier_.confidence_))
             test_samples = [samples[i] for i in sp.test]
             t1 = time.perf_counter()
+            rec.classifier_.trace = []
             decisions = segment_decisions(rec, test_samples)
             res.decide_seconds.append((time.perf_counter() - t1) / max(len(test_samples), 1))
-            res.add(decisions, [s.label for s in test_samples])
+            truth = [s.label for s in test_samples]
+            res.add(decisions, truth)
+            # one trace per decided run; a sample without windows has none
+            traced = [y for d, y in zip(decisions, truth, strict=True)
+                      if d.reason != 'no_window']
+            res.confidences.add(rec.classifier_.trace, traced)
+            rec.classifier_.trace = None
             if progress:
                 progress(f'{subset} {test} {sp.name} seed {rs}: {100 * res.accuracies[-1]:.1f}%')
         out.append(res)

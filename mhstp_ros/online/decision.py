@@ -17,8 +17,10 @@ class Decision:
 
     Attributes:
         body: body id. label: action name or ``'unknown'``.
-        confidence: 0..1, calibrated (stage 1: temperature-scaled softmax of the
-            per-window action scores; stage 2: the stage-2 classifier's ``predict_proba``).
+        confidence: 0..1, the probability that ``label`` is right: the deciding stage's
+            class scores through its confidence map, fitted on held-out runs of the
+            training subjects (:mod:`mhstp_ros.online.confidence`; a model without held-out
+            runs keeps the training-fit softmax); 0 when unknown.
         stage: 1 or 2 (which stage produced ``label``).
         t_start, t_end: time span of the run's windows (s); t_decided: stream time of the
             frame that triggered the decision (s).
