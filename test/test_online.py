@@ -284,7 +284,8 @@ def test_segmentation_is_calibrated_on_inner_fold_streams(recognizer, samples, t
         (seg.n_edge_, seg.confirm_windows_, seg.min_run_windows_)
     fixed = OnlineRecognizer(_config(segmentation={
         'n_edge': 2, 'n_edge_candidates': (), 'confirm_candidates': (),
-        'min_run_candidates': (), 'confirm_windows': 3})).fit(samples).segmenter_
+        'min_run_candidates': (), 'confirm_windows': 3,
+        'split_level_candidates': ()})).fit(samples).segmenter_
     assert (fixed.n_edge_, fixed.confirm_windows_, fixed.min_run_windows_) == (2, 3, 2)
     assert fixed.segmentation_cv_ is None
     with pytest.raises(ConfigError, match='segmentation.n_edge_candidates'):
@@ -906,7 +907,8 @@ def test_progress_reports_every_phase_once_in_order(samples):
 def test_fixed_rules_report_the_calibration_phase_as_empty(samples):
     calls = []
     cfg = _config(mode='1', segmentation={'n_edge_candidates': (), 'confirm_candidates': (),
-                                          'min_run_candidates': ()})
+                                          'min_run_candidates': (),
+                                          'split_level_candidates': ()})
     OnlineRecognizer(cfg).fit(samples, progress=lambda *a: calls.append(a))
     assert [c[:3] for c in calls if c[0] in ('calibration', 'routing')] == \
         [('calibration', 0, 0), ('routing', 0, 0)]

@@ -1,7 +1,9 @@
 """Nested-fold calibrations of the online model, on the training subjects only.
 
 * :func:`calibrate_segmentation` chooses ``n_edge``, ``confirm_windows`` and
-  ``min_run_windows`` by detection F1 on held-out subjects' continuous streams;
+  ``min_run_windows`` by detection F1 on held-out subjects' continuous streams, then the
+  run split's ``split_level`` (or no split) on those streams and the same clips without
+  rest between them;
 * :func:`calibrate_routing` chooses the 3b relative threshold by held-out accuracy of the
   two stages on the training runs.
 
@@ -65,8 +67,12 @@ def _replay(session: RecognitionSession, stream: tuple, neutral: np.ndarray
 
 def _held_out_streams(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
                       folds: list[np.ndarray], cache: dict,
-                      step: Callable[[], None] | None = None) -> list[list[tuple]]:
-    """Per fold, one continuous stream per held-out subject (1 s neutral hold between clips)."""
+                      step: Callable[[], None] | None = None, *,
+                      gap_s: float = 1.0) -> list[list[tuple]]:
+    """Per fold, one continuous stream per held-out subject.
+
+    ``gap_s`` of neutral hold between clips; the clip order is the same for every gap.
+    """
     seg = rec.config.segmentation
     rng = np.random.default_rng(rec.config.random_state)
     streams = []
@@ -80,7 +86,7 @@ def _held_out_streams(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
             order = rng.permutation(len(group))
             times = group[0].segment().times
             dt = float(np.median(np.diff(times))) if len(times) > 1 else 1 / 30
-            st = concatenate_samples([group[i] for i in order], gap_s=1.0,
+            st = concatenate_samples([group[i] for i in order], gap_s=gap_s,
                                      fps=1.0 / max(dt, 1e-3))
             wins, _, _ = rec.windows_.sample_windows(st.sequence.times, st.sequence.positions)
             vecs = [cached_vector(rec.windows_, w, cache) for w in wins]
@@ -97,14 +103,20 @@ def segmentation_folds(rec: OnlineRecognizer, clips: Sequence[TrainingClip]) -> 
 
 
 def segmentation_steps(rec: OnlineRecognizer, clips: Sequence[TrainingClip]) -> int:
-    """Steps :func:`calibrate_segmentation` reports (per fold: its streams, each refit)."""
-    return segmentation_folds(rec, clips) * (1 + len(rec.segmenter_.candidates()[0]))
+    """Steps :func:`calibrate_segmentation` reports.
+
+    Per fold: its streams and each refit; with split candidates also its streams without
+    rest and their replays.
+    """
+    split = 2 if len(rec.segmenter_.split_candidates()) > 1 else 0
+    return segmentation_folds(rec, clips) * (1 + len(rec.segmenter_.candidates()[0]) + split)
 
 
 def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
                            cache: dict | None = None, *, step: Callable[[], None] | None = None,
-                           memoise: bool = True) -> tuple[tuple[int, int, int], dict]:
-    """Choose ``n_edge``, ``confirm_windows`` and ``min_run_windows`` on inner folds.
+                           memoise: bool = True
+                           ) -> tuple[tuple[int, int, int, float], dict]:
+    """Choose ``n_edge``, ``confirm_windows``, ``min_run_windows`` and the split on inner folds.
 
     The training subjects are dealt into ``inner_folds`` folds (one per subject when there
     are fewer; with a single subject the configured values are kept and the report says
@@ -127,13 +139,22 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
     (``memoise=False`` computes every decision afresh: the same result, slower). ``step`` is
     called after each of :func:`segmentation_steps` steps (progress display).
 
+    With several split candidates (:meth:`Segmenter.split_candidates
+    <mhstp_ros.online.segmentation.Segmenter.split_candidates>`: the levels and no split),
+    the split is chosen last, for the chosen rules and their inner models: by the pooled
+    F1 on the same streams and on the held-out clips joined without any gap (the next clip
+    starts one frame after the last one), so a split that cuts actions apart where there
+    is rest costs as much as one that finds the boundaries where there is none.
+
     Returns:
-        ``((n_edge, confirm_windows, min_run_windows), report)``.
+        ``((n_edge, confirm_windows, min_run_windows, split_level), report)``
+        (``split_level`` ``nan``: no split).
     """
     c = rec.config
     seg = c.segmentation
     edges, confirms, min_runs = rec.segmenter_.candidates()
-    default = rec.segmenter_.configured_rules()
+    levels = rec.segmenter_.split_candidates()
+    default = (*rec.segmenter_.configured_rules(), levels[0])
     groups = [str(clip.sample.subject) for clip in clips]
     # one fold per subject when there are fewer than inner_folds: two training people
     # still say how much rest a clip has at its ends on this sensor
@@ -145,6 +166,7 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
     cache = {} if cache is None else cache
     streams = _held_out_streams(rec, clips, folds, cache, step)
     counts: dict[tuple[int, int, int], np.ndarray] = {}     # (tp, fp, fn)
+    inner_models: dict[int, list] = {}                       # edge -> (fold index, model)
     for edge in edges:
         inner_cfg = replace(c, segmentation=replace(
             seg, n_edge=edge, n_edge_candidates=(), confirm_candidates=(),
@@ -161,6 +183,9 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
                 inner.fit_stages(train, edge, cache)
             except ConfigError:          # e.g. every window of a fold labelled neutral
                 continue
+            if len(levels) > 1:
+                inner_models.setdefault(edge, []).append((len(inner_models.get(edge, [])),
+                                                          inner, fold_streams))
             # the neutral decisions depend on the model only: once per stream, not per
             # session setting
             flags = [inner.neutral_windows(np.stack(vecs)) for _, _, vecs, _ in fold_streams]
@@ -170,20 +195,64 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
                                             np.zeros(3, dtype=np.int64))
                     for stream, neutral in zip(fold_streams, flags, strict=True):
                         session = inner.new_session(confirm_windows=confirm,
-                                                    min_run_windows=min_run)
+                                                    min_run_windows=min_run,
+                                                    split_level=math.nan)
                         acc += _replay(session, stream, neutral)
-    f1 = {key: 2 * tp / (2 * tp + fp + fn) for key, (tp, fp, fn) in counts.items()
-          if tp + fp + fn}
+    f1 = _f1(counts)
     if not f1:
         return default, {'by': 'subject', 'note': 'no candidate could be evaluated'}
     best = max(f1.values())
     chosen = next(key for key in f1 if f1[key] >= best - 1e-12)   # insertion order
-    return chosen, {
+    report = {
         'by': 'subject', 'folds': k, 'objective': 'stream_f1',
         'stream_f1': {'/'.join(map(str, key)): round(v, 4) for key, v in f1.items()},
         'key': 'n_edge/confirm_windows/min_run_windows',
         'chosen': {'n_edge': chosen[0], 'confirm_windows': chosen[1],
                    'min_run_windows': chosen[2]}}
+    level = levels[0]
+    if len(levels) > 1:
+        level, report['split'] = _calibrate_split(
+            rec, clips, folds, cache, chosen, inner_models.get(chosen[0], []), levels, step)
+    report['chosen']['split_level'] = None if math.isnan(level) else level
+    return (*chosen, level), report
+
+
+def _f1(counts: dict) -> dict:
+    """Pooled F1 of ``{key: (tp, fp, fn)}`` (keys without any instance left out)."""
+    return {key: 2 * tp / (2 * tp + fp + fn) for key, (tp, fp, fn) in counts.items()
+            if tp + fp + fn}
+
+
+def _calibrate_split(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
+                     folds: list[np.ndarray], cache: dict, rules: tuple[int, int, int],
+                     models: list, levels: Sequence[float],
+                     step: Callable[[], None] | None) -> tuple[float, dict]:
+    """The split level (``nan``: none) with the best pooled F1 on gap-1 s and gap-0 streams.
+
+    ``models``: ``(fold index, inner model, its gap-1 s streams)`` of the chosen ``n_edge``.
+    Ties go to the earlier candidate (:meth:`Segmenter.split_candidates` order).
+    """
+    _, confirm, min_run = rules
+    no_rest = _held_out_streams(rec, clips, folds, cache, step, gap_s=0.0)
+    counts: dict[float, np.ndarray] = {}
+    for fold_index, inner, streams in counted(models, step):
+        fold_streams = [*streams, *no_rest[fold_index]]
+        flags = [inner.neutral_windows(np.stack(vecs)) for _, _, vecs, _ in fold_streams]
+        for level in levels:
+            acc = counts.setdefault(level, np.zeros(3, dtype=np.int64))
+            for stream, neutral in zip(fold_streams, flags, strict=True):
+                session = inner.new_session(confirm_windows=confirm, min_run_windows=min_run,
+                                            split_level=level)
+                acc += _replay(session, stream, neutral)
+    f1 = _f1(counts)
+    name = {lv: 'none' if math.isnan(lv) else f'{lv:g}' for lv in levels}
+    if not f1:
+        return levels[0], {'note': 'no candidate could be evaluated'}
+    best = max(f1.values())
+    level = next(lv for lv in f1 if f1[lv] >= best - 1e-12)
+    return level, {'objective': 'stream_f1 (gap 1 s and 0 s)',
+                   'stream_f1': {name[lv]: round(v, 4) for lv, v in f1.items()},
+                   'chosen': name[level]}
 
 
 def calibrate_routing(stage1: Stage1, z: np.ndarray, lengths: np.ndarray, labels: np.ndarray,

@@ -96,6 +96,12 @@ class SegmentationConfig:
         confirm_windows, confirm_candidates: neutral windows that end a run.
         min_run_windows, min_run_candidates: shortest run (windows) that is decided.
         max_run_windows: a run this long is decided at once (bounds memory per body).
+        split: also cut a run where two actions follow one another without rest: at a dip
+            of the neutral SVM's score inside the run (:mod:`mhstp_ros.online.run_split`);
+            the thesis (false) cuts at neutral poses only.
+        split_level, split_level_candidates: the least neutral score (SVM decision
+            function, > 0 neutral; three-window mean) of a dip that cuts a run; with
+            candidates, they and no split are searched.
         neutral_classes: classes whose every window is neutral (e.g. ``stand_still``).
         neutral_dim: PCA dimension before the SVM.
         neutral_max_samples: the SVM is fitted on a stratified sample of at most this many
@@ -110,6 +116,9 @@ class SegmentationConfig:
     min_run_windows: int = 2
     min_run_candidates: tuple[int, ...] = (2, 3, 4)
     max_run_windows: int = 200
+    split: bool = True
+    split_level: float = 0.0
+    split_level_candidates: tuple[float, ...] = (0.25, 0.0, -0.25)
     neutral_classes: tuple[str, ...] = ()
     neutral_dim: int = 20
     neutral_max_samples: int = 3000
@@ -295,6 +304,15 @@ class OnlineConfig:
             if any(v < low for v in values):
                 raise ConfigError(f'segmentation.{name} must all be >= {low}, got {values}')
             setattr(s, name, values)
+        levels = (s.split_level, *s.split_level_candidates)
+        if not isinstance(s.split, bool):
+            raise ConfigError(f'segmentation.split must be true or false, got {s.split!r}')
+        if any(isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v)
+               for v in levels):
+            raise ConfigError(f'segmentation.split_level and split_level_candidates must be '
+                              f'finite numbers, got {levels}')
+        s.split_level = float(s.split_level)
+        s.split_level_candidates = tuple(float(v) for v in s.split_level_candidates)
         s.neutral_classes = tuple(str(x) for x in s.neutral_classes)
         _at_least('graph.dim', g.dim, 1)
         _at_least('graph.n_poses', g.n_poses, 1)
@@ -384,7 +402,7 @@ PRESETS: dict[str, OnlineConfig] = {
         windows=WindowConfig(frames=5, cells=10, pool=1),
         segmentation=SegmentationConfig(
             n_edge=3, n_edge_candidates=(), confirm_windows=1, confirm_candidates=(),
-            min_run_windows=1, min_run_candidates=()),
+            min_run_windows=1, min_run_candidates=(), split=False),
         graph=GraphConfig(dim=15, n_poses=45, decoder='global-viterbi'),
         routing=RoutingConfig(method='threshold', relative_threshold=100.0),
         stage2=Stage2Config(features='superposed', segments=1, soft=0.0, pool=1,

@@ -101,16 +101,20 @@ class SegmentFeed:
 
     Args:
         recognizer: a trained :class:`~mhstp_ros.online.recognizer.OnlineRecognizer`.
-        confirm_windows, min_run_windows, max_run_windows: override the model's run
-            segmentation (see :class:`~mhstp_ros.online.config.SegmentationConfig`).
+        confirm_windows, min_run_windows, max_run_windows, split_level: override the
+            model's run segmentation (see
+            :class:`~mhstp_ros.online.config.SegmentationConfig`; ``split_level`` ``nan``:
+            no split).
     """
 
     def __init__(self, recognizer: OnlineRecognizer, *, confirm_windows: int | None = None,
-                 min_run_windows: int | None = None, max_run_windows: int | None = None):
+                 min_run_windows: int | None = None, max_run_windows: int | None = None,
+                 split_level: float | None = None):
         self.recognizer = recognizer
         self.tracker = recognizer.new_tracker(confirm_windows=confirm_windows,
                                               min_run_windows=min_run_windows,
-                                              max_run_windows=max_run_windows)
+                                              max_run_windows=max_run_windows,
+                                              split_level=split_level)
         self.n_windows = 0
         #: windows that never arrived (gaps in a body's window numbers, see :meth:`feed`)
         self.n_missing_windows = 0

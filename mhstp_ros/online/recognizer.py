@@ -161,7 +161,7 @@ class OnlineRecognizer:
                 del cache[key]                   # the inner stage-2 models
         else:
             timer.skip('calibration')
-        seg.set_rules(rules, report)
+        seg.set_rules(rules[:3], report, split_level=rules[3] if len(rules) > 3 else None)
         stage2 = self.classifier_.stage2
         share_frame_features(stage2, cache)
         try:
@@ -174,6 +174,7 @@ class OnlineRecognizer:
             'rejected_frames': int(n_rejected), 'neutral_cv_accuracy': seg.neutral_.cv_accuracy_,
             'neutral_params': seg.neutral_.best_params_, 'n_edge': seg.n_edge_,
             'confirm_windows': seg.confirm_windows_, 'min_run_windows': seg.min_run_windows_,
+            'split_level': seg.split_level_,
             'train_seconds': round(time.perf_counter() - t0, 3),
             'phase_seconds': dict(timer.seconds),
         }
@@ -308,9 +309,12 @@ class OnlineRecognizer:
         """Read a model written by :meth:`save` (refuses pickle, other kinds, bad schema).
 
         A file that lacks a stage, a field of the config or a fitted attribute is refused
-        with a :class:`ModelError` naming the file: it was written by other code.
+        with a :class:`ModelError` naming the file: it was written by other code. A file
+        written before runs were split (no ``segmentation.split`` in its config) loads with
+        the split off, as it was trained.
         """
         arrays, meta = load_model(path, MODEL_KIND)
+        _without_split(meta, arrays)
         try:
             for key in ('config', 'train_info'):
                 if key not in meta:
@@ -336,3 +340,13 @@ class OnlineRecognizer:
             raise ModelError(f'{path}: online model is incomplete or inconsistent '
                              f'({type(exc).__name__}: {exc})') from None
         return self
+
+
+def _without_split(meta: dict, arrays: dict[str, np.ndarray]) -> None:
+    """A model file from before the run split: add its settings, switched off, in place."""
+    config = meta.get('config')
+    seg = config.get('segmentation') if isinstance(config, dict) else None
+    if not isinstance(seg, dict) or 'split' in seg:
+        return
+    seg.update(split=False, split_level=0.0, split_level_candidates=[])
+    arrays.setdefault('segmentation__split_level_', np.array(math.nan))

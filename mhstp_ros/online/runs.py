@@ -2,9 +2,12 @@
 
 A *run* is the stretch of non-neutral windows of one body between neutral poses. It ends when
 ``confirm_windows`` neutral windows follow it, when it reaches ``max_run_windows``, at a
-tracking gap, when the body is forgotten or at the end of the stream. :class:`RunTracker`
-keeps what the run classifier needs of each body's current run (window vectors for stage 1,
-raw grids and frames for stage 2) and hands back each ended run as a :class:`Run`.
+tracking gap, when the body is forgotten or at the end of the stream. With a splitter
+(:class:`~mhstp_ros.online.run_split.RunSplitter`) an open run is also cut where the splitter
+finds the boundary between two actions that followed one another without rest: the part
+before it ends at once (reason ``split``) and the rest stays open. :class:`RunTracker` keeps
+what the run classifier needs of each body's current run (window vectors for stage 1, raw
+grids and frames for stage 2) and hands back each ended run as a :class:`Run`.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ import numpy as np
 
 from mhstp_ros.core.streaming import ShortWindow
 from mhstp_ros.errors import ConfigError
+from mhstp_ros.online.run_split import RunSplitter
 from mhstp_ros.online.windows import compact_window
 
 __all__ = ['Run', 'RunTracker']
@@ -36,7 +40,8 @@ class Run:
             its windows (see :meth:`positions`); ``after`` the frames of the confirming
             neutral windows after it, at most ``context`` of them.
         t_start, t_end: span of the run's windows (s); t_decided: stream time it ended (s).
-        reason: why it ended (``neutral``, ``max_run``, ``gap``, ``flush``, ``forget``).
+        reason: why it ended (``neutral``, ``split``, ``max_run``, ``gap``, ``flush``,
+            ``forget``).
         short: fewer than ``min_run_windows`` non-neutral windows.
     """
 
@@ -66,8 +71,14 @@ class _Open:
     n_frames: list = field(default_factory=list)
     extras: list = field(default_factory=list)    # their extra-grid windows (arm grid)
     vecs: list = field(default_factory=list)      # non-neutral windows only
+    kept: list = field(default_factory=list)      # index into raws of each of vecs
+    marks: list = field(default_factory=list)     # the splitter's value of every raws window
+    starts: list = field(default_factory=list)    # t_start of every raws window
+    ends: list = field(default_factory=list)      # t_end of every raws window
     pending: list = field(default_factory=list)   # neutral windows not yet confirmed
+    pending_marks: list = field(default_factory=list)
     frames: list = field(default_factory=list)    # with keep_frames: frames, context first
+    n_context: int = 0                            # context windows at the head of frames
     t_start: float = math.nan
     t_end: float = math.nan
 
@@ -89,10 +100,13 @@ class RunTracker:
         context: windows of idle frames kept before a run, and confirming windows' frames
             given after it (the batch stage 2 reads them); 0 without ``keep_frames``.
         keep_frames: keep the frames of the run's windows (windows must carry them).
+        splitter: cuts an open run between two actions without rest (``None``: never).
     """
 
     def __init__(self, *, confirm_windows: int, min_run_windows: int, max_run_windows: int,
-                 context: int = 0, keep_frames: bool = False):
+                 context: int = 0, keep_frames: bool = False,
+                 splitter: RunSplitter | None = None):
+        self.splitter = splitter
         self.confirm_windows = int(confirm_windows)
         self.min_run_windows = int(min_run_windows)
         self.max_run_windows = int(max_run_windows)
@@ -123,9 +137,12 @@ class RunTracker:
         self.see(body)
         st = self._bodies[body]
         run = st.run
+        split = self.splitter
         if neutral:
             if run is not None:
                 run.pending.append(win)
+                if split is not None:
+                    run.pending_marks.append(split.mark(vec))
                 if len(run.pending) >= self.confirm_windows:
                     return self._end(body, st, win.t_end, 'neutral')
             else:
@@ -135,19 +152,57 @@ class RunTracker:
             run = st.run = _Open(t_start=win.t_start)
             if self.keep_frames:
                 run.frames.extend(st.recent)
+                run.n_context = len(st.recent)
                 st.recent.clear()
+        if split is not None:
+            run.marks.extend(run.pending_marks)
+            run.marks.append(split.mark(vec))
+            run.pending_marks.clear()
         for w in (*run.pending, win):   # a neutral blip inside the action: history only
             run.raws.append(compact_window(w.raw))
             run.n_frames.append(w.n_frames)
             run.extras.append(w.extra)
+            run.starts.append(w.t_start)
+            run.ends.append(w.t_end)
             if self.keep_frames:
                 run.frames.append(w.positions)
         run.pending.clear()
+        run.kept.append(len(run.raws) - 1)
         run.vecs.append(vec)
         run.t_end = win.t_end
         if len(run.vecs) >= self.max_run_windows:
             return self._end(body, st, win.t_end, 'max_run')
+        if split is not None:
+            cut = split.split_point(run.marks, run.kept)
+            if cut is not None:
+                return [self._split(body, run, cut, win.t_end)]
         return []
+
+    def _split(self, body: int, run: _Open, cut: int, t: float) -> Run:
+        """End the part of the open ``run`` before raws window ``cut``; the rest stays open.
+
+        The window at ``cut`` (the boundary, most like rest) is the first one of the part
+        that stays open; up to ``context`` windows from it on are the ended part's frames
+        after it, and the ended part's last ``context`` windows the open part's context.
+        """
+        n_vec = sum(1 for k in run.kept if k < cut)
+        c0 = run.n_context
+        frames = run.frames
+        part = Run(body=body, vecs=np.stack(run.vecs[:n_vec]), raws=run.raws[:cut],
+                   n_frames=run.n_frames[:cut], extras=run.extras[:cut],
+                   frames=frames[:c0 + cut], after=frames[c0 + cut:c0 + cut + self.context],
+                   t_start=run.t_start, t_end=run.ends[cut - 1], t_decided=t,
+                   reason='split', short=n_vec < self.min_run_windows)
+        ctx = min(self.context, c0 + cut)
+        run.frames = frames[c0 + cut - ctx:] if self.keep_frames else []
+        run.n_context = ctx if self.keep_frames else 0
+        run.raws, run.n_frames, run.extras = run.raws[cut:], run.n_frames[cut:], \
+            run.extras[cut:]
+        run.marks, run.starts, run.ends = run.marks[cut:], run.starts[cut:], run.ends[cut:]
+        run.vecs = run.vecs[n_vec:]
+        run.kept = [k - cut for k in run.kept[n_vec:]]
+        run.t_start = run.starts[0]
+        return part
 
     def gap(self, body: int, t: float) -> list[Run]:
         """A tracking gap: end the pending run at ``t`` and drop the idle context."""

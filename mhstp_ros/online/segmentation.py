@@ -4,12 +4,15 @@
 many edge windows of a training clip are labelled neutral (``n_edge_``), how many neutral
 windows end a run (``confirm_windows_``) and the shortest run that is decided
 (``min_run_windows_``); :mod:`mhstp_ros.online.calibration` chooses them on inner folds.
+With ``split`` on, the least neutral score of a dip that cuts a run between two actions
+without rest (``split_level_``, :mod:`mhstp_ros.online.run_split`) is fitted too.
 :meth:`Segmenter.new_tracker` makes the live per-body state
 (:class:`~mhstp_ros.online.runs.RunTracker`).
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -23,11 +26,16 @@ from mhstp_ros.learn.neutral import (
     window_speeds,
 )
 from mhstp_ros.online.config import SegmentationConfig
+from mhstp_ros.online.run_split import RunSplitter
 from mhstp_ros.online.runs import RunTracker
 from mhstp_ros.online.state import FittedState
 from mhstp_ros.online.training import TrainingClip
 
-__all__ = ['Segmenter']
+__all__ = ['SPLIT_SETTLE', 'Segmenter']
+
+#: Windows either side a dip must top before it cuts a run (:class:`RunSplitter`): the
+#: decision of the part before comes this many windows after the dip.
+SPLIT_SETTLE = 2
 
 
 class Segmenter(FittedState):
@@ -38,11 +46,12 @@ class Segmenter(FittedState):
         random_state: seed of the SVM's subsample and grid search.
 
     Fitted state: ``neutral_`` (:class:`~mhstp_ros.learn.neutral.NeutralPoseClassifier`),
-    ``n_edge_``, ``confirm_windows_``, ``min_run_windows_`` and ``segmentation_cv_`` (the
-    calibration report, ``None`` when every value was fixed).
+    ``n_edge_``, ``confirm_windows_``, ``min_run_windows_``, ``split_level_`` (``nan``: runs
+    are not split) and ``segmentation_cv_`` (the calibration report, ``None`` when every
+    value was fixed).
     """
 
-    FITTED = ('n_edge_', 'confirm_windows_', 'min_run_windows_')
+    FITTED = ('n_edge_', 'confirm_windows_', 'min_run_windows_', 'split_level_')
     FITTED_META = ('segmentation_cv_',)
     FITTED_ESTIMATORS = ('neutral_',)
 
@@ -66,7 +75,8 @@ class Segmenter(FittedState):
 
     def needs_calibration(self) -> bool:
         """Whether more than one rule combination is a candidate."""
-        return int(np.prod([len(v) for v in self.candidates()])) > 1
+        return int(np.prod([len(v) for v in self.candidates()])) > 1 \
+            or len(self.split_candidates()) > 1
 
     def configured_rules(self) -> tuple[int, int, int]:
         """``(n_edge, confirm_windows, min_run_windows)`` as configured."""
@@ -102,9 +112,28 @@ class Segmenter(FittedState):
             random_state=self.random_state).fit(vecs, neutral)
         return self
 
-    def set_rules(self, rules: tuple[int, int, int], report: dict | None) -> Segmenter:
-        """Fix ``(n_edge, confirm_windows, min_run_windows)`` and the calibration report."""
+    def split_candidates(self) -> list[float]:
+        """Candidate ``split_level`` values, ``nan`` for no split.
+
+        ``split`` off: no split only; no ``split_level_candidates``: ``split_level`` only;
+        otherwise the candidates and no split, which the calibration weighs alike.
+        """
+        c = self.config
+        if not c.split:
+            return [math.nan]
+        if not c.split_level_candidates:
+            return [float(c.split_level)]
+        return [*(float(v) for v in c.split_level_candidates), math.nan]
+
+    def set_rules(self, rules: tuple[int, int, int], report: dict | None,
+                  split_level: float | None = None) -> Segmenter:
+        """Fix ``(n_edge, confirm_windows, min_run_windows)``, the split level and the report.
+
+        ``split_level`` ``None``: the configured one (``nan`` when ``split`` is off).
+        """
         self.n_edge_, self.confirm_windows_, self.min_run_windows_ = (int(v) for v in rules)
+        self.split_level_ = float(self.split_candidates()[0] if split_level is None
+                                  else split_level)
         self.segmentation_cv_ = report
         return self
 
@@ -120,14 +149,23 @@ class Segmenter(FittedState):
 
     def new_tracker(self, *, context: int = 0, keep_frames: bool = False,
                     confirm_windows: int | None = None, min_run_windows: int | None = None,
-                    max_run_windows: int | None = None) -> RunTracker:
-        """Live per-body run state with the fitted rules (arguments override them)."""
+                    max_run_windows: int | None = None,
+                    split_level: float | None = None) -> RunTracker:
+        """Live per-body run state with the fitted rules (arguments override them).
+
+        ``split_level``: ``None`` the fitted one, ``nan`` no split.
+        """
         self.check_fitted()
+        min_run = int(min_run_windows or self.min_run_windows_)
+        level = self.split_level_ if split_level is None else float(split_level)
+        splitter = None if math.isnan(level) else RunSplitter(
+            self.neutral_.decision_function, level=level, min_part=min_run,
+            settle=SPLIT_SETTLE)
         tracker = RunTracker(
             confirm_windows=int(confirm_windows or self.confirm_windows_),
-            min_run_windows=int(min_run_windows or self.min_run_windows_),
+            min_run_windows=min_run,
             max_run_windows=int(max_run_windows or self.config.max_run_windows),
-            context=context, keep_frames=keep_frames)
+            context=context, keep_frames=keep_frames, splitter=splitter)
         if min(tracker.confirm_windows, tracker.min_run_windows, tracker.max_run_windows) < 1:
             raise ConfigError('confirm_windows, min_run_windows and max_run_windows must be '
                               '>= 1')

@@ -33,8 +33,10 @@ class RecognitionSession:
 
     Args:
         recognizer: a trained :class:`~mhstp_ros.online.recognizer.OnlineRecognizer`.
-        confirm_windows, min_run_windows, max_run_windows: override the model's run
-            segmentation (see :class:`~mhstp_ros.online.config.SegmentationConfig`).
+        confirm_windows, min_run_windows, max_run_windows, split_level: override the
+            model's run segmentation (see
+            :class:`~mhstp_ros.online.config.SegmentationConfig`; ``split_level`` ``nan``:
+            no split).
         keep_short_labels: runs shorter than ``min_run_windows`` are normally dropped as
             fragments; with labels here they are classified, and a decision with one of
             these labels is reported anyway (``reason`` ending ``+short``). The recognizer
@@ -43,11 +45,11 @@ class RecognitionSession:
 
     def __init__(self, recognizer: OnlineRecognizer, *, confirm_windows: int | None = None,
                  min_run_windows: int | None = None, max_run_windows: int | None = None,
-                 keep_short_labels: Iterable[str] = ()):
+                 split_level: float | None = None, keep_short_labels: Iterable[str] = ()):
         self.recognizer = recognizer
         self.segments = SegmentFeed(recognizer, confirm_windows=confirm_windows,
                                     min_run_windows=min_run_windows,
-                                    max_run_windows=max_run_windows)
+                                    max_run_windows=max_run_windows, split_level=split_level)
         self.decider = RunDecider(recognizer, keep_short_labels)
         self.feed = WindowFeed(recognizer)
 
