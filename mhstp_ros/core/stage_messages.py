@@ -76,9 +76,10 @@ class SegmentEvent:
         stamp: stream time of the event (s): the window's ``t_end`` that started the run,
             or the time the run was decided.
         t_start, t_end: span of the run's windows so far (s).
-        reason: ``'motion'`` for a start; for an end why the run ended (``neutral``,
-            ``max_run``, ``gap``, ``forget``, ``flush``), with ``+short`` when the run is
-            shorter than ``min_run_windows``.
+        reason: ``'motion'`` for a start (``'split'``: the rest of a split run, right
+            after the end of its first part); for an end why the run ended (``neutral``,
+            ``split``, ``max_run``, ``gap``, ``forget``, ``flush``), with ``+short`` when
+            the run is shorter than ``min_run_windows``.
     """
 
     body: int

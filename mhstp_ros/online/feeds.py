@@ -194,6 +194,10 @@ class SegmentFeed:
             events.append(SegmentEvent(body, 'start', win.t_end, win.t_start, win.t_end,
                                        'motion'))
         events.extend(_end_event(r) for r in runs)
+        since = tracker.open_since(body)
+        if since is not None and any(r.reason == 'split' for r in runs):
+            # the rest of a split run stays open: it starts where the ended part stopped
+            events.append(SegmentEvent(body, 'start', win.t_end, since, win.t_end, 'split'))
         return runs, events
 
     def flush_all(self, t: float) -> tuple[list[Run], list[SegmentEvent]]:
