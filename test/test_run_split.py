@@ -175,3 +175,18 @@ def test_a_model_file_from_before_the_split_loads_without_it(split_model, tmp_pa
     np.savez(old, **arrays)
     rec = OnlineRecognizer.load(old)
     assert rec.config.segmentation.split is False and math.isnan(rec.segmenter_.split_level_)
+
+
+def test_segment_events_of_a_split_run_end_it_and_start_its_rest(split_model):
+    from mhstp_ros.online.feeds import SegmentFeed
+
+    pos, times, _ = _back_to_back(np.random.default_rng(3))
+    feed = SegmentFeed(split_model)
+    events = []
+    for w in split_model.sample_windows(times, pos)[0]:
+        events += feed.feed_window(0, w)[1]
+    events += feed.flush_all(float(times[-1]))[1]
+    assert [(e.event, e.reason) for e in events] == [
+        ('start', 'motion'), ('end', 'split'), ('start', 'split'), ('end', 'neutral')]
+    end, start = events[1], events[2]
+    assert start.stamp == end.stamp and start.t_start > end.t_end
