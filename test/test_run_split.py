@@ -215,3 +215,19 @@ def test_the_node_chain_splits_as_the_session(split_model, tmp_path):
     assert any(d.reason.startswith('split') for d in out)
     assert [(d.label, d.t_start, d.t_end, d.t_decided, d.reason) for d in out] == \
         [(d.label, d.t_start, d.t_end, d.t_decided, d.reason) for d in session]
+
+
+def test_the_stream_report_names_the_split_level_and_counts_split_decisions():
+    from mhstp_ros.evaluation.online_reports import format_streams, results_json
+    from mhstp_ros.evaluation.stream_detection import StreamResult
+    from mhstp_ros.online.decision import Decision
+
+    res = StreamResult('t', '3b')
+    res.split_levels += [0.0, math.nan]
+    res.add([Decision(0, 'walk', 1.0, 2, 0.0, 1.0, 1.5, 0.0, 5, reason='split+routed'),
+             Decision(0, 'bend', 1.0, 2, 1.5, 3.0, 3.5, 0.0, 5, reason='neutral+routed')],
+            [('walk', 0.0, 1.2), ('bend', 1.3, 3.0)], np.zeros(4))
+    assert 'run split level (fitted per model): 0, none; 1 decisions of split runs' in \
+        format_streams([res])
+    (item,) = results_json([], [res], 'cross-subject', {})['results']
+    assert item['split_levels'] == [0.0, None] and item['n_split_decisions'] == 1

@@ -99,6 +99,10 @@ def format_streams(results: Sequence[StreamResult]) -> str:
         c = r.push_cost_us()
         lines.append(f'{r.test}: {r.n_truth} true instances, {r.n_decisions} decisions '
                      f'({r.n_unknown} unknown), {r.n_frames} frames')
+        if r.split_levels:
+            levels = ', '.join('none' if math.isnan(v) else f'{v:g}' for v in r.split_levels)
+            lines.append(f'  run split level (fitted per model): {levels}; {r.n_split} '
+                         'decisions of split runs')
         lines.append(f'  macro precision {m["precision"]:.3f}  recall {m["recall"]:.3f}  '
                      f'F1 {m["f1"]:.3f}')
         lines.append('  F1 vs latency tolerance: ' + '  '.join(
@@ -175,7 +179,8 @@ def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult]
             'decision_delay_s': r.delay_quantiles(),
             'n_truth': r.n_truth, 'n_decisions': r.n_decisions, 'n_unknown': r.n_unknown,
             'n_frames': r.n_frames, 'push_cost_us': r.push_cost_us(),
-            'counting': r.counting() or None, 'per_class': r.per_class()})
+            'counting': r.counting() or None, 'per_class': r.per_class(),
+            'split_levels': list(r.split_levels), 'n_split_decisions': r.n_split})
     doc = {'protocol': protocol, 'results': _finite(res), 'params': params}
     if neutral:
         doc['neutral'] = _finite([{'labels': r.method, 'cv_accuracy': r.cv_accuracy,

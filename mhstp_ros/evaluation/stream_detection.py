@@ -90,6 +90,10 @@ class StreamResult:
     n_frames: int = 0
     push_seconds: list[np.ndarray] = field(default_factory=list)
     fold_f1: list[float] = field(default_factory=list)
+    #: per model: its fitted ``split_level`` (``nan``: runs are not split)
+    split_levels: list[float] = field(default_factory=list)
+    #: decisions of runs cut by the split (reason ``split``)
+    n_split: int = 0
 
     def add(self, decisions, truth, cost) -> None:
         """Count one stream (intervals, or action points within :data:`POINT_WINDOW_S`)."""
@@ -120,6 +124,7 @@ class StreamResult:
         self.decision_delays += [d.t_decided - d.t_end for d in decisions
                                  if d.reason.startswith('neutral')]
         self.n_decisions += len(decisions)
+        self.n_split += sum(d.reason.startswith('split') for d in decisions)
         self.n_truth += len(truth)
         self.n_frames += len(cost)
         self.push_seconds.append(cost)
@@ -242,6 +247,7 @@ def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
             cfg = dataclasses.replace(config, random_state=rs)
             rec = OnlineRecognizer(cfg, mhstp_config).fit([samples[i] for i in sp.train],
                                                           progress=fit_progress)
+            res.split_levels.append(float(rec.segmenter_.split_level_))
             before = (sum(res.tp.values()), sum(res.fp.values()), sum(res.fn.values()))
             for stream in build_test_streams(sub_ds, sp.test, gap_s=gap_s, seed=rs):
                 decisions, cost, _ = run_stream(rec, stream)

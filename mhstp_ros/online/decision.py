@@ -26,8 +26,9 @@ class Decision:
             action is possible, ``nan`` if none is).
         n_windows: short MH-STP windows in the run.
         stage1_label: stage-1 outcome (``'unknown'`` if it could not decide).
-        reason: why the run ended (``'neutral'``, ``'max_run'``, ``'flush'``, ``'forget'``,
-            ``'gap'``) and, after a ``+``, why stage 2 ran (``'unknown'``, ``'low_confidence'``,
+        reason: why the run ended (``'neutral'``, ``'split'``: cut where the next action
+            began without rest, ``'max_run'``, ``'flush'``, ``'forget'``, ``'gap'``) and,
+            after a ``+``, why stage 2 ran (``'unknown'``, ``'low_confidence'``,
             or ``'routed'`` when the fitted relative threshold is infinite) or why the label
             is unknown (``'novelty'``); ``'+short'`` marks a run shorter than
             ``min_run_windows`` kept because of its label (``keep_short_labels``).
