@@ -67,7 +67,7 @@ def main(argv: list[str]) -> int:
     fit, test = development_data(spec)
     rec = dev_model(spec, fit)
     print('model rules:', {k: rec.train_info_.get(k) for k in
-                           ('n_edge', 'confirm_windows', 'min_run_windows', 'split')})
+                           ('n_edge', 'confirm_windows', 'min_run_windows', 'split_level')})
     ds = Dataset(spec, test, {}, 30.0)
     for gap in GAPS:
         streams = build_test_streams(ds, range(len(test)), gap_s=gap, seed=0)
