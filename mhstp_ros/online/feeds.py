@@ -184,10 +184,13 @@ class SegmentFeed:
         self.n_windows += 1
         if vec is None:
             vec = self.recognizer.window_vector(win.raw)
+        score = None
         if neutral is None:
-            neutral = bool(self.recognizer.neutral_windows(vec[None])[0])
+            # the neutral score once: the verdict and the run splitter's mark
+            score = float(self.recognizer.neutral_scores(vec[None])[0])
+            neutral = score > 0
         was_open = tracker.open_since(body) is not None
-        runs = tracker.push_window(body, win, vec, neutral)
+        runs = tracker.push_window(body, win, vec, neutral, score)
         events: list[SegmentEvent] = []
         if not neutral and not was_open:
             # a run opens on its first non-neutral window (and may end on it: max_run 1)

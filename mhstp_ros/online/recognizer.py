@@ -207,6 +207,10 @@ class OnlineRecognizer:
         """(n,) bool neutral decision of window vectors."""
         return self.segmenter_.neutral_windows(vecs)
 
+    def neutral_scores(self, vecs: np.ndarray) -> np.ndarray:
+        """(n,) neutral SVM scores of window vectors (> 0: neutral)."""
+        return self.segmenter_.neutral_.decision_function(vecs)
+
     def decide(self, vecs: np.ndarray, raws: Sequence[np.ndarray], n_frames: Sequence[int], *,
                body: int = 0, t_start: float = math.nan, t_end: float = math.nan,
                t_decided: float = math.nan, reason: str = '',

@@ -131,8 +131,12 @@ class RunTracker:
                               'with keep_frames=True, as WindowStage.new_engine makes)')
 
     def push_window(self, body: int, win: ShortWindow, vec: np.ndarray,
-                    neutral: bool) -> list[Run]:
-        """Feed one window of ``body`` with its vector and neutral decision; ended runs."""
+                    neutral: bool, score: float | None = None) -> list[Run]:
+        """Feed one window of ``body`` with its vector and neutral decision; ended runs.
+
+        ``score``: the window's neutral score when already computed (the splitter's mark;
+        else the splitter computes it from ``vec``).
+        """
         self.check_window(win)
         self.see(body)
         st = self._bodies[body]
@@ -142,7 +146,8 @@ class RunTracker:
             if run is not None:
                 run.pending.append(win)
                 if split is not None:
-                    run.pending_marks.append(split.mark(vec))
+                    run.pending_marks.append(split.mark(vec) if score is None
+                                             else float(score))
                 if len(run.pending) >= self.confirm_windows:
                     return self._end(body, st, win.t_end, 'neutral')
             else:
@@ -156,7 +161,7 @@ class RunTracker:
                 st.recent.clear()
         if split is not None:
             run.marks.extend(run.pending_marks)
-            run.marks.append(split.mark(vec))
+            run.marks.append(split.mark(vec) if score is None else float(score))
             run.pending_marks.clear()
         for w in (*run.pending, win):   # a neutral blip inside the action: history only
             run.raws.append(compact_window(w.raw))
