@@ -100,6 +100,10 @@ def format_streams(results: Sequence[StreamResult]) -> str:
         c = r.push_cost_us()
         lines.append(f'{r.test}: {r.n_truth} true instances, {r.n_decisions} decisions '
                      f'({r.n_unknown} unknown), {r.n_frames} frames')
+        if r.split_levels:
+            levels = ', '.join('none' if math.isnan(v) else f'{v:g}' for v in r.split_levels)
+            lines.append(f'  run split level (fitted per model): {levels}; {r.n_split} '
+                         'decisions of split runs')
         lines.append(f'  macro precision {m["precision"]:.3f}  recall {m["recall"]:.3f}  '
                      f'F1 {m["f1"]:.3f}')
         lines.append('  F1 vs latency tolerance: ' + '  '.join(
@@ -179,6 +183,7 @@ def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult]
             'n_truth': r.n_truth, 'n_decisions': r.n_decisions, 'n_unknown': r.n_unknown,
             'n_frames': r.n_frames, 'push_cost_us': r.push_cost_us(),
             'counting': r.counting() or None, 'per_class': r.per_class(),
+            'split_levels': list(r.split_levels), 'n_split_decisions': r.n_split,
             'calibration': {'n_bins': N_BINS, **calibration_summary(
                 r.confidences, groups=('published',))}})
     doc = {'protocol': protocol, 'results': _finite(res), 'params': params}

@@ -95,6 +95,10 @@ class StreamResult:
     push_seconds: list[np.ndarray] = field(default_factory=list)
     fold_f1: list[float] = field(default_factory=list)
     confidences: ConfidenceRecords = field(default_factory=ConfidenceRecords)
+    #: per model: its fitted ``split_level`` (``nan``: runs are not split)
+    split_levels: list[float] = field(default_factory=list)
+    #: decisions of runs cut by the split (reason ``split``)
+    n_split: int = 0
 
     def add(self, decisions, truth, cost, runs=None) -> None:
         """Count one stream (intervals, or action points within :data:`POINT_WINDOW_S`).
@@ -132,6 +136,7 @@ class StreamResult:
         self.decision_delays += [d.t_decided - d.t_end for d in decisions
                                  if d.reason.startswith('neutral')]
         self.n_decisions += len(decisions)
+        self.n_split += sum(d.reason.startswith('split') for d in decisions)
         self.n_truth += len(truth)
         self.n_frames += len(cost)
         self.push_seconds.append(cost)
@@ -254,6 +259,7 @@ def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
             cfg = dataclasses.replace(config, random_state=rs)
             rec = OnlineRecognizer(cfg, mhstp_config).fit([samples[i] for i in sp.train],
                                                           progress=fit_progress)
+            res.split_levels.append(float(rec.segmenter_.split_level_))
             before = (sum(res.tp.values()), sum(res.fp.values()), sum(res.fn.values()))
             for stream in build_test_streams(sub_ds, sp.test, gap_s=gap_s, seed=rs):
                 rec.classifier_.trace = []

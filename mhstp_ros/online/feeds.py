@@ -101,16 +101,20 @@ class SegmentFeed:
 
     Args:
         recognizer: a trained :class:`~mhstp_ros.online.recognizer.OnlineRecognizer`.
-        confirm_windows, min_run_windows, max_run_windows: override the model's run
-            segmentation (see :class:`~mhstp_ros.online.config.SegmentationConfig`).
+        confirm_windows, min_run_windows, max_run_windows, split_level: override the
+            model's run segmentation (see
+            :class:`~mhstp_ros.online.config.SegmentationConfig`; ``split_level`` ``nan``:
+            no split).
     """
 
     def __init__(self, recognizer: OnlineRecognizer, *, confirm_windows: int | None = None,
-                 min_run_windows: int | None = None, max_run_windows: int | None = None):
+                 min_run_windows: int | None = None, max_run_windows: int | None = None,
+                 split_level: float | None = None):
         self.recognizer = recognizer
         self.tracker = recognizer.new_tracker(confirm_windows=confirm_windows,
                                               min_run_windows=min_run_windows,
-                                              max_run_windows=max_run_windows)
+                                              max_run_windows=max_run_windows,
+                                              split_level=split_level)
         self.n_windows = 0
         #: windows that never arrived (gaps in a body's window numbers, see :meth:`feed`)
         self.n_missing_windows = 0
@@ -180,16 +184,23 @@ class SegmentFeed:
         self.n_windows += 1
         if vec is None:
             vec = self.recognizer.window_vector(win.raw)
+        score = None
         if neutral is None:
-            neutral = bool(self.recognizer.neutral_windows(vec[None])[0])
+            # the neutral score once: the verdict and the run splitter's mark
+            score = float(self.recognizer.neutral_scores(vec[None])[0])
+            neutral = score > 0
         was_open = tracker.open_since(body) is not None
-        runs = tracker.push_window(body, win, vec, neutral)
+        runs = tracker.push_window(body, win, vec, neutral, score)
         events: list[SegmentEvent] = []
         if not neutral and not was_open:
             # a run opens on its first non-neutral window (and may end on it: max_run 1)
             events.append(SegmentEvent(body, 'start', win.t_end, win.t_start, win.t_end,
                                        'motion'))
         events.extend(_end_event(r) for r in runs)
+        since = tracker.open_since(body)
+        if since is not None and any(r.reason == 'split' for r in runs):
+            # the rest of a split run stays open: it starts where the ended part stopped
+            events.append(SegmentEvent(body, 'start', win.t_end, since, win.t_end, 'split'))
         return runs, events
 
     def flush_all(self, t: float) -> tuple[list[Run], list[SegmentEvent]]:
