@@ -140,6 +140,10 @@ class Sample:
     ``skeleton`` is the whole recorded sequence of the acting body; for a continuous
     stream (several actions in one recording) ``start_s``/``end_s`` give the action's
     interval and :meth:`segment` crops it. For a pre-segmented dataset both are ``None``.
+    An action point (skeleton-csv ``start_s = end_s``) has equal ``start_s`` and ``end_s``;
+    a repetition whose extent was estimated from its point
+    (:func:`mhstp_ros.online.action_points.repetition_samples`) keeps the point in
+    ``point_s`` and has the estimated extent as ``start_s``/``end_s``.
     """
 
     sequence_id: str
@@ -150,6 +154,7 @@ class Sample:
     view: str = ''
     start_s: float | None = None
     end_s: float | None = None
+    point_s: float | None = None
 
     def segment(self) -> SkeletonSequence:
         """The frames of the action itself."""

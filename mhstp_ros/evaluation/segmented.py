@@ -20,9 +20,11 @@ import numpy as np
 
 from mhstp_ros.core.skeleton import Dataset, Sample, SkeletonSequence
 from mhstp_ros.evaluation.protocols import split_jobs
+from mhstp_ros.online.action_points import repetition_samples
 from mhstp_ros.online.config import OnlineConfig
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.recognizer import OnlineRecognizer
+from mhstp_ros.online.training import training_sequences
 
 __all__ = ['THESIS_LOSO_3B_ACCURACY', 'THESIS_ONLINE', 'SegmentedResult', 'evaluate_segmented',
            'sample_context', 'segment_decisions']
@@ -119,14 +121,14 @@ def sample_context(s: Sample, context_s: float = 1.0) -> SkeletonSequence:
 def segment_decisions(rec: OnlineRecognizer, samples: Sequence[Sample]) -> list[Decision]:
     """One decision per sample (:meth:`OnlineRecognizer.classify_sequence`).
 
-    The frames are the clip, or for a stream sample its interval with 1 s of context each
-    side, as in training.
+    The frames are those the model is trained with: the clip, or for a stream sample its
+    interval with up to 1 s of context each side, an action point its estimated repetition
+    (``rec.config.points``; :func:`mhstp_ros.online.training.training_sequences`).
     """
-    out = []
-    for s in samples:
-        seq = sample_context(s)
-        out.append(rec.classify_sequence(seq.times, seq.positions))
-    return out
+    pts = rec.config.points
+    reps = repetition_samples(samples, pts.lead_s, pts.tail_s)
+    return [rec.classify_sequence(seq.times, seq.positions)
+            for seq, _ in training_sequences(reps)]
 
 
 def evaluate_segmented(dataset: Dataset, protocol: str, config: OnlineConfig, *,

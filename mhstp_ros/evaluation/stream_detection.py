@@ -32,6 +32,7 @@ from mhstp_ros.online.config import OnlineConfig
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.recognizer import OnlineRecognizer
 from mhstp_ros.online.streams import (
+    POINT_WINDOW_S,
     Stream,
     concatenate_samples,
     is_point,
@@ -39,14 +40,11 @@ from mhstp_ros.online.streams import (
     match_decisions,
 )
 
-__all__ = ['TOLERANCES_S', 'StreamResult', 'build_test_streams', 'evaluate_streams',
-           'run_stream']
+__all__ = ['POINT_WINDOW_S', 'TOLERANCES_S', 'StreamResult', 'build_test_streams',
+           'evaluate_streams', 'run_stream']
 
 #: Latency tolerances (s) at which the stream F1 is reported (``inf``: any latency).
 TOLERANCES_S = (0.25, 0.5, 1.0, 2.0, math.inf)
-#: An action point is matched by a decision at most this far from it (s); the F1 at a
-#: tolerance counts only the matches within it.
-POINT_WINDOW_S = 2.0
 
 
 def run_stream(rec: OnlineRecognizer, stream: Stream, body: int = 0
@@ -83,6 +81,8 @@ class StreamResult:
     latency_of_point: list[bool] = field(default_factory=list)
     #: per stream of action points: (decisions naming its labels, true points)
     counts: list[tuple[int, int]] = field(default_factory=list)
+    #: per label, over the action-point streams: [decisions naming it, true points]
+    class_counts: dict = field(default_factory=dict)
     decision_delays: list[float] = field(default_factory=list)
     n_unknown: int = 0
     n_decisions: int = 0
@@ -98,6 +98,10 @@ class StreamResult:
             matches, false_pos, missed = match_action_points(decisions, truth, POINT_WINDOW_S)
             labels = {t[0] for t in truth}
             self.counts.append((sum(d.label in labels for d in decisions), len(truth)))
+            for lab in labels:
+                got = self.class_counts.setdefault(lab, [0, 0])
+                got[0] += sum(d.label == lab for d in decisions)
+                got[1] += sum(t[0] == lab for t in truth)
         else:
             matches, false_pos, missed = match_decisions(decisions, truth)
         for lab in {t[0] for t in truth} | {d.label for d in decisions if d.label != UNKNOWN}:
@@ -155,15 +159,18 @@ class StreamResult:
     def counting(self) -> dict[str, float]:
         """Repetition counting on action-point streams: detected / true repetitions.
 
-        ``ratio``: over all streams; ``within_10pct``: share of streams counted within 10 %.
-        Empty without action-point streams.
+        A stream's detected repetitions are its decisions that name one of its labels.
+        ``ratio``: over all streams; ``within_10pct``: share of streams counted within 10 %;
+        ``by_class``: the ratio per label. Empty without action-point streams.
         """
         if not self.counts:
             return {}
         got, true = np.array(self.counts, dtype=float).T
         ok = np.abs(got - true) <= 0.1 * true
         return {'ratio': float(got.sum() / max(true.sum(), 1.0)),
-                'within_10pct': float(ok.mean()), 'streams': float(len(true))}
+                'within_10pct': float(ok.mean()), 'streams': float(len(true)),
+                'by_class': {lab: g / max(t, 1) for lab, (g, t)
+                             in sorted(self.class_counts.items())}}
 
     def latency_quantiles(self) -> dict[str, float]:
         """Latency percentiles (s) of the detected instances."""

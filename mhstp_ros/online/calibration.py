@@ -22,19 +22,23 @@ import numpy as np
 
 from mhstp_ros.errors import ConfigError
 from mhstp_ros.learn.folds import distinct_subjects, subject_folds
+from mhstp_ros.online.action_points import recording_key
 from mhstp_ros.online.config import ROUTING_CANDIDATES
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.stage1 import Stage1
-from mhstp_ros.online.streams import concatenate_samples, match_decisions
+from mhstp_ros.online.streams import concatenate_samples, match_instances, recording_stream
 from mhstp_ros.online.training import TrainingClip, cached_vector, share_frame_features
 
 if TYPE_CHECKING:  # annotations only: the recognizer imports this module and passes itself
     from mhstp_ros.online.recognizer import OnlineRecognizer
     from mhstp_ros.online.session import RecognitionSession
 
-__all__ = ['INNER_NEUTRAL_SAMPLES', 'calibrate_routing', 'calibrate_segmentation', 'counted',
-           'segmentation_folds', 'segmentation_steps']
+__all__ = ['CALIBRATION_POINT_WINDOW_S', 'INNER_NEUTRAL_SAMPLES', 'calibrate_routing',
+           'calibrate_segmentation', 'counted', 'segmentation_folds', 'segmentation_steps']
 
+#: Held-out action points are detected by a decision at most this far from them (s): the
+#: 1 s tolerance at which point detection is judged.
+CALIBRATION_POINT_WINDOW_S = 1.0
 #: The inner refits' neutral SVM is fitted on at most this many windows (RBF fit ~ n^2).
 INNER_NEUTRAL_SAMPLES = 1500
 
@@ -52,37 +56,52 @@ def _replay(session: RecognitionSession, stream: tuple, neutral: np.ndarray
     """(true, false, missed) detections of ``session`` on a precomputed stream.
 
     ``stream`` is ``(truth, windows, window vectors, last time)``, ``neutral`` the model's
-    decision per window.
+    decision per window. Action points count a decision within
+    :data:`CALIBRATION_POINT_WINDOW_S` of the point.
     """
     truth, wins, vecs, t_last = stream
     out: list[Decision] = []
     for w, v, n in zip(wins, vecs, neutral, strict=True):
         out += session.push_window(0, w, v, neutral=bool(n))
     out += session.flush(t_last)
-    m, false_pos, missed = match_decisions(out, truth)
+    m, false_pos, missed = match_instances(out, truth, CALIBRATION_POINT_WINDOW_S)
     return len(m), len(false_pos), len(missed)
 
 
 def _held_out_streams(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
                       folds: list[np.ndarray], cache: dict,
                       step: Callable[[], None] | None = None) -> list[list[tuple]]:
-    """Per fold, one continuous stream per held-out subject (1 s neutral hold between clips)."""
+    """Per fold, the held-out subjects' continuous streams.
+
+    Clips cut from a recording (stream samples) are replayed as the whole recording with its
+    instances (:func:`~mhstp_ros.online.streams.recording_stream`); the other clips of a
+    held-out subject are joined into one stream with 1 s neutral holds between them.
+    """
     seg = rec.config.segmentation
     rng = np.random.default_rng(rec.config.random_state)
     streams = []
     for fold in counted(folds, step):
         by_subject: dict[str, list] = {}
+        by_recording: dict[tuple[str, int], list] = {}
         for i in fold:
-            by_subject.setdefault(str(clips[i].sample.subject), []).append(clips[i].sample)
-        out = []
+            s = clips[i].sample
+            if s.start_s is not None or s.end_s is not None:
+                by_recording.setdefault(recording_key(s), []).append(s)
+            else:
+                by_subject.setdefault(str(s.subject), []).append(s)
+        built = [recording_stream(group) for _, group in sorted(by_recording.items())]
         for subj in distinct_subjects(by_subject):
             group = by_subject[subj]
             order = rng.permutation(len(group))
             times = group[0].segment().times
             dt = float(np.median(np.diff(times))) if len(times) > 1 else 1 / 30
-            st = concatenate_samples([group[i] for i in order], gap_s=1.0,
-                                     fps=1.0 / max(dt, 1e-3))
+            built.append(concatenate_samples([group[i] for i in order], gap_s=1.0,
+                                             fps=1.0 / max(dt, 1e-3)))
+        out = []
+        for st in built:
             wins, _, _ = rec.windows_.sample_windows(st.sequence.times, st.sequence.positions)
+            if not wins:
+                continue
             vecs = [cached_vector(rec.windows_, w, cache) for w in wins]
             truth = [t for t in st.truth if t[0] not in seg.neutral_classes]
             out.append((truth, wins, vecs, float(st.sequence.times[-1])))

@@ -2,9 +2,10 @@
 
 :class:`OnlineConfig` composes :class:`WindowConfig` (short MH-STP windows per body),
 :class:`SegmentationConfig` (neutral-pose SVM and run rules), :class:`GraphConfig` (stage 1),
-:class:`RoutingConfig` (when stage 2 decides), :class:`Stage2Config` and
-:class:`NoveltyConfig`. Every field is a bool, int, float, str, ``None`` or a tuple of those,
-so the tree can be read from and written to YAML / JSON and overridden by dotted key
+:class:`RoutingConfig` (when stage 2 decides), :class:`Stage2Config`,
+:class:`NoveltyConfig` and :class:`PointsConfig` (training extents of action points).
+Every field is a bool, int, float, str, ``None`` or a tuple of those, so the tree can be
+read from and written to YAML / JSON and overridden by dotted key
 (``stage2.reduction.n_components``); the stage-2 sections are the offline recogniser's
 dataclasses (:mod:`mhstp_ros.offline.config`). :data:`PRESETS` holds the named
 configurations: ``'default'`` (what ``OnlineConfig()`` gives: the best documented
@@ -42,8 +43,8 @@ from mhstp_ros.offline.config import (
 __all__ = [
     'DEFAULT_CELLS', 'MODES', 'ROUTINGS', 'STAGE2_CLASSIFIERS', 'STAGE2_FEATURES',
     'ROUTING_CANDIDATES', 'WindowConfig', 'SegmentationConfig',
-    'GraphConfig', 'RoutingConfig', 'Stage2Config', 'NoveltyConfig', 'OnlineConfig',
-    'PRESETS', 'preset',
+    'GraphConfig', 'RoutingConfig', 'Stage2Config', 'NoveltyConfig', 'PointsConfig',
+    'OnlineConfig', 'PRESETS', 'TRAINING_ONLY_SECTIONS', 'preset',
 ]
 
 #: Thesis modes: 1 graph as counted, 2 smoothed + EM, 3a/3b with stage 2 (docs/online.md).
@@ -243,12 +244,38 @@ class NoveltyConfig:
 
 
 @dataclass
+class PointsConfig:
+    """Training extents of action-point samples (:mod:`.action_points`, docs/online.md).
+
+    An action point (skeleton-csv ``start_s = end_s``) marks when a repetition is complete
+    enough to be recognised; its extent is not annotated. For training, a repetition spans
+    ``lead_s`` before its point to ``tail_s`` after it, never reaching back before the
+    previous repetition's end; ``lead_s = inf`` starts it at the previous repetition's end
+    (the first one at the recording's median point spacing before its point). Time
+    between the estimated extents is trained as neutral.
+
+    Attributes:
+        lead_s: seconds of the repetition before its point (``inf``: back to the previous one).
+        tail_s: seconds of the repetition after its point.
+    """
+
+    lead_s: float = 1.5
+    tail_s: float = 0.25
+
+
+#: Sections that only shape the training data: a model file written before one existed
+#: loads with its defaults (what the fitted model does does not depend on them).
+TRAINING_ONLY_SECTIONS: tuple[str, ...] = ('points',)
+
+
+@dataclass
 class OnlineConfig:
     """Parameters of the online model (saved in the model file).
 
     Attributes:
         mode: ``1``, ``2``, ``3a`` or ``3b`` (thesis 6.3; see docs/online.md).
         windows, segmentation, graph, routing, stage2, novelty: the stages' settings.
+        points: how action-point samples become training repetitions.
         inner_folds: subject folds of the inner calibrations (segmentation and routing;
             novelty uses at least 10).
         random_state: seed of the GMM, the SVMs and the inner streams' clip order.
@@ -261,6 +288,7 @@ class OnlineConfig:
     routing: RoutingConfig = field(default_factory=RoutingConfig)
     stage2: Stage2Config = field(default_factory=Stage2Config)
     novelty: NoveltyConfig = field(default_factory=NoveltyConfig)
+    points: PointsConfig = field(default_factory=PointsConfig)
     inner_folds: int = 3
     random_state: int = 0
 
@@ -271,7 +299,8 @@ class OnlineConfig:
         """
         for name, kind in (('windows', WindowConfig), ('segmentation', SegmentationConfig),
                            ('graph', GraphConfig), ('routing', RoutingConfig),
-                           ('stage2', Stage2Config), ('novelty', NoveltyConfig)):
+                           ('stage2', Stage2Config), ('novelty', NoveltyConfig),
+                           ('points', PointsConfig)):
             if not isinstance(getattr(self, name), kind):
                 raise ConfigError(f'{name} must be a {kind.__name__}, '
                                   f'got {type(getattr(self, name)).__name__}')
@@ -306,6 +335,14 @@ class OnlineConfig:
         s2.validate()
         if not 0.0 <= self.novelty.quantile < 1.0:
             raise ConfigError(f'novelty.quantile must be in [0, 1), got {self.novelty.quantile}')
+        pt = self.points
+        for name in ('lead_s', 'tail_s'):
+            value = getattr(pt, name)
+            if isinstance(value, bool) or not isinstance(value, numbers.Real) \
+                    or not value >= 0 or (name == 'tail_s' and math.isinf(value)):
+                raise ConfigError(f'points.{name} must be seconds >= 0'
+                                  f'{" (inf allowed)" if name == "lead_s" else ""}, '
+                                  f'got {value!r}')
         return self
 
     def to_dict(self) -> dict:
@@ -316,9 +353,14 @@ class OnlineConfig:
     def from_dict(cls, d: dict) -> OnlineConfig:
         """Inverse of :meth:`to_dict`; every field must be present and no other.
 
+        A section of :data:`TRAINING_ONLY_SECTIONS` that is absent takes its defaults.
+
         Raises:
             ConfigError: naming the missing, unknown or invalid field.
         """
+        if isinstance(d, dict):
+            d = {**{name: _plain(dataclasses.asdict(getattr(cls(), name)))
+                    for name in TRAINING_ONLY_SECTIONS}, **d}
         return _build(cls, d, '').validate()
 
 

@@ -31,6 +31,7 @@ from mhstp_ros.core.skeleton import Dataset, Sample
 from mhstp_ros.core.streaming import ShortWindow
 from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.io.model_files import load_model, save_model
+from mhstp_ros.online.action_points import repetition_samples
 from mhstp_ros.online.calibration import calibrate_segmentation, segmentation_steps
 from mhstp_ros.online.classification import RunClassifier
 from mhstp_ros.online.config import (
@@ -118,9 +119,11 @@ class OnlineRecognizer:
         """Train every stage on ``data`` (a :class:`Dataset` or its samples).
 
         Samples with ``start_s``/``end_s`` (continuous streams) contribute their interval
-        plus up to 1 s of context each side. Training runs on one BLAS thread: the
-        calibrations' many small eigendecompositions are slower with threads that fight
-        over shared cores.
+        plus up to 1 s of context each side (not reaching into another instance); action
+        points (``start_s = end_s``) their estimated repetition (``config.points``,
+        :func:`~mhstp_ros.online.action_points.repetition_samples`). Training runs on one
+        BLAS thread: the calibrations' many small eigendecompositions are slower with
+        threads that fight over shared cores.
 
         Args:
             data: the training samples.
@@ -138,6 +141,7 @@ class OnlineRecognizer:
         samples = list(data.samples if isinstance(data, Dataset) else data)
         if not samples:
             raise ConfigError('no training samples')
+        samples = repetition_samples(samples, c.points.lead_s, c.points.tail_s)
         t0 = time.perf_counter()
         self._new_stages()
         grid = self.windows_.grid()

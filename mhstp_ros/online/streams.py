@@ -16,8 +16,11 @@ from mhstp_ros.core.skeleton import Sample, SkeletonSequence
 from mhstp_ros.errors import ConfigError
 from mhstp_ros.online.decision import Decision
 
-__all__ = ['Stream', 'concatenate_samples', 'is_point', 'match_action_points', 'match_decisions',
-           'parse_gap']
+__all__ = ['POINT_WINDOW_S', 'Stream', 'concatenate_samples', 'is_point', 'match_action_points',
+           'match_decisions', 'match_instances', 'parse_gap', 'recording_stream']
+
+#: An action point is matched by a decision at most this far from it (s).
+POINT_WINDOW_S = 2.0
 
 
 # ----------------------------------------------------------------------------- streams
@@ -93,6 +96,26 @@ def concatenate_samples(samples: Sequence[Sample], *,
     return Stream(name, SkeletonSequence(np.concatenate(times), np.concatenate(pos)), truth)
 
 
+def recording_stream(samples: Sequence[Sample], name: str = '') -> Stream:
+    """The whole recording of stream samples of one body, with their true instances.
+
+    ``samples`` are instances of one recording (the same ``sequence_id`` and body): each
+    sample's ``skeleton`` is that body's whole recording. An action point, or a repetition
+    estimated from one (``point_s``), is the instance ``(label, point, point)``; an
+    interval ``(label, start_s, end_s)`` with open ends at the recording's ends.
+    """
+    seq = samples[0].skeleton
+    truth = []
+    for s in samples:
+        if s.point_s is not None:
+            truth.append((s.label, float(s.point_s), float(s.point_s)))
+        else:
+            truth.append((s.label,
+                          float(seq.times[0] if s.start_s is None else s.start_s),
+                          float(seq.times[-1] if s.end_s is None else s.end_s)))
+    return Stream(name or samples[0].sequence_id, seq, sorted(truth, key=lambda x: x[1]))
+
+
 def is_point(instance: tuple[str, float, float]) -> bool:
     """Whether a true instance ``(label, start, end)`` is an action point (start = end)."""
     return instance[1] == instance[2]
@@ -120,6 +143,18 @@ def match_action_points(decisions: Sequence[Decision], points: Sequence[tuple[st
     matches.sort()
     return (matches, [i for i in range(len(decisions)) if i not in used_d],
             [j for j in range(len(points)) if j not in used_p])
+
+
+def match_instances(decisions: Sequence[Decision], truth: Sequence[tuple[str, float, float]],
+                    point_window_s: float = POINT_WINDOW_S
+                    ) -> tuple[list[tuple[int, int, float]], list[int], list[int]]:
+    """:func:`match_action_points` when every instance is a point, else :func:`match_decisions`.
+
+    Latencies are ``t_decided`` minus the point, or minus the interval's end.
+    """
+    if truth and all(is_point(t) for t in truth):
+        return match_action_points(decisions, truth, point_window_s)
+    return match_decisions(decisions, truth)
 
 
 def match_decisions(decisions: Sequence[Decision], truth: Sequence[tuple[str, float, float]]

@@ -18,6 +18,7 @@ import numpy as np
 from mhstp_ros.core.skeleton import Sample, SkeletonSequence
 from mhstp_ros.core.streaming import ShortWindow
 from mhstp_ros.errors import ConfigError
+from mhstp_ros.online.action_points import stream_crops
 from mhstp_ros.online.windows import WindowStage
 
 __all__ = ['CONTEXT_S', 'TrainingClip', 'TrainingRuns', 'array_digest', 'cached_vector',
@@ -49,15 +50,19 @@ class TrainingClip:
 
 def training_sequences(samples: Sequence[Sample]
                        ) -> list[tuple[SkeletonSequence, tuple[float, float] | None]]:
-    """``(frames, interval)`` of each sample: clips whole, stream samples with context."""
+    """``(frames, interval)`` of each sample: clips whole, stream samples with context.
+
+    A stream sample keeps up to :data:`CONTEXT_S` each side of its interval, never reaching
+    into another instance of its recording (:func:`.action_points.stream_crops`).
+    """
     out = []
-    for s in samples:
-        if s.start_s is None and s.end_s is None:
+    for s, crop in zip(samples, stream_crops(samples, CONTEXT_S), strict=True):
+        if crop is None:
             out.append((s.skeleton, None))
         else:
             a = -np.inf if s.start_s is None else s.start_s
             b = np.inf if s.end_s is None else s.end_s
-            out.append((s.skeleton.crop(a - CONTEXT_S, b + CONTEXT_S), (a, b)))
+            out.append((s.skeleton.crop(*crop), (a, b)))
     return out
 
 
