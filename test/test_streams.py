@@ -81,7 +81,8 @@ def test_stream_result_scores_points_by_tolerance_both_ways_and_counts():
     assert res.per_class(math.inf)['shoot'] == pytest.approx(
         {'precision': 2 / 3, 'recall': 2 / 3, 'f1': 2 / 3, 'support': 3})
     assert res.per_class(0.5)['shoot']['recall'] == pytest.approx(1 / 3)   # 0.7 s early
-    assert res.counting() == {'ratio': 1.0, 'within_10pct': 1.0, 'streams': 1.0}
+    assert res.counting() == {'ratio': 1.0, 'within_10pct': 1.0, 'streams': 1.0,
+                              'by_class': {'shoot': 1.0}}
     assert POINT_WINDOW_S >= 2.0
 
 

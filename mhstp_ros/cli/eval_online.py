@@ -56,6 +56,9 @@ def register(eval_subparsers: argparse._SubParsersAction) -> None:
     p.add_argument('--labels-only', nargs='+', metavar='LABEL',
                    help='evaluate only these action labels')
     p.add_argument('--json', metavar='OUT', help='write the results as JSON')
+    p.add_argument('--timeline', metavar='PNG',
+                   help='draw the first test stream (its first 60 s): true actions or action '
+                        'points against the decisions, coloured per label')
     p.add_argument('--quiet', action='store_true', help='no per-split progress lines')
     p.add_argument('--mode', choices=MODES, default=None,
                    help='the thesis system evaluated (same as --set mode=M): 1 global '
@@ -132,6 +135,13 @@ def run(args: argparse.Namespace) -> int:
         print(f'continuous streams (test samples concatenated with {gap} neutral gaps, or '
               'skeleton-csv recordings):')
         print(ev.format_streams(streams))
+        if args.timeline and streams and streams[0].example:
+            from mhstp_ros.evaluation.timeline_plot import render_timeline
+
+            name, truth, decisions = streams[0].example
+            out = render_timeline(truth, decisions, args.timeline,
+                                  f'{dataset.name} {args.protocol}, gap {gap}: {name}')
+            print(f'wrote {out}')
     if args.novel_classes:
         novelty = ev.evaluate_novelty(dataset, args.protocol, cfg, args.novel_classes,
                                       repeats=args.repeats, seed=seed,

@@ -18,8 +18,8 @@ from mhstp_ros.evaluation.novelty_rejection import NoveltyResult
 from mhstp_ros.evaluation.segmented import THESIS_LOSO_3B_ACCURACY, THESIS_ONLINE, SegmentedResult
 from mhstp_ros.evaluation.stream_detection import TOLERANCES_S, StreamResult
 
-__all__ = ['format_neutral', 'format_novelty', 'format_segmented', 'format_streams',
-           'results_json']
+__all__ = ['format_neutral', 'format_novelty', 'format_per_class', 'format_segmented',
+           'format_streams', 'results_json']
 
 
 def format_novelty(results: Sequence[NoveltyResult]) -> str:
@@ -117,9 +117,27 @@ def format_streams(results: Sequence[StreamResult]) -> str:
         if c:
             lines.append(f'  session.push per frame: median {c["median"]:.0f} us  '
                          f'mean {c["mean"]:.0f} us  p99 {c["p99"]:.0f} us')
-        pc = r.per_class()
-        lines.append('  ' + ' '.join(f'{k}:{v["f1"]:.2f}' for k, v in pc.items()))
+        lines += format_per_class(r)
     return '\n'.join(lines)
+
+
+def format_per_class(r: StreamResult, tolerance: float = 1.0) -> list[str]:
+    """Per-class table of one stream result.
+
+    Columns: true instances, precision / recall / F1 at any latency, F1 within
+    ``tolerance`` s and, on action-point streams, counting (decisions / true repetitions).
+    """
+    pc, within = r.per_class(), r.per_class(tolerance)
+    by_class = (r.counting() or {}).get('by_class', {})
+    width = max([len(k) for k in pc] + [5])
+    head = (f'  {"class":{width}} {"true":>5} {"P":>6} {"R":>6} {"F1":>6} '
+            f'{f"F1<={tolerance:g}s":>9}' + (f' {"count":>6}' if by_class else ''))
+    lines = [head]
+    for k, v in pc.items():
+        count = f' {by_class[k]:6.2f}' if k in by_class else (' ' * 7 if by_class else '')
+        lines.append(f'  {k:{width}} {v["support"]:5d} {v["precision"]:6.3f} '
+                     f'{v["recall"]:6.3f} {v["f1"]:6.3f} {within[k]["f1"]:9.3f}{count}')
+    return lines
 
 
 def results_json(seg: Sequence[SegmentedResult], streams: Sequence[StreamResult],

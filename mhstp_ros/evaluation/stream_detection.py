@@ -90,6 +90,8 @@ class StreamResult:
     n_frames: int = 0
     push_seconds: list[np.ndarray] = field(default_factory=list)
     fold_f1: list[float] = field(default_factory=list)
+    #: the first stream scored: ``(name, truth, decisions)`` (for a timeline picture)
+    example: tuple | None = None
 
     def add(self, decisions, truth, cost) -> None:
         """Count one stream (intervals, or action points within :data:`POINT_WINDOW_S`)."""
@@ -253,6 +255,9 @@ def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
             for stream in build_test_streams(sub_ds, sp.test, gap_s=gap_s, seed=rs):
                 decisions, cost, _ = run_stream(rec, stream)
                 res.add(decisions, stream.truth, cost)
+                if res.example is None:
+                    res.example = (f'{sp.name} seed {rs}: {stream.name}', stream.truth,
+                                   decisions)
             tp = sum(res.tp.values()) - before[0]
             fp = sum(res.fp.values()) - before[1]
             fn = sum(res.fn.values()) - before[2]
