@@ -129,10 +129,12 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
     are fewer; with a single subject the configured values are kept and the report says
     why). For each ``n_edge`` candidate the whole model (neutral SVM, graph, stage 2,
     routing) is refitted on the other folds; the held-out subjects' clips are joined into
-    one continuous stream per subject (:func:`mhstp_ros.online.streams.concatenate_samples`)
-    and replayed through a live session for every ``confirm_windows`` x ``min_run_windows``
-    candidate. The objective is the pooled detection F1 on those streams (a detection counts
-    when its label is right and its span overlaps the clip): what a robot lives on.
+    one continuous stream per subject (:func:`mhstp_ros.online.streams.concatenate_samples`;
+    samples cut from a recording: that whole recording) and replayed through a live session
+    for every ``confirm_windows`` x ``min_run_windows`` candidate. The objective is the
+    pooled detection F1 on those streams (a detection counts when its label is right and its
+    span overlaps the clip, or it is decided within :data:`CALIBRATION_POINT_WINDOW_S` of an
+    action point): what a robot lives on.
     Accuracy on the pre-cut clips alone would prefer the narrowest edge, which leaves the
     neutral SVM blind to the rest between actions. Ties go to the earlier candidates.
     ``rec`` has its window stage fitted on the whole training set.
