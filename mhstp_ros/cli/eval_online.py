@@ -95,6 +95,7 @@ def run(args: argparse.Namespace) -> int:
           f'{split_note(args)}',
           flush=True)
     seg, streams, neutral, novelty = [], [], [], []
+    models: dict = {}          # each split's model, shared by the segmented and stream parts
     if args.neutral_report is not None:
         methods = ['auto', 'motion']
         if all(s.start_s is not None for s in dataset.samples):
@@ -106,7 +107,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_segmented:
         seg = ev.evaluate_segmented(dataset, args.protocol, cfg, repeats=args.repeats,
                                     seed=seed, progress=progress,
-                                    split_by=args.split_by, fit_progress=fit_progress)
+                                    split_by=args.split_by, fit_progress=fit_progress,
+                                    models=models)
         print('segmented samples (thesis Tables 9-17 layout; % of samples, stage-2 miscls '
               '% of stage-2 decisions):')
         print(ev.format_segmented(seg, args.protocol))
@@ -129,7 +131,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_stream:
         streams = ev.evaluate_streams(dataset, args.protocol, cfg, repeats=args.repeats,
                                       seed=seed, gap_s=args.gap_s,
-                                      progress=progress, fit_progress=fit_progress)
+                                      progress=progress, fit_progress=fit_progress,
+                                      models=models)
         gap = (f'{args.gap_s[0]:g}-{args.gap_s[1]:g} s random' if isinstance(args.gap_s, tuple)
                else f'{args.gap_s:g} s')
         print(f'continuous streams (test samples concatenated with {gap} neutral gaps, or '

@@ -27,7 +27,7 @@ from mhstp_ros.online.recognizer import OnlineRecognizer
 from mhstp_ros.online.training import training_sequences
 
 __all__ = ['THESIS_LOSO_3B_ACCURACY', 'THESIS_ONLINE', 'SegmentedResult', 'evaluate_segmented',
-           'sample_context', 'segment_decisions']
+           'sample_context', 'segment_decisions', 'split_model']
 
 #: Thesis Tables 9, 12, 14, 17 (averages; its own 10-action Kinect dataset, 10x10x10 grid,
 #: 15-D, 45 poses): {mode: {test: (stage-1 miscls %, unknown %, stage-2 miscls %, total %)}}.
@@ -118,6 +118,25 @@ def sample_context(s: Sample, context_s: float = 1.0) -> SkeletonSequence:
     return s.skeleton.crop(a, b)
 
 
+def split_model(models: dict | None, where: tuple, split, config: OnlineConfig,
+                mhstp_config, samples: Sequence[Sample], fit_progress=None
+                ) -> OnlineRecognizer:
+    """The model of one split trained on its training samples, once per ``models`` dict.
+
+    The key is the subset and test, the training indices and the configuration, so the
+    segmented and the stream evaluation of one command share each split's model (the dict
+    holds every model until it is dropped).
+    """
+    key = (*where, tuple(int(i) for i in split.train), repr(config), repr(mhstp_config))
+    if models is not None and key in models:
+        return models[key]
+    rec = OnlineRecognizer(config, mhstp_config).fit([samples[i] for i in split.train],
+                                                     progress=fit_progress)
+    if models is not None:
+        models[key] = rec
+    return rec
+
+
 def segment_decisions(rec: OnlineRecognizer, samples: Sequence[Sample]) -> list[Decision]:
     """One decision per sample (:meth:`OnlineRecognizer.classify_sequence`).
 
@@ -134,10 +153,12 @@ def segment_decisions(rec: OnlineRecognizer, samples: Sequence[Sample]) -> list[
 def evaluate_segmented(dataset: Dataset, protocol: str, config: OnlineConfig, *,
                        repeats: int = 1, seed: int = 0, mhstp_config=None,
                        progress=None, split_by: str = 'class',
-                       fit_progress=None) -> list[SegmentedResult]:
+                       fit_progress=None, models: dict | None = None) -> list[SegmentedResult]:
     """Thesis 6.3 breakdown of ``config.mode`` under ``protocol`` (see the module docstring).
 
     ``fit_progress``: passed to every split's :meth:`OnlineRecognizer.fit` (its phases).
+    ``models``: a dict shared with :func:`~mhstp_ros.evaluation.stream_detection.
+    evaluate_streams`, so a split's model is trained once for both (:func:`split_model`).
 
     ``split_by``: how the thesis protocol's Tests 1-2 are drawn
     (:func:`mhstp_ros.evaluation.protocols.splits_for`; ``'instance'`` is the thesis' 6.3 design).
@@ -148,8 +169,8 @@ def evaluate_segmented(dataset: Dataset, protocol: str, config: OnlineConfig, *,
         for sp, rs in jobs:
             cfg = dataclasses.replace(config, random_state=rs)
             t0 = time.perf_counter()
-            rec = OnlineRecognizer(cfg, mhstp_config).fit([samples[i] for i in sp.train],
-                                                          progress=fit_progress)
+            rec = split_model(models, (subset, test), sp, cfg, mhstp_config, samples,
+                              fit_progress)
             res.train_seconds.append(time.perf_counter() - t0)
             seg = rec.segmenter_
             res.thresholds.append(rec.classifier_.relative_threshold_)

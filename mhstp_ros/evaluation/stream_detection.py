@@ -28,6 +28,7 @@ import numpy as np
 
 from mhstp_ros.core.skeleton import Dataset, Sample
 from mhstp_ros.evaluation.protocols import split_jobs
+from mhstp_ros.evaluation.segmented import split_model
 from mhstp_ros.online.config import OnlineConfig
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.recognizer import OnlineRecognizer
@@ -236,10 +237,13 @@ def build_test_streams(dataset: Dataset, test_idx: Sequence[int], *,
 def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
                      repeats: int = 1, seed: int = 0,
                      gap_s: float | tuple[float, float] = 1.0, mhstp_config=None,
-                     progress=None, fit_progress=None) -> list[StreamResult]:
+                     progress=None, fit_progress=None,
+                     models: dict | None = None) -> list[StreamResult]:
     """Continuous-stream detection under ``protocol`` (cross-subject splits only).
 
     ``fit_progress``: passed to every split's :meth:`OnlineRecognizer.fit` (its phases).
+    ``models``: shared with :func:`~mhstp_ros.evaluation.segmented.evaluate_segmented`
+    (:func:`~mhstp_ros.evaluation.segmented.split_model`).
     """
     out = []
     for subset, test, samples, jobs in split_jobs(dataset, protocol, repeats, seed):
@@ -249,8 +253,8 @@ def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
         sub_ds = Dataset(dataset.name, samples, dataset.recordings, dataset.nominal_fps)
         for sp, rs in jobs:
             cfg = dataclasses.replace(config, random_state=rs)
-            rec = OnlineRecognizer(cfg, mhstp_config).fit([samples[i] for i in sp.train],
-                                                          progress=fit_progress)
+            rec = split_model(models, (subset, test), sp, cfg, mhstp_config, samples,
+                              fit_progress)
             before = (sum(res.tp.values()), sum(res.fp.values()), sum(res.fn.values()))
             for stream in build_test_streams(sub_ds, sp.test, gap_s=gap_s, seed=rs):
                 decisions, cost, _ = run_stream(rec, stream)
