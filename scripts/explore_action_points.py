@@ -6,8 +6,10 @@ candidate ``LEAD/TAIL`` (seconds; ``inf`` lead: back to the previous repetition)
 online model (default preset otherwise) is fitted on the development-train subjects and
 the development-test subjects' recordings are replayed frame by frame: action-point F1 at
 0.25 / 0.5 / 1 / 2 s, counting (decisions / true repetitions) and the latency to the point.
+``rules=N_EDGE/CONFIRM/MIN_RUN`` fixes the run segmentation instead of calibrating it on
+inner folds (several times faster; the same rules for every candidate).
 
-    python scripts/explore_action_points.py /path/to/MSRC-12 1.5/0.25 inf/0.25 1/0
+    python scripts/explore_action_points.py /path/to/MSRC-12 rules=2/2/2 1.5/0.25 inf/0.25
 """
 
 from __future__ import annotations
@@ -34,12 +36,19 @@ DEFAULT_CANDIDATES = ('1.5/0.25', 'inf/0.25', '1/0.25', '1.5/0.5')
 
 def main(argv: list[str]) -> int:
     spec = argv[0] if argv else '../shared/datasets/MSRC-12'
-    candidates = argv[1:] or list(DEFAULT_CANDIDATES)
+    rules = [a for a in argv[1:] if a.startswith('rules=')]
+    candidates = [a for a in argv[1:] if not a.startswith('rules=')] or list(DEFAULT_CANDIDATES)
+    base = OnlineConfig()
+    if rules:
+        edge, confirm, min_run = (int(v) for v in rules[-1][len('rules='):].split('/'))
+        base.segmentation = dataclasses.replace(
+            base.segmentation, n_edge=edge, confirm_windows=confirm, min_run_windows=min_run,
+            n_edge_candidates=(), confirm_candidates=(), min_run_candidates=())
     fit, test = development_data(spec)
     test_ds = Dataset('dev-test', test)
     for cand in candidates:
         lead, tail = (float(v) for v in cand.split('/'))
-        cfg = dataclasses.replace(OnlineConfig(), points=PointsConfig(lead, tail))
+        cfg = dataclasses.replace(base, points=PointsConfig(lead, tail))
         t0 = time.perf_counter()
         rec = OnlineRecognizer(cfg).fit(fit)
         t_fit = time.perf_counter() - t0
