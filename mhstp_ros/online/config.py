@@ -259,8 +259,8 @@ class PointsConfig:
         tail_s: seconds of the repetition after its point.
     """
 
-    lead_s: float = 1.5
-    tail_s: float = 0.25
+    lead_s: float = 1.25
+    tail_s: float = 0.1
 
 
 #: Sections that only shape the training data: a model file written before one existed
