@@ -195,3 +195,12 @@ def test_msrc12_slice_trains_on_repetitions_and_detects_points(datasets, tmp_pat
     assert res.n_truth == len(test)
     assert 0.5 <= res.counting()['ratio'] <= 2.5
     assert res.macro(2.0)['f1'] >= 0.5
+
+
+def test_only_msr_action3d_gets_the_msr_subsets():
+    from mhstp_ros.evaluation.protocols import subsets_for
+    samples = synthetic_recording()
+    assert [name for name, _ in subsets_for(Dataset('msrc12-p1', samples), 'cross-subject')] \
+        == ['all']
+    assert [name for name, _ in subsets_for(Dataset('msr3d', samples), 'cross-subject')] \
+        == ['all', 'AS1', 'AS2', 'AS3']

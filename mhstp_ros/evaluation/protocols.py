@@ -27,8 +27,8 @@ PROTOCOLS = ('thesis', 'cross-subject', 'loso')
 
 
 def is_msr(dataset: Dataset) -> bool:
-    """Whether ``dataset`` is MSR Action3D (subsets AS1-AS3 apply)."""
-    return dataset.name.lower().startswith('msr')
+    """Whether ``dataset`` is MSR Action3D (subsets AS1-AS3 apply; not e.g. MSRC-12)."""
+    return dataset.name.lower().startswith('msr3d')
 
 
 def subsets_for(dataset: Dataset, protocol: str) -> list[tuple[str, list[int]]]:
