@@ -18,6 +18,7 @@ from mhstp_ros.learn.neutral import (
     neutral_profile,
     window_speeds,
 )
+from mhstp_ros.online.action_points import repetition_samples
 from mhstp_ros.online.config import OnlineConfig
 from mhstp_ros.online.recognizer import OnlineRecognizer
 
@@ -49,7 +50,9 @@ def neutral_report(dataset: Dataset, protocol: str, config: OnlineConfig, *,
     _, _, samples, jobs = split_jobs(dataset, protocol, 1, seed)[0]
     sp = jobs[0][0]
     train = [samples[i] for i in sp.train]
-    test = [samples[i] for i in sp.test]
+    # action points: their estimated repetitions, as the model trains on them
+    test = repetition_samples([samples[i] for i in sp.test], config.points.lead_s,
+                              config.points.tail_s)
     has_gt = all(s.start_s is not None or s.end_s is not None for s in samples)
     out = []
     for method in methods:

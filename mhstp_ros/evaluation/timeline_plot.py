@@ -79,7 +79,7 @@ def render_timeline(truth: Sequence[tuple[str, float, float]], decisions: Sequen
               ncol=min(len(handles), 6) or 1, fontsize=8, frameon=False)
     if title:
         ax.set_title(title, fontsize=10)
-    fig.subplots_adjust(left=0.09, right=0.99, top=0.9,
+    fig.subplots_adjust(left=0.1, right=0.99, top=0.9,
                         bottom=0.22 + 0.055 * ((len(handles) + 5) // 6))
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
