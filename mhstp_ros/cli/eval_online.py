@@ -142,8 +142,11 @@ def run(args: argparse.Namespace) -> int:
             from mhstp_ros.evaluation.timeline_plot import render_timeline
 
             name, truth, decisions = streams[0].example
+            recorded = any(s.start_s is not None or s.end_s is not None
+                           for s in dataset.samples)
             out = render_timeline(truth, decisions, args.timeline,
-                                  f'{dataset.name} {args.protocol}, gap {gap}: {name}')
+                                  f'{dataset.name} {args.protocol}'
+                                  f'{"" if recorded else f", gap {gap}"}: {name}')
             print(f'wrote {out}')
     if args.novel_classes:
         novelty = ev.evaluate_novelty(dataset, args.protocol, cfg, args.novel_classes,

@@ -43,7 +43,10 @@ def render_timeline(truth: Sequence[tuple[str, float, float]], decisions: Sequen
 
     starts = [t[1] for t in truth] + [d.t_start for d in decisions]
     t0 = min(starts) - 1.0 if starts else 0.0
-    t1 = t0 + max_seconds
+    ends = [t[2] for t in truth] + [d.t_decided for d in decisions]
+    t1 = min(t0 + max_seconds, max(ends) + 1.0) if ends else t0 + max_seconds
+    truth = [t for t in truth if t[2] >= t0 and t[1] <= t1]
+    decisions = [d for d in decisions if d.t_end >= t0 and d.t_start <= t1]
     labels = sorted({t[0] for t in truth} | {d.label for d in decisions if d.label != UNKNOWN})
     cmap = plt.get_cmap('tab20' if len(labels) > 10 else 'tab10')
     colour = {lab: cmap(i % cmap.N) for i, lab in enumerate(labels)}
@@ -52,16 +55,12 @@ def render_timeline(truth: Sequence[tuple[str, float, float]], decisions: Sequen
 
     fig, ax = plt.subplots(figsize=(width_px / dpi, height_px / dpi), dpi=dpi)
     for lab, a, b in truth:
-        if b < t0 or a > t1:
-            continue
         if a == b:
             ax.plot([a, a], [1.55, 2.45], color=colour[lab], linewidth=2.5)
         else:
             ax.barh(2.0, b - a, left=a, height=0.8, color=colour[lab], edgecolor='black',
                     linewidth=0.5)
     for d in decisions:
-        if d.t_end < t0 or d.t_start > t1:
-            continue
         hatch = '//' if d.label not in true_labels and d.label != UNKNOWN else None
         ax.barh(1.0, max(d.t_end - d.t_start, 0.05), left=d.t_start, height=0.6,
                 color=colour[d.label], edgecolor='black', linewidth=0.5, hatch=hatch)
