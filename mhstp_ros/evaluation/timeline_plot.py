@@ -48,8 +48,9 @@ def render_timeline(truth: Sequence[tuple[str, float, float]], decisions: Sequen
     truth = [t for t in truth if t[2] >= t0 and t[1] <= t1]
     decisions = [d for d in decisions if d.t_end >= t0 and d.t_start <= t1]
     labels = sorted({t[0] for t in truth} | {d.label for d in decisions if d.label != UNKNOWN})
-    cmap = plt.get_cmap('tab20' if len(labels) > 10 else 'tab10')
-    colour = {lab: cmap(i % cmap.N) for i, lab in enumerate(labels)}
+    names = ('tab10',) if len(labels) <= 10 else ('tab20', 'tab20b', 'tab20c')
+    palette = [plt.get_cmap(n)(i) for n in names for i in range(plt.get_cmap(n).N)]
+    colour = {lab: palette[i % len(palette)] for i, lab in enumerate(labels)}
     colour[UNKNOWN] = _GREY
     true_labels = {t[0] for t in truth}
 
