@@ -27,7 +27,7 @@ from mhstp_ros.online.config import ROUTING_CANDIDATES
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.stage1 import Stage1
 from mhstp_ros.online.streams import concatenate_samples, match_instances, recording_stream
-from mhstp_ros.online.training import TrainingClip, cached_vector, share_frame_features
+from mhstp_ros.online.training import TrainingClip, share_frame_features
 from mhstp_ros.online.windows import compact_window
 
 if TYPE_CHECKING:  # annotations only: the recognizer imports this module and passes itself
@@ -103,9 +103,10 @@ def _held_out_streams(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
             wins, _, _ = rec.windows_.sample_windows(st.sequence.times, st.sequence.positions)
             if not wins:
                 continue
-            vecs = [cached_vector(rec.windows_, w, cache) for w in wins]
-            # held until every candidate is replayed: raw grids as uint8 (lossless), as a
-            # live run keeps them
+            # not through ``cache``: it is keyed by window identity, and these windows are
+            # replaced (their raw grids held as uint8, lossless, as a live run keeps them
+            # until every candidate is replayed), so a freed one's id could be reused
+            vecs = [rec.windows_.vector(w.raw) for w in wins]
             wins = [replace(w, raw=compact_window(w.raw)) for w in wins]
             truth = [t for t in st.truth if t[0] not in seg.neutral_classes]
             out.append((truth, wins, vecs, float(st.sequence.times[-1])))
