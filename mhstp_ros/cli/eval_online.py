@@ -59,6 +59,9 @@ def register(eval_subparsers: argparse._SubParsersAction) -> None:
                    help='write the reliability diagram of the segmented decisions (stage 1, '
                         'stage 2, published; before and after confidence calibration)')
     p.add_argument('--json', metavar='OUT', help='write the results as JSON')
+    p.add_argument('--timeline', metavar='PNG',
+                   help='draw the first test stream (its first 60 s): true actions or action '
+                        'points against the decisions, coloured per label')
     p.add_argument('--quiet', action='store_true', help='no per-split progress lines')
     p.add_argument('--mode', choices=MODES, default=None,
                    help='the thesis system evaluated (same as --set mode=M): 1 global '
@@ -104,6 +107,7 @@ def run(args: argparse.Namespace) -> int:
           f'{split_note(args)}',
           flush=True)
     seg, streams, neutral, novelty = [], [], [], []
+    models: dict = {}          # each split's model, shared by the segmented and stream parts
     if args.neutral_report is not None:
         methods = ['auto', 'motion']
         if all(s.start_s is not None for s in dataset.samples):
@@ -115,7 +119,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_segmented:
         seg = ev.evaluate_segmented(dataset, args.protocol, cfg, repeats=args.repeats,
                                     seed=seed, progress=progress,
-                                    split_by=args.split_by, fit_progress=fit_progress)
+                                    split_by=args.split_by, fit_progress=fit_progress,
+                                    models=models)
         print('segmented samples (thesis Tables 9-17 layout; % of samples, stage-2 miscls '
               '% of stage-2 decisions):')
         print(ev.format_segmented(seg, args.protocol))
@@ -149,7 +154,8 @@ def run(args: argparse.Namespace) -> int:
     if not args.no_stream:
         streams = ev.evaluate_streams(dataset, args.protocol, cfg, repeats=args.repeats,
                                       seed=seed, gap_s=args.gap_s,
-                                      progress=progress, fit_progress=fit_progress)
+                                      progress=progress, fit_progress=fit_progress,
+                                      models=models)
         gap = (f'{args.gap_s[0]:g}-{args.gap_s[1]:g} s random' if isinstance(args.gap_s, tuple)
                else f'{args.gap_s:g} s')
         print(f'continuous streams (test samples concatenated with {gap} neutral gaps, or '
@@ -160,6 +166,16 @@ def run(args: argparse.Namespace) -> int:
             records.extend(r.confidences)
         print(format_calibration(calibration_summary(records, groups=('published',)),
                                  what='stream decisions; right = detects a true instance'))
+        if args.timeline and streams and streams[0].example:
+            from mhstp_ros.evaluation.timeline_plot import render_timeline
+
+            name, truth, decisions = streams[0].example
+            recorded = any(s.start_s is not None or s.end_s is not None
+                           for s in dataset.samples)
+            out = render_timeline(truth, decisions, args.timeline,
+                                  f'{dataset.name} {args.protocol}'
+                                  f'{"" if recorded else f", gap {gap}"}: {name}')
+            print(f'wrote {out}')
     if args.novel_classes:
         novelty = ev.evaluate_novelty(dataset, args.protocol, cfg, args.novel_classes,
                                       repeats=args.repeats, seed=seed,

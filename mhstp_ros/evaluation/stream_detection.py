@@ -32,10 +32,12 @@ import numpy as np
 from mhstp_ros.core.skeleton import Dataset, Sample
 from mhstp_ros.evaluation.calibration import ConfidenceRecords
 from mhstp_ros.evaluation.protocols import split_jobs
+from mhstp_ros.evaluation.segmented import split_model
 from mhstp_ros.online.config import OnlineConfig
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.recognizer import OnlineRecognizer
 from mhstp_ros.online.streams import (
+    POINT_WINDOW_S,
     Stream,
     concatenate_samples,
     is_point,
@@ -43,14 +45,11 @@ from mhstp_ros.online.streams import (
     match_decisions,
 )
 
-__all__ = ['TOLERANCES_S', 'StreamResult', 'build_test_streams', 'evaluate_streams',
-           'run_stream']
+__all__ = ['POINT_WINDOW_S', 'TOLERANCES_S', 'StreamResult', 'build_test_streams',
+           'evaluate_streams', 'run_stream']
 
 #: Latency tolerances (s) at which the stream F1 is reported (``inf``: any latency).
 TOLERANCES_S = (0.25, 0.5, 1.0, 2.0, math.inf)
-#: An action point is matched by a decision at most this far from it (s); the F1 at a
-#: tolerance counts only the matches within it.
-POINT_WINDOW_S = 2.0
 
 
 def run_stream(rec: OnlineRecognizer, stream: Stream, body: int = 0
@@ -87,6 +86,8 @@ class StreamResult:
     latency_of_point: list[bool] = field(default_factory=list)
     #: per stream of action points: (decisions naming its labels, true points)
     counts: list[tuple[int, int]] = field(default_factory=list)
+    #: per label, over the action-point streams: [decisions naming it, true points]
+    class_counts: dict = field(default_factory=dict)
     decision_delays: list[float] = field(default_factory=list)
     n_unknown: int = 0
     n_decisions: int = 0
@@ -99,6 +100,8 @@ class StreamResult:
     split_levels: list[float] = field(default_factory=list)
     #: decisions of runs cut by the split (reason ``split``)
     n_split: int = 0
+    #: the first stream scored: ``(name, truth, decisions)`` (for a timeline picture)
+    example: tuple | None = None
 
     def add(self, decisions, truth, cost, runs=None) -> None:
         """Count one stream (intervals, or action points within :data:`POINT_WINDOW_S`).
@@ -111,6 +114,10 @@ class StreamResult:
             matches, false_pos, missed = match_action_points(decisions, truth, POINT_WINDOW_S)
             labels = {t[0] for t in truth}
             self.counts.append((sum(d.label in labels for d in decisions), len(truth)))
+            for lab in labels:
+                got = self.class_counts.setdefault(lab, [0, 0])
+                got[0] += sum(d.label == lab for d in decisions)
+                got[1] += sum(t[0] == lab for t in truth)
         else:
             matches, false_pos, missed = match_decisions(decisions, truth)
         for lab in {t[0] for t in truth} | {d.label for d in decisions if d.label != UNKNOWN}:
@@ -172,15 +179,18 @@ class StreamResult:
     def counting(self) -> dict[str, float]:
         """Repetition counting on action-point streams: detected / true repetitions.
 
-        ``ratio``: over all streams; ``within_10pct``: share of streams counted within 10 %.
-        Empty without action-point streams.
+        A stream's detected repetitions are its decisions that name one of its labels.
+        ``ratio``: over all streams; ``within_10pct``: share of streams counted within 10 %;
+        ``by_class``: the ratio per label. Empty without action-point streams.
         """
         if not self.counts:
             return {}
         got, true = np.array(self.counts, dtype=float).T
         ok = np.abs(got - true) <= 0.1 * true
         return {'ratio': float(got.sum() / max(true.sum(), 1.0)),
-                'within_10pct': float(ok.mean()), 'streams': float(len(true))}
+                'within_10pct': float(ok.mean()), 'streams': float(len(true)),
+                'by_class': {lab: g / max(t, 1) for lab, (g, t)
+                             in sorted(self.class_counts.items())}}
 
     def latency_quantiles(self) -> dict[str, float]:
         """Latency percentiles (s) of the detected instances."""
@@ -244,10 +254,13 @@ def build_test_streams(dataset: Dataset, test_idx: Sequence[int], *,
 def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
                      repeats: int = 1, seed: int = 0,
                      gap_s: float | tuple[float, float] = 1.0, mhstp_config=None,
-                     progress=None, fit_progress=None) -> list[StreamResult]:
+                     progress=None, fit_progress=None,
+                     models: dict | None = None) -> list[StreamResult]:
     """Continuous-stream detection under ``protocol`` (cross-subject splits only).
 
     ``fit_progress``: passed to every split's :meth:`OnlineRecognizer.fit` (its phases).
+    ``models``: shared with :func:`~mhstp_ros.evaluation.segmented.evaluate_segmented`
+    (:func:`~mhstp_ros.evaluation.segmented.split_model`).
     """
     out = []
     for subset, test, samples, jobs in split_jobs(dataset, protocol, repeats, seed):
@@ -257,8 +270,8 @@ def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
         sub_ds = Dataset(dataset.name, samples, dataset.recordings, dataset.nominal_fps)
         for sp, rs in jobs:
             cfg = dataclasses.replace(config, random_state=rs)
-            rec = OnlineRecognizer(cfg, mhstp_config).fit([samples[i] for i in sp.train],
-                                                          progress=fit_progress)
+            rec = split_model(models, (subset, test), sp, cfg, mhstp_config, samples,
+                              fit_progress)
             res.split_levels.append(float(rec.segmenter_.split_level_))
             before = (sum(res.tp.values()), sum(res.fp.values()), sum(res.fn.values()))
             for stream in build_test_streams(sub_ds, sp.test, gap_s=gap_s, seed=rs):
@@ -266,6 +279,9 @@ def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
                 decisions, cost, _ = run_stream(rec, stream)
                 res.add(decisions, stream.truth, cost, rec.classifier_.trace)
                 rec.classifier_.trace = None
+                if res.example is None:
+                    res.example = (f'{sp.name} seed {rs}: {stream.name}', stream.truth,
+                                   decisions)
             tp = sum(res.tp.values()) - before[0]
             fp = sum(res.fp.values()) - before[1]
             fn = sum(res.fn.values()) - before[2]

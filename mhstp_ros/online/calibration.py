@@ -25,19 +25,25 @@ import numpy as np
 
 from mhstp_ros.errors import ConfigError
 from mhstp_ros.learn.folds import distinct_subjects, subject_folds
+from mhstp_ros.online.action_points import recording_key
 from mhstp_ros.online.config import ROUTING_CANDIDATES
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.stage1 import Stage1
-from mhstp_ros.online.streams import concatenate_samples, match_decisions
-from mhstp_ros.online.training import TrainingClip, cached_vector, share_frame_features
+from mhstp_ros.online.streams import concatenate_samples, match_instances, recording_stream
+from mhstp_ros.online.training import TrainingClip, share_frame_features
+from mhstp_ros.online.windows import compact_window
 
 if TYPE_CHECKING:  # annotations only: the recognizer imports this module and passes itself
     from mhstp_ros.online.recognizer import OnlineRecognizer
     from mhstp_ros.online.session import RecognitionSession
 
-__all__ = ['INNER_NEUTRAL_SAMPLES', 'HeldOutRuns', 'calibrate_routing',
+__all__ = ['CALIBRATION_POINT_WINDOW_S', 'INNER_NEUTRAL_SAMPLES', 'HeldOutRuns',
+           'calibrate_routing',
            'calibrate_segmentation', 'counted', 'segmentation_folds', 'segmentation_steps']
 
+#: Held-out action points are detected by a decision at most this far from them (s): the
+#: 1 s tolerance at which point detection is judged.
+CALIBRATION_POINT_WINDOW_S = 1.0
 #: The inner refits' neutral SVM is fitted on at most this many windows (RBF fit ~ n^2).
 INNER_NEUTRAL_SAMPLES = 1500
 
@@ -55,14 +61,15 @@ def _replay(session: RecognitionSession, stream: tuple, neutral: np.ndarray
     """(true, false, missed) detections of ``session`` on a precomputed stream.
 
     ``stream`` is ``(truth, windows, window vectors, last time)``, ``neutral`` the model's
-    decision per window.
+    decision per window. Action points count a decision within
+    :data:`CALIBRATION_POINT_WINDOW_S` of the point.
     """
     truth, wins, vecs, t_last = stream
     out: list[Decision] = []
     for w, v, n in zip(wins, vecs, neutral, strict=True):
         out += session.push_window(0, w, v, neutral=bool(n))
     out += session.flush(t_last)
-    m, false_pos, missed = match_decisions(out, truth)
+    m, false_pos, missed = match_instances(out, truth, CALIBRATION_POINT_WINDOW_S)
     return len(m), len(false_pos), len(missed)
 
 
@@ -70,27 +77,43 @@ def _held_out_streams(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
                       folds: list[np.ndarray], cache: dict,
                       step: Callable[[], None] | None = None, *,
                       gap_s: float = 1.0) -> list[list[tuple]]:
-    """Per fold, one continuous stream per held-out subject.
+    """Per fold, the held-out subjects' continuous streams.
 
-    ``gap_s`` of neutral hold between clips; the clip order is the same for every gap.
+    Clips cut from a recording (stream samples) are replayed as the whole recording with its
+    instances (:func:`~mhstp_ros.online.streams.recording_stream`); the other clips of a
+    held-out subject are joined into one stream with ``gap_s`` of neutral hold between
+    them, in the same clip order for every gap.
     """
     seg = rec.config.segmentation
     rng = np.random.default_rng(rec.config.random_state)
     streams = []
     for fold in counted(folds, step):
         by_subject: dict[str, list] = {}
+        by_recording: dict[tuple[str, int], list] = {}
         for i in fold:
-            by_subject.setdefault(str(clips[i].sample.subject), []).append(clips[i].sample)
-        out = []
+            s = clips[i].sample
+            if s.start_s is not None or s.end_s is not None:
+                by_recording.setdefault(recording_key(s), []).append(s)
+            else:
+                by_subject.setdefault(str(s.subject), []).append(s)
+        built = [recording_stream(group) for _, group in sorted(by_recording.items())]
         for subj in distinct_subjects(by_subject):
             group = by_subject[subj]
             order = rng.permutation(len(group))
             times = group[0].segment().times
             dt = float(np.median(np.diff(times))) if len(times) > 1 else 1 / 30
-            st = concatenate_samples([group[i] for i in order], gap_s=gap_s,
-                                     fps=1.0 / max(dt, 1e-3))
+            built.append(concatenate_samples([group[i] for i in order], gap_s=gap_s,
+                                             fps=1.0 / max(dt, 1e-3)))
+        out = []
+        for st in built:
             wins, _, _ = rec.windows_.sample_windows(st.sequence.times, st.sequence.positions)
-            vecs = [cached_vector(rec.windows_, w, cache) for w in wins]
+            if not wins:
+                continue
+            # not through ``cache``: it is keyed by window identity, and these windows are
+            # replaced (their raw grids held as uint8, lossless, as a live run keeps them
+            # until every candidate is replayed), so a freed one's id could be reused
+            vecs = [rec.windows_.vector(w.raw) for w in wins]
+            wins = [replace(w, raw=compact_window(w.raw)) for w in wins]
             truth = [t for t in st.truth if t[0] not in seg.neutral_classes]
             out.append((truth, wins, vecs, float(st.sequence.times[-1])))
         streams.append(out)
@@ -123,10 +146,12 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
     are fewer; with a single subject the configured values are kept and the report says
     why). For each ``n_edge`` candidate the whole model (neutral SVM, graph, stage 2,
     routing) is refitted on the other folds; the held-out subjects' clips are joined into
-    one continuous stream per subject (:func:`mhstp_ros.online.streams.concatenate_samples`)
-    and replayed through a live session for every ``confirm_windows`` x ``min_run_windows``
-    candidate. The objective is the pooled detection F1 on those streams (a detection counts
-    when its label is right and its span overlaps the clip): what a robot lives on.
+    one continuous stream per subject (:func:`mhstp_ros.online.streams.concatenate_samples`;
+    samples cut from a recording: that whole recording) and replayed through a live session
+    for every ``confirm_windows`` x ``min_run_windows`` candidate. The objective is the
+    pooled detection F1 on those streams (a detection counts when its label is right and its
+    span overlaps the clip, or it is decided within :data:`CALIBRATION_POINT_WINDOW_S` of an
+    action point): what a robot lives on.
     Accuracy on the pre-cut clips alone would prefer the narrowest edge, which leaves the
     neutral SVM blind to the rest between actions. Ties go to the earlier candidates.
     ``rec`` has its window stage fitted on the whole training set.
