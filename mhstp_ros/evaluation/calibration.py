@@ -167,7 +167,7 @@ def render_reliability(records: ConfidenceRecords, path: str | Path, title: str 
     Each panel plots the accuracy of every non-empty bin against its mean confidence
     (marker area ~ decisions in the bin) with the diagonal of a calibrated confidence.
     """
-    from mhstp_ros.evaluation.plots import _pyplot as pyplot
+    from mhstp_ros.evaluation.plots import pyplot, save_figure
 
     plt = pyplot()
     fig, axes = plt.subplots(1, len(GROUPS), figsize=(3.2 * len(GROUPS), 3.4),
@@ -190,8 +190,4 @@ def render_reliability(records: ConfidenceRecords, path: str | Path, title: str 
     if title:
         fig.suptitle(title, fontsize=9)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi)

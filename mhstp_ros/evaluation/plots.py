@@ -20,14 +20,23 @@ from pathlib import Path
 import numpy as np
 
 
-def _pyplot():
-    # lazy: matplotlib is a heavy import that only drawing a picture needs
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (imported lazily: only pictures need it)."""
     import matplotlib
 
     matplotlib.use('Agg', force=True)
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def save_figure(fig, path: str | Path, dpi: int) -> Path:
+    """Write ``fig`` as a PNG at ``path`` (parent folders made), close it, return the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=dpi)
+    pyplot().close(fig)
+    return path
 
 
 def projections(segment: np.ndarray) -> dict[str, np.ndarray]:
@@ -62,7 +71,7 @@ def render_mhstp(mhstp: np.ndarray, path: str | Path, title: str = '',
         grid = grid[None]
     if grid.ndim != 4:
         raise ValueError(f'mhstp must have shape (segments, nx, ny, nz), got {grid.shape}')
-    plt = _pyplot()
+    plt = pyplot()
     n_seg = grid.shape[0]
     vmax = float(grid.max()) if grid.max() > 0 else 1.0
     fig, axes = plt.subplots(n_seg, 3, figsize=(8.4, 2.8 * n_seg + 0.6), squeeze=False)
@@ -86,11 +95,7 @@ def render_mhstp(mhstp: np.ndarray, path: str | Path, title: str = '',
     if title:
         fig.suptitle(title, fontsize=11)
     fig.colorbar(image, ax=axes, shrink=0.8, label='motion history (recent = bright)')
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi)
 
 
 def save_confusion_plots(cells: Sequence, folder: str | Path,
@@ -100,7 +105,7 @@ def save_confusion_plots(cells: Sequence, folder: str | Path,
     ``cells``: offline results (:class:`~mhstp_ros.evaluation.offline.CellResult`); a
     cell without a confusion matrix or labels is skipped. Returns the written paths.
     """
-    plt = _pyplot()
+    plt = pyplot()
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -125,8 +130,5 @@ def save_confusion_plots(cells: Sequence, folder: str | Path,
                      fontsize=9)
         fig.tight_layout()
         name = f'{prefix}{c.subset}_{c.test}'.replace(' ', '_').lower() + '.png'
-        path = folder / name
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(save_figure(fig, folder / name, 110))
     return paths

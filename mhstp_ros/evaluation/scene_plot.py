@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from mhstp_ros.core.skeleton import JOINT_INDEX
-from mhstp_ros.evaluation.plots import _pyplot
+from mhstp_ros.evaluation.plots import pyplot, save_figure
 from mhstp_ros.msg_adapters.scene_markers import DANGER_RGB, BodyLabel, body_color, bone_segments
 
 __all__ = ['Snapshot', 'pick_snapshots', 'render_scene', 'scene_labels']
@@ -71,7 +71,7 @@ def render_scene(snapshots: Sequence[Snapshot], path: str | Path, title: str = '
     """Write the top and side views of every snapshot (one column each) to ``path``."""
     if not snapshots:
         raise ValueError('no snapshot to render')
-    plt = _pyplot()
+    plt = pyplot()
     n = len(snapshots)
     fig, axes = plt.subplots(2, n, figsize=(2.6 * n, 5.6), squeeze=False)
     everything = [p for s in snapshots for p in s.bodies.values()]
@@ -108,8 +108,4 @@ def render_scene(snapshots: Sequence[Snapshot], path: str | Path, title: str = '
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path, dpi)

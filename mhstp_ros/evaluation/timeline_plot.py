@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from mhstp_ros.evaluation.plots import _pyplot
+from mhstp_ros.evaluation.plots import pyplot, save_figure
 from mhstp_ros.online.decision import UNKNOWN, Decision
 
 __all__ = ['render_timeline']
@@ -38,7 +38,7 @@ def render_timeline(truth: Sequence[tuple[str, float, float]], decisions: Sequen
     Returns:
         The written path.
     """
-    plt = _pyplot()
+    plt = pyplot()
     from matplotlib.patches import Patch
 
     starts = [t[1] for t in truth] + [d.t_start for d in decisions]
@@ -81,8 +81,4 @@ def render_timeline(truth: Sequence[tuple[str, float, float]], decisions: Sequen
         ax.set_title(title, fontsize=10)
     fig.subplots_adjust(left=0.1, right=0.99, top=0.9,
                         bottom=0.22 + 0.055 * ((len(handles) + 5) // 6))
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=dpi)
-    plt.close(fig)
-    return out
+    return save_figure(fig, path, dpi)
