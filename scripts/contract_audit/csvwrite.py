@@ -2,7 +2,7 @@
 
 The audit checks the project's reader against files the project did not write itself, so
 this module builds the text by hand (column order, separators, BOM, line endings, number
-formatting, empty cells) from the contract in ``/work/shared/docs/skeleton-csv.md``.
+formatting, empty cells) from the contract (``docs/skeleton-csv.md``).
 """
 
 from __future__ import annotations

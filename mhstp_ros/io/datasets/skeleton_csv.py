@@ -1,6 +1,6 @@
 """Reader and writer of the skeleton-csv v1 interchange format.
 
-The contract is ``/work/shared/docs/skeleton-csv.md`` (summarised in ``docs/datasets.md``)::
+The contract is ``docs/skeleton-csv.md`` (summarised in ``docs/datasets.md``)::
 
     <root>/dataset.json                 format, version, units, up_axis, depth_axis, ...
     <root>/labels.csv                   sequence,label,subject,instance,view,start_s,end_s
