@@ -148,11 +148,15 @@ def test_split_level_is_calibrated_on_inner_folds_and_saved(samples, tmp_path):
                                                      math.isnan(back.segmenter_.split_level_))
 
 
-def test_thesis_preset_never_splits(samples):
+def test_thesis_preset_never_splits(samples, tmp_path):
     thesis = from_dict(OnlineConfig, SMALL, base=preset('thesis'))
     assert thesis.segmentation.split is False
     rec = OnlineRecognizer(thesis).fit(samples)
     assert math.isnan(rec.segmenter_.split_level_) and rec.new_tracker().splitter is None
+    # a model without the split saves (no NaN in its JSON metadata) and loads without it
+    assert rec.train_info_['split_level'] is None
+    back = OnlineRecognizer.load(rec.save(tmp_path / 'm.npz'))
+    assert math.isnan(back.segmenter_.split_level_) and back.new_tracker().splitter is None
     pos, times, _ = _back_to_back(np.random.default_rng(3))
     assert not any(d.reason.startswith('split') for d in _run(rec.new_session(), pos, times))
     # split off, the other rules as the split model's: the two actions stay one run

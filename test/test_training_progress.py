@@ -7,7 +7,7 @@ import io
 import pytest
 
 from mhstp_ros.cli.training_progress import training_progress
-from mhstp_ros.online.calibration import calibrate_segmentation
+from mhstp_ros.online.calibration import calibrate_segmentation, segmentation_steps
 from mhstp_ros.online.config import GraphConfig, OnlineConfig, SegmentationConfig
 from mhstp_ros.online.progress import PHASES, PhaseTimer
 from mhstp_ros.online.recognizer import OnlineRecognizer
@@ -70,4 +70,5 @@ def test_memoised_calibration_chooses_as_a_fresh_one_on_real_kard(datasets):
     memo = calibrate_segmentation(rec, clips, {}, step=lambda: steps.append(1))
     assert fresh[1]['by'] == 'subject' and len(fresh[1]['stream_f1']) == 2 * 2 * 2
     assert memo == fresh
-    assert len(steps) == 3 * (1 + 2)          # per fold: its streams, one refit per edge
+    # per fold: its streams, one refit per edge, its streams without rest and their replays
+    assert len(steps) == segmentation_steps(rec, clips) == 3 * (1 + 2 + 2)

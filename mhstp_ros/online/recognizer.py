@@ -179,7 +179,7 @@ class OnlineRecognizer:
             'rejected_frames': int(n_rejected), 'neutral_cv_accuracy': seg.neutral_.cv_accuracy_,
             'neutral_params': seg.neutral_.best_params_, 'n_edge': seg.n_edge_,
             'confirm_windows': seg.confirm_windows_, 'min_run_windows': seg.min_run_windows_,
-            'split_level': seg.split_level_,
+            'split_level': None if math.isnan(seg.split_level_) else seg.split_level_,
             'train_seconds': round(time.perf_counter() - t0, 3),
             'phase_seconds': dict(timer.seconds),
         }
