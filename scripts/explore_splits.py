@@ -46,12 +46,12 @@ def replay(rec: OnlineRecognizer, streams, overrides: dict, cache: dict) -> Stre
         if k not in cache:
             wins, _, _ = rec.sample_windows(st.sequence.times, st.sequence.positions)
             vecs = np.stack([rec.window_vector(w.raw) for w in wins])
-            cache[k] = (wins, vecs, rec.neutral_windows(vecs))
-        wins, vecs, neutral = cache[k]
+            cache[k] = (wins, vecs, rec.neutral_scores(vecs))
+        wins, vecs, scores = cache[k]
         session = rec.new_session(**overrides)
         out = []
-        for w, v, n in zip(wins, vecs, neutral, strict=True):
-            out += session.push_window(0, w, v, neutral=bool(n))
+        for w, v, sc in zip(wins, vecs, scores, strict=True):
+            out += session.push_window(0, w, v, score=sc)
         out += session.flush(float(st.sequence.times[-1]))
         res.add(out, st.truth, np.zeros(len(st.sequence)))
     return res

@@ -56,18 +56,18 @@ def counted(items: Iterable, step: Callable[[], None] | None) -> Iterator:
             step()
 
 
-def _replay(session: RecognitionSession, stream: tuple, neutral: np.ndarray
+def _replay(session: RecognitionSession, stream: tuple, scores: np.ndarray
             ) -> tuple[int, int, int]:
     """(true, false, missed) detections of ``session`` on a precomputed stream.
 
-    ``stream`` is ``(truth, windows, window vectors, last time)``, ``neutral`` the model's
-    decision per window. Action points count a decision within
-    :data:`CALIBRATION_POINT_WINDOW_S` of the point.
+    ``stream`` is ``(truth, windows, window vectors, last time)``, ``scores`` the model's
+    neutral score per window (> 0 neutral; also the run splitter's marks). Action points
+    count a decision within :data:`CALIBRATION_POINT_WINDOW_S` of the point.
     """
     truth, wins, vecs, t_last = stream
     out: list[Decision] = []
-    for w, v, n in zip(wins, vecs, neutral, strict=True):
-        out += session.push_window(0, w, v, neutral=bool(n))
+    for w, v, s in zip(wins, vecs, scores, strict=True):
+        out += session.push_window(0, w, v, score=s)
     out += session.flush(t_last)
     m, false_pos, missed = match_instances(out, truth, CALIBRATION_POINT_WINDOW_S)
     return len(m), len(false_pos), len(missed)
@@ -212,18 +212,19 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
             if len(levels) > 1:
                 inner_models.setdefault(edge, []).append((len(inner_models.get(edge, [])),
                                                           inner, fold_streams))
-            # the neutral decisions depend on the model only: once per stream, not per
+            # the neutral scores depend on the model only: once per stream, not per
             # session setting
-            flags = [inner.neutral_windows(np.stack(vecs)) for _, _, vecs, _ in fold_streams]
+            scores_of = [inner.neutral_scores(np.stack(vecs))
+                         for _, _, vecs, _ in fold_streams]
             for confirm in confirms:
                 for min_run in min_runs:
                     acc = counts.setdefault((edge, confirm, min_run),
                                             np.zeros(3, dtype=np.int64))
-                    for stream, neutral in zip(fold_streams, flags, strict=True):
+                    for stream, scores in zip(fold_streams, scores_of, strict=True):
                         session = inner.new_session(confirm_windows=confirm,
                                                     min_run_windows=min_run,
                                                     split_level=math.nan)
-                        acc += _replay(session, stream, neutral)
+                        acc += _replay(session, stream, scores)
     f1 = _f1(counts)
     if not f1:
         return default, {'by': 'subject', 'note': 'no candidate could be evaluated'}
@@ -263,13 +264,13 @@ def _calibrate_split(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
     counts: dict[float, np.ndarray] = {}
     for fold_index, inner, streams in counted(models, step):
         fold_streams = [*streams, *no_rest[fold_index]]
-        flags = [inner.neutral_windows(np.stack(vecs)) for _, _, vecs, _ in fold_streams]
+        scores_of = [inner.neutral_scores(np.stack(vecs)) for _, _, vecs, _ in fold_streams]
         for level in levels:
             acc = counts.setdefault(level, np.zeros(3, dtype=np.int64))
-            for stream, neutral in zip(fold_streams, flags, strict=True):
+            for stream, scores in zip(fold_streams, scores_of, strict=True):
                 session = inner.new_session(confirm_windows=confirm, min_run_windows=min_run,
                                             split_level=level)
-                acc += _replay(session, stream, neutral)
+                acc += _replay(session, stream, scores)
     f1 = _f1(counts)
     name = {lv: 'none' if math.isnan(lv) else f'{lv:g}' for lv in levels}
     if not f1:

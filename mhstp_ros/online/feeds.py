@@ -177,15 +177,23 @@ class SegmentFeed:
         return self.tracker.gap(body, expected[1])
 
     def feed_window(self, body: int, win: ShortWindow, vec: np.ndarray | None = None, *,
-                    neutral: bool | None = None) -> tuple[list[Run], list[SegmentEvent]]:
-        """Feed one short window of ``body`` (its vector and verdict computed if not given)."""
+                    neutral: bool | None = None, score: float | None = None
+                    ) -> tuple[list[Run], list[SegmentEvent]]:
+        """Feed one short window of ``body`` (its vector and verdict computed if not given).
+
+        ``score``: the neutral SVM's score of the window if already computed (``neutral``
+        is then ``score > 0`` unless given); the run splitter marks the window with it.
+        """
         tracker = self.tracker
         tracker.check_window(win)
         self.n_windows += 1
         if vec is None:
             vec = self.recognizer.window_vector(win.raw)
-        score = None
-        if neutral is None:
+        if score is not None:
+            score = float(score)
+            if neutral is None:
+                neutral = score > 0
+        elif neutral is None:
             # the neutral score once: the verdict and the run splitter's mark
             score = float(self.recognizer.neutral_scores(vec[None])[0])
             neutral = score > 0

@@ -132,14 +132,16 @@ class RecognitionSession:
         return out
 
     def push_window(self, body: int, win: ShortWindow, vec: np.ndarray | None = None, *,
-                    neutral: bool | None = None) -> list[Decision]:
+                    neutral: bool | None = None, score: float | None = None
+                    ) -> list[Decision]:
         """Feed one already built short window of ``body``.
 
         This is what :meth:`push` does once the engine completes a window; it is public to
         replay precomputed windows (training-time calibration). ``vec``: its window vector
-        and ``neutral``: the neutral SVM's decision on it, if already computed.
+        and ``neutral`` / ``score``: the neutral SVM's decision / score on it, if already
+        computed (a score also spares the run splitter its own evaluation).
         """
-        runs, _ = self.segments.feed_window(body, win, vec, neutral=neutral)
+        runs, _ = self.segments.feed_window(body, win, vec, neutral=neutral, score=score)
         return self._decide(runs) + self._check_open(body, win)
 
     def flush(self, t: float) -> list[Decision]:
