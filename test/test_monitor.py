@@ -133,6 +133,20 @@ def test_ask_mode_acknowledges_what_is_typed_and_ack_all_everything(ros_context)
     node.on_command('all\n')                                  # neither is sent twice
     assert [json.loads(m.data)['id'] for m in sent] == ['bbbb']
     node.destroy_node()
+    # Ids are hex: '4' is alert #4's sequence number and also the start of #5's id.
+    node = MonitorNode(out, err, ack='ask', by='nurse', context=ros_context)
+    sent = []
+    node.acks_pub.publish = sent.append
+    node.acks_pub.get_subscription_count = lambda: 1
+    for alert_id, seq in (('f00d', 4), ('4abc', 5), ('4abd', 6)):
+        node.on_message(alert(alert_id, seq), True)
+    node.on_command('4\n')
+    assert [json.loads(m.data)['id'] for m in sent] == ['f00d']
+    node.on_command('4ab\n')                                  # ambiguous: nothing sent
+    assert len(sent) == 1 and "'4ab' starts 2 open alert ids (4abc, 4abd)" in err.getvalue()
+    node.on_command('4abd\n')
+    assert [json.loads(m.data)['id'] for m in sent] == ['f00d', '4abd']
+    node.destroy_node()
     node = MonitorNode(out, err, ack='all', by='nurse', context=ros_context)
     sent = []
     node.acks_pub.publish = sent.append

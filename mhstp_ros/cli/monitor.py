@@ -9,8 +9,8 @@ id. Stops after --count messages, after --timeout seconds (exit code 1 if --coun
 reached) or at Ctrl-C.
 
 As the reference dashboard client: --ack-all acknowledges every open alert as it arrives
-(alerts and the latched open_alerts); --ack acknowledges those whose sequence number (or
-id, or "all") you type and Enter. --by names who acknowledges (default user@host).
+(alerts and the latched open_alerts); --ack acknowledges those whose sequence number (or a
+unique id prefix, or "all") you type and Enter. --by names who acknowledges (default user@host).
 """
 
 from __future__ import annotations
@@ -31,8 +31,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument('--timeout', type=float, metavar='S', help='exit after S seconds')
     acks = p.add_mutually_exclusive_group()
     acks.add_argument('--ack', action='store_const', const='ask', dest='ack',
-                      help='acknowledge the open alerts whose sequence number, id or "all" '
-                           'is typed on stdin')
+                      help='acknowledge the open alerts whose sequence number, unique id prefix '
+                           'or "all" is typed on stdin')
     acks.add_argument('--ack-all', action='store_const', const='all', dest='ack',
                       help='acknowledge every open alert as it arrives')
     p.add_argument('--by', metavar='NAME', default='',

@@ -183,12 +183,26 @@ class MonitorNode(Node):
         self._pending.clear()
 
     def on_command(self, line: str) -> None:
-        """One stdin line of ``ack='ask'``: a sequence number, an id (prefix) or ``all``."""
+        """One stdin line of ``ack='ask'``: a sequence number, an id prefix or ``all``.
+
+        A sequence number wins over an id prefix: ids are hex, so ``2`` could also be the
+        start of another alert's id. An id prefix must name exactly one open alert; an
+        ambiguous one acknowledges nothing and lists the candidates.
+        """
         word = line.strip()
         if not word:
             return
-        chosen = [i for i, r in self.open.items()
-                  if word == 'all' or word == str(r.get('seq')) or i.startswith(word)]
+        if word == 'all':
+            chosen = list(self.open)
+        else:
+            chosen = [i for i, r in self.open.items() if word == str(r.get('seq'))]
+            if not chosen:
+                chosen = [i for i in self.open if i.startswith(word)]
+                if len(chosen) > 1:
+                    print(f'monitor: {word!r} starts {len(chosen)} open alert ids '
+                          f'({", ".join(sorted(chosen))}): type more of the id',
+                          file=self.err, flush=True)
+                    return
         if not chosen:
             print(f'monitor: no open alert {word!r} (open: '
                   f'{", ".join(str(r.get("seq")) for r in self.open.values()) or "none"})',
