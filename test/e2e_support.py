@@ -284,6 +284,21 @@ def stop_all(procs: Sequence[subprocess.Popen], timeout: float = 30.0) -> list[s
     return outs
 
 
+def exit_failures(procs: Sequence[subprocess.Popen], outs: Sequence[str],
+                  tail: int = 4000) -> str:
+    """Each child that exited non-zero: its command, exit code and the end of its output.
+
+    Empty when every child exited 0. Only the failing children and only their last ``tail``
+    characters, so that a CI log's truncation keeps the traceback that matters.
+    """
+    parts = []
+    for p, out in zip(procs, outs, strict=True):
+        if p.returncode != 0:
+            name = next((a for a in p.args if 'mhstp_ros' in str(a)), p.args[-1])
+            parts.append(f'--- {name} exited {p.returncode}; last output:\n{out[-tail:]}')
+    return '\n'.join(parts)
+
+
 def kill_all(procs: Sequence[subprocess.Popen]) -> None:
     """SIGKILL every child still running and reap it (the ``finally`` of a test)."""
     for p in procs:

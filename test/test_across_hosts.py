@@ -86,7 +86,7 @@ def test_robot_and_server_namespaces_give_the_core_decisions(namespaces, kard,
         finally:
             e2e.kill_all(procs)                   # no child outlives the namespaces
     assert all(p.poll() is not None for p in procs)
-    assert all(p.returncode == 0 for p in procs), outs
+    assert not (failed := e2e.exit_failures(procs, outs)), failed
     actions = e2e.of_topic(records, 'actions')
     alerts = e2e.of_topic(records, 'alerts')
     lost = e2e.lost_windows(windows, records)

@@ -103,7 +103,7 @@ def test_azure_bag_through_the_graph_gives_the_core_decisions(short_bag, tmp_pat
         e2e.kill_all(procs)
     actions = e2e.of_topic(records, 'actions')
     alerts = e2e.of_topic(records, 'alerts')
-    assert all(p.returncode == 0 for p in procs), outs
+    assert not (failed := e2e.exit_failures(procs, outs)), failed
     lost = e2e.lost_windows(e2e.reference_windows(rec, frames), records)
     assert [e2e.key(a) for a in actions] == [e2e.key(a) for a in reference], \
         f'{len(lost)} windows never reached labelled_mhstp: {lost[:10]}; the bag has ' \

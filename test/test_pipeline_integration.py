@@ -196,7 +196,7 @@ def test_graph_publishes_actions_and_alerts_and_survives_bad_input(
                 'total_inputs', 'total_rejected', 'dropped_frames', 'seconds_since_input')))
     finally:
         outs = _stop(procs)
-    assert all(p.returncode == 0 for p in procs), outs
+    assert not (failed := e2e.exit_failures(procs, outs)), failed
     assert all(a['label'] in LABELS + ('unknown',) for a in actions)
     assert sorted(e2e.alert_view(a) for a in actions if a['label'] != 'unknown') == \
         e2e.raised_alerts(a for a in alerts if a['label'] != 'unknown')
