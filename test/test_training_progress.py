@@ -47,10 +47,8 @@ def test_bars_on_request_and_nothing_when_quiet():
     assert training_progress(stream=io.StringIO()) is None      # no terminal, no lines
 
 
-@pytest.mark.dataset
-@pytest.mark.slow
-def test_memoised_calibration_chooses_as_a_fresh_one_on_real_kard(datasets):
-    """3 KARD subjects, 3 actions: the memo and shared features change no figure."""
+def _kard_clips(datasets):
+    """3 KARD subjects, 3 actions: a recognizer with its window stage fitted, its clips."""
     from mhstp_ros.io.datasets import load_dataset
 
     ds = load_dataset(f'kard:{datasets / "KARD"}')
@@ -65,6 +63,14 @@ def test_memoised_calibration_chooses_as_a_fresh_one_on_real_kard(datasets):
     seqs = training_sequences(samples)
     rec.windows_.fit([q.positions for q, _ in seqs])
     clips, _ = training_clips(rec.windows_, samples, seqs)
+    return rec, clips
+
+
+@pytest.mark.dataset
+@pytest.mark.slow
+def test_memoised_calibration_chooses_as_a_fresh_one_on_real_kard(datasets):
+    """3 KARD subjects, 3 actions: the memo and shared features change no figure."""
+    rec, clips = _kard_clips(datasets)
     fresh = calibrate_segmentation(rec, clips, {}, memoise=False)
     steps: list[int] = []
     memo = calibrate_segmentation(rec, clips, {}, step=lambda: steps.append(1))
@@ -72,3 +78,33 @@ def test_memoised_calibration_chooses_as_a_fresh_one_on_real_kard(datasets):
     assert memo == fresh
     # per fold: its streams, one refit per edge, its streams without rest and their replays
     assert len(steps) == segmentation_steps(rec, clips) == 3 * (1 + 2 + 2)
+
+
+@pytest.mark.dataset
+@pytest.mark.slow
+def test_split_calibration_pairs_each_inner_model_with_its_own_fold(datasets, monkeypatch):
+    """A fold whose refit fails leaves a hole: later models keep their own fold's streams."""
+    import mhstp_ros.online.calibration as calibration
+    from mhstp_ros.errors import ConfigError
+
+    rec, clips = _kard_clips(datasets)
+    real_fit, real_split = OnlineRecognizer.fit_stages, calibration._calibrate_split
+    edges_seen: list[int] = []
+    paired: list[int] = []
+
+    def fit_failing_on_fold_0(self, train, edge, cache):
+        first = edge not in edges_seen
+        edges_seen.append(edge)
+        if first:                                  # fold 0 of every n_edge candidate
+            raise ConfigError('every window of the fold labelled neutral (forced)')
+        return real_fit(self, train, edge, cache)
+
+    def spy(rec, clips, folds, cache, rules, models, levels, step):
+        paired.extend(index for index, _, _ in models)
+        return real_split(rec, clips, folds, cache, rules, models, levels, step)
+
+    monkeypatch.setattr(OnlineRecognizer, 'fit_stages', fit_failing_on_fold_0)
+    monkeypatch.setattr(calibration, '_calibrate_split', spy)
+    (_, _, _, _), report = calibrate_segmentation(rec, clips, {})
+    assert report['by'] == 'subject' and 'split' in report
+    assert paired == [1, 2]

@@ -198,7 +198,8 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
             seg, n_edge=edge, n_edge_candidates=(), confirm_candidates=(),
             min_run_candidates=(),
             neutral_max_samples=min(seg.neutral_max_samples, INNER_NEUTRAL_SAMPLES)))
-        for fold, fold_streams in counted(zip(folds, streams, strict=True), step):
+        for f, (fold, fold_streams) in enumerate(
+                counted(zip(folds, streams, strict=True), step)):
             held = set(fold.tolist())
             train = [clip for i, clip in enumerate(clips) if i not in held]
             inner = rec.inner_model(inner_cfg)
@@ -210,8 +211,8 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
             except ConfigError:          # e.g. every window of a fold labelled neutral
                 continue
             if len(levels) > 1:
-                inner_models.setdefault(edge, []).append((len(inner_models.get(edge, [])),
-                                                          inner, fold_streams))
+                # the fold's own index: a fold whose refit failed leaves a hole
+                inner_models.setdefault(edge, []).append((f, inner, fold_streams))
             # the neutral scores depend on the model only: once per stream, not per
             # session setting
             scores_of = [inner.neutral_scores(np.stack(vecs))
