@@ -42,7 +42,7 @@ from mhstp_ros.offline.config import (
 
 __all__ = [
     'DEFAULT_CELLS', 'MODES', 'ROUTINGS', 'STAGE2_CLASSIFIERS', 'STAGE2_FEATURES',
-    'ROUTING_CANDIDATES', 'WindowConfig', 'SegmentationConfig',
+    'ROUTING_CANDIDATES', 'SPLIT_ON', 'WindowConfig', 'SegmentationConfig',
     'GraphConfig', 'RoutingConfig', 'Stage2Config', 'NoveltyConfig', 'PointsConfig',
     'OnlineConfig', 'PRESETS', 'TRAINING_ONLY_SECTIONS', 'preset',
 ]
@@ -57,6 +57,8 @@ STAGE2_CLASSIFIERS: tuple[str, ...] = ('cosine', 'svm', 'rbf')
 #: recogniser) or its short MH-STPs superposed (thesis Figure 33).
 STAGE2_FEATURES: tuple[str, ...] = ('batch', 'superposed')
 ROUTINGS: tuple[str, ...] = ('calibrated', 'threshold')
+#: Where the run split cuts (``segmentation.split_on``): neutral-score dips, motion minima.
+SPLIT_ON: tuple[str, ...] = ('neutral', 'motion')
 #: Relative thresholds ``routing.method='calibrated'`` chooses from; ``inf`` sends every run
 #: to stage 2.
 ROUTING_CANDIDATES: tuple[float, ...] = (1.0, 10.0, 100.0, 1e3, 1e4, 1e6, math.inf)
@@ -97,12 +99,19 @@ class SegmentationConfig:
         confirm_windows, confirm_candidates: neutral windows that end a run.
         min_run_windows, min_run_candidates: shortest run (windows) that is decided.
         max_run_windows: a run this long is decided at once (bounds memory per body).
-        split: also cut a run where two actions follow one another without rest: at a dip
-            of the neutral SVM's score inside the run (:mod:`mhstp_ros.online.run_split`);
-            the thesis (false) cuts at neutral poses only.
-        split_level, split_level_candidates: the least neutral score (SVM decision
-            function, > 0 neutral; three-window mean) of a dip that cuts a run; with
-            candidates, they and no split are searched.
+        split: also cut a run where two actions follow one another without rest
+            (:mod:`mhstp_ros.online.run_split`); the thesis (false) cuts at neutral poses
+            only.
+        split_on: where a run is cut: ``neutral``, at a dip of the neutral SVM's score
+            inside the run; ``motion``, at a motion minimum (the body slows down between two
+            repetitions of a gesture; windows need their frames, ``stage2.features``
+            ``batch``).
+        split_level, split_level_candidates: ``split_on`` ``neutral``: the least neutral
+            score (SVM decision function, > 0 neutral; three-window mean) of a dip that cuts
+            a run; with candidates, they and no split are searched.
+        split_speed, split_speed_candidates: ``split_on`` ``motion``: the fastest mean joint
+            speed (m/s, three-window mean) of a minimum that cuts a run; with candidates,
+            they and no split are searched.
         neutral_classes: classes whose every window is neutral (e.g. ``stand_still``).
         neutral_dim: PCA dimension before the SVM.
         neutral_max_samples: the SVM is fitted on a stratified sample of at most this many
@@ -120,6 +129,9 @@ class SegmentationConfig:
     split: bool = True
     split_level: float = 0.0
     split_level_candidates: tuple[float, ...] = (0.25, 0.0, -0.25)
+    split_on: str = 'neutral'
+    split_speed: float = 0.15
+    split_speed_candidates: tuple[float, ...] = (0.15, 0.1)
     neutral_classes: tuple[str, ...] = ()
     neutral_dim: int = 20
     neutral_max_samples: int = 3000
@@ -342,6 +354,17 @@ class OnlineConfig:
                               f'finite numbers, got {levels}')
         s.split_level = float(s.split_level)
         s.split_level_candidates = tuple(float(v) for v in s.split_level_candidates)
+        _choice('segmentation.split_on', s.split_on, SPLIT_ON)
+        speeds = (s.split_speed, *s.split_speed_candidates)
+        if any(isinstance(v, bool) or not isinstance(v, numbers.Real) or not math.isfinite(v)
+               or v <= 0 for v in speeds):
+            raise ConfigError(f'segmentation.split_speed and split_speed_candidates must be '
+                              f'positive speeds (m/s), got {speeds}')
+        s.split_speed = float(s.split_speed)
+        s.split_speed_candidates = tuple(float(v) for v in s.split_speed_candidates)
+        if s.split and s.split_on == 'motion' and s2.features != 'batch':
+            raise ConfigError("segmentation.split_on 'motion' needs the windows' frames: "
+                              f"stage2.features 'batch', got {s2.features!r}")
         s.neutral_classes = tuple(str(x) for x in s.neutral_classes)
         _at_least('graph.dim', g.dim, 1)
         _at_least('graph.n_poses', g.n_poses, 1)

@@ -363,10 +363,20 @@ class OnlineRecognizer:
 
 
 def _without_split(meta: dict, arrays: dict[str, np.ndarray]) -> None:
-    """A model file from before the run split: add its settings, switched off, in place."""
+    """A model file from before the run split (or the motion split): add its settings.
+
+    In place; a file without the split gets it switched off, one without ``split_on`` the
+    neutral-score split it was trained with.
+    """
     config = meta.get('config')
     seg = config.get('segmentation') if isinstance(config, dict) else None
-    if not isinstance(seg, dict) or 'split' in seg:
+    if not isinstance(seg, dict):
         return
-    seg.update(split=False, split_level=0.0, split_level_candidates=[])
+    if 'split' in seg and 'split_on' not in seg:
+        # written before the motion split: its runs were cut at neutral-score dips
+        seg.update(split_on='neutral', split_speed=0.15, split_speed_candidates=[])
+    if 'split' in seg:
+        return
+    seg.update(split=False, split_level=0.0, split_level_candidates=[], split_on='neutral',
+               split_speed=0.15, split_speed_candidates=[])
     arrays.setdefault('segmentation__split_level_', np.array(math.nan))

@@ -12,8 +12,13 @@ waits until ``min_part`` non-neutral windows follow the dip too, so the tail of 
 after a pause is never cut off as a fragment of its own; then the part before the dip is
 decided at once, a few windows after the boundary instead of after the next rest.
 
-The splitter needs only each window's vector, so every holder of the same windows (the
-segmenter and the classifier node, or one session) cuts the same runs.
+A :class:`MotionSplitter` marks each window with its motion instead (minus the mean joint
+speed of its frames) and cuts at a motion minimum: repetitions of one gesture performed in a
+row pass no rest pose between them, but the body slows down where one ends and the next
+begins. The same dip rule applies, with the level a speed (m/s) a minimum must stay under.
+
+A splitter needs only each window's vector (or frames), so every holder of the same windows
+(the segmenter and the classifier node, or one session) cuts the same runs.
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-__all__ = ['RunSplitter']
+__all__ = ['MotionSplitter', 'RunSplitter', 'window_speed']
 
 
 class RunSplitter:
@@ -51,6 +56,13 @@ class RunSplitter:
         """The value the tracker keeps for one window (its neutral score)."""
         return float(self.score(np.asarray(vec)[None])[0])
 
+    def mark_window(self, win, vec: np.ndarray, score: float | None = None) -> float:
+        """:meth:`mark` of a :class:`~mhstp_ros.core.streaming.ShortWindow` with its vector.
+
+        ``score``: the window's neutral score when already computed.
+        """
+        return self.mark(vec) if score is None else float(score)
+
     def split_point(self, marks: Sequence[float], kept: Sequence[int]) -> int | None:
         """Index of the window where the open run splits, or ``None``.
 
@@ -76,3 +88,54 @@ class RunSplitter:
             if sum(1 for k in kept if k < d) >= self.min_part:
                 return d
         return None
+
+
+def window_speed(positions: np.ndarray | None, times: np.ndarray | None) -> float:
+    """Mean joint speed (m/s) over a window's frames, ``nan`` without two finite frames.
+
+    Per pair of successive frames, the mean over the joints tracked in both of their
+    displacement over the time between them; the median over the pairs (one jittery frame
+    does not make a window fast).
+    """
+    if positions is None or times is None or len(times) < 2:
+        return math.nan
+    p = np.asarray(positions, dtype=np.float64)
+    dt = np.diff(np.asarray(times, dtype=np.float64))
+    step = np.linalg.norm(np.diff(p, axis=0), axis=2)          # (F-1, J)
+    ok = np.isfinite(step) & (dt[:, None] > 0)
+    n = ok.sum(axis=1)
+    good = n > 0
+    if not good.any():
+        return math.nan
+    mean = np.where(ok, step, 0.0).sum(axis=1)[good] / n[good] / dt[good]
+    return float(np.median(mean))
+
+
+class MotionSplitter(RunSplitter):
+    """Cut an open run at a motion minimum (see the module docstring).
+
+    A window's mark is minus its :func:`window_speed`, so a dip is a local speed minimum;
+    ``max_speed`` (m/s) is the fastest a cut window may be (three-window mean). Windows
+    must carry their frames (the engine's ``keep_frames``); a window without them is marked
+    as fast (never a cut).
+
+    Args:
+        max_speed: the fastest (three-window mean) speed of a motion minimum that cuts.
+        min_part, settle: as :class:`RunSplitter`.
+    """
+
+    def __init__(self, *, max_speed: float, min_part: int, settle: int = 2):
+        if not math.isfinite(max_speed) or max_speed <= 0:
+            raise ValueError(f'max_speed must be a positive speed (m/s), got {max_speed}')
+        super().__init__(self._no_score, level=-float(max_speed), min_part=min_part,
+                         settle=settle)
+        self.max_speed = float(max_speed)
+
+    @staticmethod
+    def _no_score(vecs: np.ndarray) -> np.ndarray:
+        raise TypeError('a MotionSplitter marks windows by their frames (mark_window)')
+
+    def mark_window(self, win, vec: np.ndarray, score: float | None = None) -> float:
+        """Minus the window's :func:`window_speed` (``-inf`` without frames)."""
+        v = window_speed(getattr(win, 'positions', None), getattr(win, 'times', None))
+        return -v if math.isfinite(v) else -math.inf

@@ -146,8 +146,7 @@ class RunTracker:
             if run is not None:
                 run.pending.append(win)
                 if split is not None:
-                    run.pending_marks.append(split.mark(vec) if score is None
-                                             else float(score))
+                    run.pending_marks.append(split.mark_window(win, vec, score))
                 if len(run.pending) >= self.confirm_windows:
                     return self._end(body, st, win.t_end, 'neutral')
             else:
@@ -161,7 +160,7 @@ class RunTracker:
                 st.recent.clear()
         if split is not None:
             run.marks.extend(run.pending_marks)
-            run.marks.append(split.mark(vec) if score is None else float(score))
+            run.marks.append(split.mark_window(win, vec, score))
             run.pending_marks.clear()
         for w in (*run.pending, win):   # a neutral blip inside the action: history only
             run.raws.append(compact_window(w.raw))

@@ -4,8 +4,9 @@
 many edge windows of a training clip are labelled neutral (``n_edge_``), how many neutral
 windows end a run (``confirm_windows_``) and the shortest run that is decided
 (``min_run_windows_``); :mod:`mhstp_ros.online.calibration` chooses them on inner folds.
-With ``split`` on, the least neutral score of a dip that cuts a run between two actions
-without rest (``split_level_``, :mod:`mhstp_ros.online.run_split`) is fitted too.
+With ``split`` on, the parameter of the run split between two actions without rest
+(``split_level_``, :mod:`mhstp_ros.online.run_split`) is fitted too: the least neutral score
+of a dip (``split_on`` ``neutral``) or the fastest speed of a motion minimum (``motion``).
 :meth:`Segmenter.new_tracker` makes the live per-body state
 (:class:`~mhstp_ros.online.runs.RunTracker`).
 """
@@ -26,7 +27,7 @@ from mhstp_ros.learn.neutral import (
     window_speeds,
 )
 from mhstp_ros.online.config import SegmentationConfig
-from mhstp_ros.online.run_split import RunSplitter
+from mhstp_ros.online.run_split import MotionSplitter, RunSplitter
 from mhstp_ros.online.runs import RunTracker
 from mhstp_ros.online.state import FittedState
 from mhstp_ros.online.training import TrainingClip
@@ -47,8 +48,8 @@ class Segmenter(FittedState):
 
     Fitted state: ``neutral_`` (:class:`~mhstp_ros.learn.neutral.NeutralPoseClassifier`),
     ``n_edge_``, ``confirm_windows_``, ``min_run_windows_``, ``split_level_`` (``nan``: runs
-    are not split) and ``segmentation_cv_`` (the calibration report, ``None`` when every
-    value was fixed).
+    are not split; with ``split_on`` ``motion`` a speed in m/s) and ``segmentation_cv_``
+    (the calibration report, ``None`` when every value was fixed).
     """
 
     FITTED = ('n_edge_', 'confirm_windows_', 'min_run_windows_', 'split_level_')
@@ -115,15 +116,18 @@ class Segmenter(FittedState):
     def split_candidates(self) -> list[float]:
         """Candidate ``split_level`` values, ``nan`` for no split.
 
-        ``split`` off: no split only; no ``split_level_candidates``: ``split_level`` only;
-        otherwise the candidates and no split, which the calibration weighs alike.
+        ``split`` off: no split only; no candidates: ``split_level`` (``split_on``
+        ``motion``: ``split_speed``) only; otherwise the candidates and no split, which the
+        calibration weighs alike.
         """
         c = self.config
         if not c.split:
             return [math.nan]
-        if not c.split_level_candidates:
-            return [float(c.split_level)]
-        return [*(float(v) for v in c.split_level_candidates), math.nan]
+        motion = c.split_on == 'motion'
+        candidates = c.split_speed_candidates if motion else c.split_level_candidates
+        if not candidates:
+            return [float(c.split_speed if motion else c.split_level)]
+        return [*(float(v) for v in candidates), math.nan]
 
     def set_rules(self, rules: tuple[int, int, int], report: dict | None,
                   split_level: float | None = None) -> Segmenter:
@@ -158,9 +162,13 @@ class Segmenter(FittedState):
         self.check_fitted()
         min_run = int(min_run_windows or self.min_run_windows_)
         level = self.split_level_ if split_level is None else float(split_level)
-        splitter = None if math.isnan(level) else RunSplitter(
-            self.neutral_.decision_function, level=level, min_part=min_run,
-            settle=SPLIT_SETTLE)
+        if math.isnan(level):
+            splitter = None
+        elif self.config.split_on == 'motion':
+            splitter = MotionSplitter(max_speed=level, min_part=min_run, settle=SPLIT_SETTLE)
+        else:
+            splitter = RunSplitter(self.neutral_.decision_function, level=level,
+                                   min_part=min_run, settle=SPLIT_SETTLE)
         tracker = RunTracker(
             confirm_windows=int(confirm_windows or self.confirm_windows_),
             min_run_windows=min_run,
