@@ -8,9 +8,11 @@ live sessions whose run splitter differs: the model's own (neutral-score dips), 
 at each tolerance, counting and latency per variant. The reported test subjects are never
 read.
 
-    python scripts/explore_repetitions.py /path/to/MSRC-12 motion=0.1/2/2,0.15/4/2 [gap=0]
+    python scripts/explore_repetitions.py /path/to/MSRC-12 motion=0.1/2/2/2,0.15/2/2/6 [gap=0]
 
-``motion=SPEED/MIN_PART/SETTLE,...``: motion splitters to compare (``max_speed`` m/s);
+``motion=SPEED/MIN_PART/SETTLE/MIN_BEFORE[/both],...``: motion splitters to compare
+(``max_speed`` m/s; ``both``: cut where it or the model's own splitter would);
+``model=KEY``: the development model file ``out/dev_KEY.npz`` (fitted when missing);
 with an interval dataset (e.g. ``kard:``) the test clips become streams with ``gap`` s
 between them.
 """
@@ -32,15 +34,37 @@ from mhstp_ros.online.recognizer import OnlineRecognizer
 from mhstp_ros.online.run_split import MotionSplitter
 
 
+class EitherSplitter:
+    """Cut where either of two splitters would (marks: pairs)."""
+
+    def __init__(self, a, b):
+        self.a, self.b = a, b
+
+    def mark_window(self, win, vec, score=None):
+        return (self.a.mark_window(win, vec, score), self.b.mark_window(win, vec, score))
+
+    def split_point(self, marks, kept):
+        cuts = [c for c in (self.a.split_point([m[0] for m in marks], kept),
+                            self.b.split_point([m[1] for m in marks], kept)) if c is not None]
+        return min(cuts) if cuts else None
+
+
 def session(rec: OnlineRecognizer, variant: tuple | None | str):
-    """A session with the model's splitter (``'model'``), none (``None``) or a motion one."""
+    """A session with the model's splitter (``'model'``), none (``None``) or a motion one.
+
+    A motion variant with a fifth entry (``both``) cuts where either the model's splitter
+    or the motion one would.
+    """
     if variant == 'model':
         return rec.new_session()
     s = rec.new_session(split_level=math.nan)
     if variant is not None:
-        speed, min_part, settle = variant
-        s.segments.tracker.splitter = MotionSplitter(max_speed=speed, min_part=min_part,
-                                                     settle=settle)
+        speed, min_part, settle, before = variant[:4]
+        motion = MotionSplitter(max_speed=speed, min_part=min_part, settle=settle,
+                                min_before=before)
+        if len(variant) > 4:
+            motion = EitherSplitter(rec.new_tracker().splitter, motion)
+        s.segments.tracker.splitter = motion
     return s
 
 
@@ -61,8 +85,8 @@ def main(argv: list[str]) -> int:
     variants: list = ['model', None]
     for item in opts.get('motion', '').split(','):
         if item:
-            v, m, s = item.split('/')
-            variants.append((float(v), int(m), int(s)))
+            v, m, s, b, *both = item.split('/')
+            variants.append((float(v), int(m), int(s), int(b), *both))
     fit, test = development_data(spec)
     rec = dev_model(opts.get('model', spec), fit)     # model=KEY: out/dev_KEY.npz
     print('model rules:', {k: rec.train_info_.get(k) for k in
@@ -89,7 +113,8 @@ def main(argv: list[str]) -> int:
                 got.update(d.label for d in out)
                 got['(true)'] += sum(t[0] == lab for t in st.truth)
         name = var if isinstance(var, str) else 'no split' if var is None else \
-            'motion {:g}/{}/{}'.format(*var)
+            'motion {:g}/{}/{}/{}'.format(*var) + (' or the model split' if len(var) > 4
+                                                   else '')
         print(summary(name, res), flush=True)
         if 'classes' in opts:
             print(format_streams([res]))

@@ -66,6 +66,19 @@ def test_a_minimum_faster_than_max_speed_or_too_close_to_the_start_does_not_cut(
     assert [r.reason for r in _feed(_tracker(0.3, min_part=7), SPEEDS)] == ['neutral']
 
 
+def test_min_before_asks_a_longer_part_before_the_minimum_only():
+    # 6 non-neutral windows before the minimum at window 8 (2-6 fast, 7 slowing down)
+    assert [r.reason for r in _feed(RunTracker(
+        confirm_windows=2, min_run_windows=3, max_run_windows=200,
+        splitter=MotionSplitter(max_speed=0.3, min_part=3, min_before=7)), SPEEDS)] == \
+        ['neutral']
+    runs = _feed(RunTracker(confirm_windows=2, min_run_windows=3, max_run_windows=200,
+                            splitter=MotionSplitter(max_speed=0.3, min_part=3, min_before=6)),
+                 SPEEDS)
+    assert [r.reason for r in runs] == ['split', 'neutral']
+    assert runs[0].t_decided == _window(11, 0).t_end
+
+
 def test_windows_without_frames_never_cut_and_bad_speeds_are_refused():
     split = MotionSplitter(max_speed=0.3, min_part=2)
     bare = ShortWindow(0, np.zeros((2, 2, 2), dtype=np.float32), 0.0, 0.1, 5, 0)
@@ -151,3 +164,52 @@ def test_split_on_is_validated_and_a_file_without_it_loads_with_the_neutral_spli
     assert old.config.segmentation.split_on == 'neutral'
     splitter = old.new_tracker().splitter
     assert isinstance(splitter, RunSplitter) and not isinstance(splitter, MotionSplitter)
+
+
+def test_the_node_chain_through_the_message_codec_cuts_as_the_session(motion_model,
+                                                                      tmp_path):
+    # the segmenter and the classifier nodes each hold a copy of the model and see the
+    # windows (with their frames) through the short_mhstp codec: the same motion cuts
+    from rosbags.typesys import Stores, get_typestore
+    from test_online import _run
+    from test_run_split import _back_to_back
+
+    from mhstp_ros.core.stage_messages import WINDOW, WindowMessage
+    from mhstp_ros.msg_adapters.short_mhstp import (
+        CloudClasses,
+        decode_window_message,
+        encode_window_message,
+    )
+    from mhstp_ros.online.feeds import RunDecider, SegmentFeed, WindowFeed
+    from mhstp_ros.online.recognizer import OnlineRecognizer
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    classes = CloudClasses.for_rosbags(store)
+    cloud = 'sensor_msgs/msg/PointCloud2'
+
+    def wire(m):
+        if m.window is None:
+            return m
+        shapes = [m.window.raw.shape, *(e.shape for e in m.window.extra)]
+        msg = store.deserialize_cdr(store.serialize_cdr(encode_window_message(m, classes),
+                                                        cloud), cloud)
+        return decode_window_message(msg, shapes)
+
+    path = motion_model.save(tmp_path / 'm.npz')
+    features, segmenter, classifier = (OnlineRecognizer.load(path) for _ in range(3))
+    feed, seg, cls = WindowFeed(features), SegmentFeed(segmenter), SegmentFeed(classifier)
+    decider = RunDecider(classifier)
+    pos, times, _ = _back_to_back(np.random.default_rng(3))
+    out = []
+    for t, p in zip(times, pos, strict=True):
+        for m in feed.push(0, float(t), p):
+            m = wire(m)
+            neutral = seg.classify(m.window)[1] if m.kind == WINDOW else None
+            seg.feed(m, neutral)
+            out += decider.decide(cls.feed(wire(WindowMessage(m.kind, m.body, m.t, m.window,
+                                                              neutral)), neutral)[0])
+    out += decider.decide(cls.flush_all(float(times[-1]))[0])
+    session = _run(motion_model.new_session(), pos, times)
+    assert any(d.reason.startswith('split') for d in out)
+    assert [(d.label, d.t_start, d.t_end, d.t_decided, d.reason) for d in out] == \
+        [(d.label, d.t_start, d.t_end, d.t_decided, d.reason) for d in session]

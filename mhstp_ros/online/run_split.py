@@ -41,16 +41,20 @@ class RunSplitter:
         min_part: non-neutral windows each part needs: the cut is made when the part
             after the dip has them.
         settle: windows either side a dip must top.
+        min_before: non-neutral windows the part before the dip needs (``None``:
+            ``min_part``); the part after it still needs ``min_part`` (the decision waits
+            for them).
     """
 
     def __init__(self, score: Callable[[np.ndarray], np.ndarray], *, level: float,
-                 min_part: int, settle: int = 2):
+                 min_part: int, settle: int = 2, min_before: int | None = None):
         if not math.isfinite(level):
             raise ValueError(f'level must be finite, got {level}')
         self.score = score
         self.level = float(level)
         self.min_part = max(1, int(min_part))
         self.settle = max(1, int(settle))
+        self.min_before = self.min_part if min_before is None else max(1, int(min_before))
 
     def mark(self, vec: np.ndarray) -> float:
         """The value the tracker keeps for one window (its neutral score)."""
@@ -73,7 +77,7 @@ class RunSplitter:
         """
         s = self.settle
         need = max(s, self.min_part)
-        if len(kept) < self.min_part + need:
+        if len(kept) < self.min_before + need:
             return None
         # a dip becomes a cut when the need-th non-neutral window after it arrives: only
         # the windows between the last need + 1 non-neutral ones are new candidates
@@ -85,7 +89,7 @@ class RunSplitter:
             v = smooth(d)
             if v < self.level or any(smooth(j) > v for j in range(max(0, d - s), d + s + 1)):
                 continue
-            if sum(1 for k in kept if k < d) >= self.min_part:
+            if sum(1 for k in kept if k < d) >= self.min_before:
                 return d
         return None
 
@@ -121,14 +125,15 @@ class MotionSplitter(RunSplitter):
 
     Args:
         max_speed: the fastest (three-window mean) speed of a motion minimum that cuts.
-        min_part, settle: as :class:`RunSplitter`.
+        min_part, settle, min_before: as :class:`RunSplitter`.
     """
 
-    def __init__(self, *, max_speed: float, min_part: int, settle: int = 2):
+    def __init__(self, *, max_speed: float, min_part: int, settle: int = 2,
+                 min_before: int | None = None):
         if not math.isfinite(max_speed) or max_speed <= 0:
             raise ValueError(f'max_speed must be a positive speed (m/s), got {max_speed}')
         super().__init__(self._no_score, level=-float(max_speed), min_part=min_part,
-                         settle=settle)
+                         settle=settle, min_before=min_before)
         self.max_speed = float(max_speed)
 
     @staticmethod
