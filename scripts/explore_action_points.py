@@ -8,6 +8,7 @@ the development-test subjects' recordings are replayed frame by frame: action-po
 0.25 / 0.5 / 1 / 2 s, counting (decisions / true repetitions) and the latency to the point.
 ``rules=N_EDGE/CONFIRM/MIN_RUN`` fixes the run segmentation instead of calibrating it on
 inner folds (several times faster; the same rules for every candidate).
+``set=KEY=VALUE``: a config override for every candidate (as ``--set``).
 
     python scripts/explore_action_points.py /path/to/MSRC-12 rules=2/2/2 1.5/0.25 inf/0.25
 """
@@ -21,6 +22,7 @@ import time
 
 from _development import development_data
 
+from mhstp_ros.configuration import apply_overrides
 from mhstp_ros.core.skeleton import Dataset
 from mhstp_ros.evaluation.stream_detection import (
     TOLERANCES_S,
@@ -37,8 +39,10 @@ DEFAULT_CANDIDATES = ('1.5/0.25', 'inf/0.25', '1/0.25', '1.5/0.5')
 def main(argv: list[str]) -> int:
     spec = argv[0] if argv else '../shared/datasets/MSRC-12'
     rules = [a for a in argv[1:] if a.startswith('rules=')]
-    candidates = [a for a in argv[1:] if not a.startswith('rules=')] or list(DEFAULT_CANDIDATES)
-    base = OnlineConfig()
+    sets = [a[len('set='):] for a in argv[1:] if a.startswith('set=')]
+    candidates = [a for a in argv[1:] if not a.startswith(('rules=', 'set='))] \
+        or list(DEFAULT_CANDIDATES)
+    base = apply_overrides(OnlineConfig(), sets)
     if rules:
         edge, confirm, min_run = (int(v) for v in rules[-1][len('rules='):].split('/'))
         base.segmentation = dataclasses.replace(

@@ -79,6 +79,26 @@ def test_min_before_asks_a_longer_part_before_the_minimum_only():
     assert runs[0].t_decided == _window(11, 0).t_end
 
 
+def test_either_splitter_cuts_at_the_earlier_of_a_dip_and_a_motion_minimum():
+    from mhstp_ros.online.run_split import EitherSplitter, RunSplitter
+
+    def score(vecs):
+        return np.asarray(vecs)[:, 0]
+
+    # the neutral score dips at window 12, the motion minimum is at window 8
+    scores = [1, 1] + [-2] * 9 + [-0.2, 0.6, -0.2] + [-2] * 4 + [1, 1, 1]
+    speeds = SPEEDS[:15] + [0.6, 0.7, 0.8, 0, 0, 0]
+    both = EitherSplitter(RunSplitter(score, level=0.0, min_part=3),
+                          MotionSplitter(max_speed=0.3, min_part=3))
+    tracker = RunTracker(confirm_windows=2, min_run_windows=3, max_run_windows=200,
+                         splitter=both)
+    runs = []
+    for i, (sc, v) in enumerate(zip(scores, speeds, strict=True)):
+        runs += tracker.push_window(0, _window(i, v), np.array([sc, 0.0]), sc > 0)
+    assert [r.reason for r in runs] == ['split', 'split', 'neutral']
+    assert [r.t_start for r in runs[1:]] == [_window(8, 0).t_start, _window(12, 0).t_start]
+
+
 def test_windows_without_frames_never_cut_and_bad_speeds_are_refused():
     split = MotionSplitter(max_speed=0.3, min_part=2)
     bare = ShortWindow(0, np.zeros((2, 2, 2), dtype=np.float32), 0.0, 0.1, 5, 0)
@@ -164,6 +184,22 @@ def test_split_on_is_validated_and_a_file_without_it_loads_with_the_neutral_spli
     assert old.config.segmentation.split_on == 'neutral'
     splitter = old.new_tracker().splitter
     assert isinstance(splitter, RunSplitter) and not isinstance(splitter, MotionSplitter)
+
+
+def test_split_on_both_builds_both_splitters(motion_model):
+    import copy
+
+    from mhstp_ros.online.run_split import EitherSplitter, RunSplitter
+
+    seg = copy.deepcopy(motion_model.segmenter_)
+    seg.config.split_on = 'both'
+    seg.split_level_ = 0.0
+    split = seg.new_tracker().splitter
+    assert isinstance(split, EitherSplitter)
+    assert type(split.first) is RunSplitter and split.first.level == 0.0
+    assert isinstance(split.second, MotionSplitter)
+    assert split.second.max_speed == seg.config.split_speed
+    assert seg.new_tracker(split_level=math.nan).splitter is None
 
 
 def test_the_node_chain_through_the_message_codec_cuts_as_the_session(motion_model,

@@ -57,8 +57,9 @@ STAGE2_CLASSIFIERS: tuple[str, ...] = ('cosine', 'svm', 'rbf')
 #: recogniser) or its short MH-STPs superposed (thesis Figure 33).
 STAGE2_FEATURES: tuple[str, ...] = ('batch', 'superposed')
 ROUTINGS: tuple[str, ...] = ('calibrated', 'threshold')
-#: Where the run split cuts (``segmentation.split_on``): neutral-score dips, motion minima.
-SPLIT_ON: tuple[str, ...] = ('neutral', 'motion')
+#: Where the run split cuts (``segmentation.split_on``): neutral-score dips, motion minima,
+#: or either.
+SPLIT_ON: tuple[str, ...] = ('neutral', 'motion', 'both')
 #: Relative thresholds ``routing.method='calibrated'`` chooses from; ``inf`` sends every run
 #: to stage 2.
 ROUTING_CANDIDATES: tuple[float, ...] = (1.0, 10.0, 100.0, 1e3, 1e4, 1e6, math.inf)
@@ -105,13 +106,13 @@ class SegmentationConfig:
         split_on: where a run is cut: ``neutral``, at a dip of the neutral SVM's score
             inside the run; ``motion``, at a motion minimum (the body slows down between two
             repetitions of a gesture; windows need their frames, ``stage2.features``
-            ``batch``).
-        split_level, split_level_candidates: ``split_on`` ``neutral``: the least neutral
-            score (SVM decision function, > 0 neutral; three-window mean) of a dip that cuts
-            a run; with candidates, they and no split are searched.
-        split_speed, split_speed_candidates: ``split_on`` ``motion``: the fastest mean joint
-            speed (m/s, three-window mean) of a minimum that cuts a run; with candidates,
-            they and no split are searched.
+            ``batch``); ``both``, at either (the level searched, ``split_speed`` fixed).
+        split_level, split_level_candidates: ``split_on`` ``neutral`` or ``both``: the
+            least neutral score (SVM decision function, > 0 neutral; three-window mean) of a
+            dip that cuts a run; with candidates, they and no split are searched.
+        split_speed, split_speed_candidates: ``split_on`` ``motion`` (``split_speed`` also
+            ``both``): the fastest mean joint speed (m/s, three-window mean) of a minimum
+            that cuts a run; with candidates, they and no split are searched.
         neutral_classes: classes whose every window is neutral (e.g. ``stand_still``).
         neutral_dim: PCA dimension before the SVM.
         neutral_max_samples: the SVM is fitted on a stratified sample of at most this many
@@ -130,7 +131,7 @@ class SegmentationConfig:
     split_level: float = 0.0
     split_level_candidates: tuple[float, ...] = (0.25, 0.0, -0.25)
     split_on: str = 'neutral'
-    split_speed: float = 0.15
+    split_speed: float = 0.1
     split_speed_candidates: tuple[float, ...] = (0.15, 0.1)
     neutral_classes: tuple[str, ...] = ()
     neutral_dim: int = 20
@@ -362,9 +363,9 @@ class OnlineConfig:
                               f'positive speeds (m/s), got {speeds}')
         s.split_speed = float(s.split_speed)
         s.split_speed_candidates = tuple(float(v) for v in s.split_speed_candidates)
-        if s.split and s.split_on == 'motion' and s2.features != 'batch':
-            raise ConfigError("segmentation.split_on 'motion' needs the windows' frames: "
-                              f"stage2.features 'batch', got {s2.features!r}")
+        if s.split and s.split_on != 'neutral' and s2.features != 'batch':
+            raise ConfigError(f"segmentation.split_on {s.split_on!r} needs the windows' "
+                              f"frames: stage2.features 'batch', got {s2.features!r}")
         s.neutral_classes = tuple(str(x) for x in s.neutral_classes)
         _at_least('graph.dim', g.dim, 1)
         _at_least('graph.n_poses', g.n_poses, 1)

@@ -17,6 +17,9 @@ speed of its frames) and cuts at a motion minimum: repetitions of one gesture pe
 row pass no rest pose between them, but the body slows down where one ends and the next
 begins. The same dip rule applies, with the level a speed (m/s) a minimum must stay under.
 
+A :class:`EitherSplitter` cuts where the first of two splitters would (``split_on``
+``both``: a neutral-score dip or a motion minimum).
+
 A splitter needs only each window's vector (or frames), so every holder of the same windows
 (the segmenter and the classifier node, or one session) cuts the same runs.
 """
@@ -28,7 +31,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-__all__ = ['MotionSplitter', 'RunSplitter', 'window_speed']
+__all__ = ['EitherSplitter', 'MotionSplitter', 'RunSplitter', 'window_speed']
 
 
 class RunSplitter:
@@ -144,3 +147,27 @@ class MotionSplitter(RunSplitter):
         """Minus the window's :func:`window_speed` (``-inf`` without frames)."""
         v = window_speed(getattr(win, 'positions', None), getattr(win, 'times', None))
         return -v if math.isfinite(v) else -math.inf
+
+
+class EitherSplitter:
+    """Cut where either of two splitters would; the earlier cut when both would.
+
+    A window's mark is the pair of the two splitters' marks.
+    """
+
+    def __init__(self, first: RunSplitter, second: RunSplitter):
+        self.first, self.second = first, second
+
+    def mark_window(self, win, vec: np.ndarray, score: float | None = None
+                    ) -> tuple[float, float]:
+        """Both splitters' marks of the window."""
+        return (self.first.mark_window(win, vec, score),
+                self.second.mark_window(win, vec, score))
+
+    def split_point(self, marks: Sequence[tuple[float, float]], kept: Sequence[int]
+                    ) -> int | None:
+        """The earlier of the two splitters' cuts (:meth:`RunSplitter.split_point`)."""
+        cuts = [c for c in (self.first.split_point([m[0] for m in marks], kept),
+                            self.second.split_point([m[1] for m in marks], kept))
+                if c is not None]
+        return min(cuts) if cuts else None

@@ -6,7 +6,8 @@ windows end a run (``confirm_windows_``) and the shortest run that is decided
 (``min_run_windows_``); :mod:`mhstp_ros.online.calibration` chooses them on inner folds.
 With ``split`` on, the parameter of the run split between two actions without rest
 (``split_level_``, :mod:`mhstp_ros.online.run_split`) is fitted too: the least neutral score
-of a dip (``split_on`` ``neutral``) or the fastest speed of a motion minimum (``motion``).
+of a dip (``split_on`` ``neutral``, and ``both``, which also cuts at motion minima of the
+configured ``split_speed``) or the fastest speed of a motion minimum (``motion``).
 :meth:`Segmenter.new_tracker` makes the live per-body state
 (:class:`~mhstp_ros.online.runs.RunTracker`).
 """
@@ -27,7 +28,7 @@ from mhstp_ros.learn.neutral import (
     window_speeds,
 )
 from mhstp_ros.online.config import SegmentationConfig
-from mhstp_ros.online.run_split import MotionSplitter, RunSplitter
+from mhstp_ros.online.run_split import EitherSplitter, MotionSplitter, RunSplitter
 from mhstp_ros.online.runs import RunTracker
 from mhstp_ros.online.state import FittedState
 from mhstp_ros.online.training import TrainingClip
@@ -123,7 +124,7 @@ class Segmenter(FittedState):
         c = self.config
         if not c.split:
             return [math.nan]
-        motion = c.split_on == 'motion'
+        motion = c.split_on == 'motion'     # 'both': the neutral level, split_speed fixed
         candidates = c.split_speed_candidates if motion else c.split_level_candidates
         if not candidates:
             return [float(c.split_speed if motion else c.split_level)]
@@ -169,6 +170,10 @@ class Segmenter(FittedState):
         else:
             splitter = RunSplitter(self.neutral_.decision_function, level=level,
                                    min_part=min_run, settle=SPLIT_SETTLE)
+            if self.config.split_on == 'both':
+                splitter = EitherSplitter(splitter, MotionSplitter(
+                    max_speed=float(self.config.split_speed), min_part=min_run,
+                    settle=SPLIT_SETTLE))
         tracker = RunTracker(
             confirm_windows=int(confirm_windows or self.confirm_windows_),
             min_run_windows=min_run,
