@@ -180,3 +180,74 @@ def test_lost_windows_end_the_run_in_progress_at_the_last_window_that_arrived(
     fresh = SegmentFeed(rec)
     assert fresh.feed(windows[cut + 2], verdicts[cut + 2])[0] == []
     assert fresh.n_missing_windows == 0
+
+
+def test_runs_decided_ahead_give_the_decisions_of_the_session(kard_stage_model):
+    """The classifier node decides a run once its inputs are final (its context windows
+    after it arrived) and publishes that outcome when the end is confirmed: the decisions
+    must be those of the session, field by field, with most of them taken from ahead."""
+    rec, _, held_out = kard_stage_model
+    frames = two_body_stream(held_out)
+    confirm = int(rec.config.stage2.context) + 1    # one window between final and confirmed
+    session = rec.new_session(keep_short_labels=KEEP, confirm_windows=confirm)
+    expected = []
+    for t, body, p in frames:
+        expected += session.push(body, t, p)
+    expected += session.flush(frames[-1][0])
+
+    feed, segments = WindowFeed(rec), SegmentFeed(rec, confirm_windows=confirm)
+    decider = RunDecider(rec, KEEP)
+    got, ahead = [], 0
+    for t, body, p in [*frames, (None, None, None)]:
+        messages = feed.push(body, t, p) if body is not None else feed.flush(frames[-1][0])
+        for m in messages:
+            runs, _ = segments.feed(m)
+            got += decider.decide(runs)
+            if not runs and m.kind == WINDOW:
+                ending = segments.tracker.ending_run(m.body)
+                if ending is not None:
+                    assert math.isnan(ending.t_decided) and ending.reason == 'neutral'
+                    ahead += decider.prepare(ending)
+
+    assert len(expected) >= 4 and len(got) == len(expected)
+    assert all(_same(a, b) for a, b in zip(got, expected, strict=True))
+    neutral_ends = sum(d.reason.startswith('neutral') for d in expected)
+    assert neutral_ends >= 2
+    assert decider.n_prepared == ahead >= neutral_ends
+    # every run that ended at its confirming neutral windows was decided ahead (none
+    # went on after its snapshot and was decided otherwise, or the count would be short)
+    assert decider.n_prepared_used >= neutral_ends
+
+
+def test_a_run_decided_ahead_that_goes_on_is_decided_afresh(kard_stage_model):
+    """A prepared outcome whose run continued (a neutral blip) is not used."""
+    rec, _, held_out = kard_stage_model
+    sample = next(s for s in held_out if s.label == 'bend')
+    seq = sample.skeleton
+    feed = WindowFeed(rec)
+    windows = [m for t, p in zip(seq.times, seq.positions, strict=True)
+               for m in feed.push(0, float(t), p) if m.kind == WINDOW]
+    segments = SegmentFeed(rec)
+    verdicts = [segments.neutral(m.window) for m in windows]
+    first_moving = verdicts.index(False)
+    decider = RunDecider(rec, KEEP)
+    tracker = SegmentFeed(rec, confirm_windows=100).tracker
+    for m, v in zip(windows[:first_moving + 1], verdicts, strict=False):
+        tracker.push_window(0, m.window, rec.window_vector(m.window.raw), v)
+    assert tracker.ending_run(0) is None          # no neutral window pending yet
+    # pretend the next windows are neutral: the run is final after `context` of them
+    n = max(int(rec.config.stage2.context), 1)
+    later = windows[first_moving + 1:first_moving + 1 + n + 1]
+    for m in later[:n]:
+        tracker.push_window(0, m.window, rec.window_vector(m.window.raw), True)
+    ending = tracker.ending_run(0)
+    assert ending is not None and decider.prepare(ending)
+    # ...but the motion goes on: the run grows, the prepared outcome no longer fits it
+    tracker.push_window(0, later[n].window, rec.window_vector(later[n].window.raw), False)
+    assert tracker.ending_run(0) is None
+    run = tracker.flush(later[n].window.t_end)[0]
+    assert len(run.raws) > len(ending.raws)
+    d = decider.decide([run])[0]
+    assert decider.n_prepared_used == 0
+    fresh = RunDecider(rec, KEEP).decide([run])[0]
+    assert _same(d, fresh)

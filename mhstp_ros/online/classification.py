@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.special import softmax
@@ -33,7 +34,15 @@ from mhstp_ros.online.stage2 import make_stage2
 from mhstp_ros.online.state import FittedState
 from mhstp_ros.online.training import array_digest
 
-__all__ = ['RunClassifier']
+__all__ = ['PreparedOutcome', 'RunClassifier']
+
+
+@dataclass(frozen=True)
+class PreparedOutcome:
+    """A run's outcome computed ahead (:meth:`RunClassifier.prepare`) and its inputs' key."""
+
+    key: tuple
+    outcome: tuple
 
 
 class RunClassifier(FittedState):
@@ -70,6 +79,8 @@ class RunClassifier(FittedState):
         self.novelty = Novelty(config.novelty)
         self.memo: dict | None = None
         self.trace: list[RunConfidence] | None = None
+        #: decisions that used a prepared outcome (:meth:`prepare`)
+        self.n_prepared_used = 0
 
     @property
     def classes_(self) -> list[str]:
@@ -122,22 +133,46 @@ class RunClassifier(FittedState):
     def decide(self, vecs: np.ndarray, raws: Sequence[np.ndarray], n_frames: Sequence[int],
                *, body: int = 0, t_start: float = math.nan, t_end: float = math.nan,
                t_decided: float = math.nan, reason: str = '',
-               extras: Sequence[tuple] = (), positions: np.ndarray | None = None) -> Decision:
-        """Classify one run (see :meth:`mhstp_ros.online.recognizer.OnlineRecognizer.decide`)."""
+               extras: Sequence[tuple] = (), positions: np.ndarray | None = None,
+               prepared: PreparedOutcome | None = None) -> Decision:
+        """Classify one run (see :meth:`mhstp_ros.online.recognizer.OnlineRecognizer.decide`).
+
+        ``prepared``: the outcome :meth:`prepare` computed ahead for a run; it is used when
+        its inputs equal this run's (by content), else ignored.
+        """
         vecs = np.atleast_2d(np.asarray(vecs, dtype=np.float64))
-        if self.memo is None:
-            out = self._outcome(vecs, raws, n_frames, extras, positions)
-        else:
+        out = None
+        if prepared is not None or self.memo is not None:
             key = self._memo_key(vecs, raws, n_frames, extras, positions)
-            out = self.memo.get(key)
-            if out is None:
-                out = self.memo[key] = self._outcome(vecs, raws, n_frames, extras, positions)
+            if prepared is not None and prepared.key == key:
+                out = prepared.outcome
+                self.n_prepared_used += 1
+            elif self.memo is not None:
+                out = self.memo.get(key)
+                if out is None:
+                    out = self.memo[key] = self._outcome(vecs, raws, n_frames, extras,
+                                                         positions)
+        if out is None:
+            out = self._outcome(vecs, raws, n_frames, extras, positions)
         fields, suffix, trace = out
         if self.trace is not None:
             self.trace.append(trace)
         return Decision(body=body, t_start=float(t_start), t_end=float(t_end),
                         t_decided=float(t_decided), reason=f'{reason}{suffix}',
                         n_windows=len(vecs), **fields)
+
+    def prepare(self, vecs: np.ndarray, raws: Sequence[np.ndarray], n_frames: Sequence[int],
+                *, extras: Sequence[tuple] = (),
+                positions: np.ndarray | None = None) -> PreparedOutcome:
+        """The outcome of a run decided ahead, for :meth:`decide` (``prepared=``).
+
+        What a run is decided as depends only on these inputs (not on its times or why it
+        ended), so a run whose inputs are final before its end is confirmed can be decided
+        while the confirmation is awaited; :meth:`decide` then only checks the inputs.
+        """
+        vecs = np.atleast_2d(np.asarray(vecs, dtype=np.float64))
+        return PreparedOutcome(self._memo_key(vecs, raws, n_frames, extras, positions),
+                               self._outcome(vecs, raws, n_frames, extras, positions))
 
     def _memo_key(self, vecs: np.ndarray, raws: Sequence[np.ndarray],
                   n_frames: Sequence[int], extras: Sequence[tuple],

@@ -11,6 +11,7 @@ the logic of a stage exists once whichever way it runs.
 
 from __future__ import annotations
 
+import math
 from collections import Counter
 from collections.abc import Iterable
 from dataclasses import replace
@@ -27,6 +28,7 @@ from mhstp_ros.core.stage_messages import (
     WindowMessage,
 )
 from mhstp_ros.core.streaming import ShortWindow
+from mhstp_ros.online.classification import PreparedOutcome
 from mhstp_ros.online.decision import Decision
 from mhstp_ros.online.runs import Run
 
@@ -238,18 +240,49 @@ class RunDecider:
         self.keep_short_labels = frozenset(str(x) for x in keep_short_labels)
         self.n_discarded_runs = 0
         self.n_kept_short_runs = 0
+        #: runs decided ahead (:meth:`prepare`), and those whose outcome a decision used
+        self.n_prepared = 0
+        self.n_prepared_used = 0
+        self._prepared: dict[int, PreparedOutcome] = {}
+        self._decided_start: dict[int, float] = {}   # body -> t_start of its last decided run
+
+    def prepare(self, run: Run) -> bool:
+        """Decide ``run`` ahead of its end; False if there was nothing to do.
+
+        ``run`` is a :meth:`RunTracker.ending_run
+        <mhstp_ros.online.runs.RunTracker.ending_run>` snapshot. The outcome is kept
+        for the body (one per body, the newest) and used by
+        :meth:`decide` when the run that ends there has the same inputs, so the decision
+        is the one :meth:`decide` alone makes; a run that goes on instead wastes it.
+        Nothing is done for a short run that would be dropped unseen, or for a run of the
+        body that was decided already (a snapshot that waited behind its own decision).
+        """
+        if run.short and not self.keep_short_labels:
+            return False
+        if self._decided_start.get(run.body, -math.inf) >= run.t_start:
+            return False
+        self._prepared[run.body] = self.recognizer.classifier_.prepare(
+            run.vecs, run.raws, run.n_frames, extras=run.extras, positions=run.positions())
+        self.n_prepared += 1
+        return True
 
     def decide(self, runs: Iterable[Run]) -> list[Decision]:
         """Decisions of ended runs; short runs only when their label is kept."""
         out = []
         for run in runs:
+            prepared = self._prepared.pop(run.body, None)
+            self._decided_start[run.body] = max(run.t_start,
+                                                self._decided_start.get(run.body, -math.inf))
             if run.short and not self.keep_short_labels:
                 self.n_discarded_runs += 1
                 continue
+            used = self.recognizer.classifier_.n_prepared_used
             d = self.recognizer.decide(run.vecs, run.raws, run.n_frames, body=run.body,
                                        t_start=run.t_start, t_end=run.t_end,
                                        t_decided=run.t_decided, reason=run.reason,
-                                       extras=run.extras, positions=run.positions())
+                                       extras=run.extras, positions=run.positions(),
+                                       prepared=prepared)
+            self.n_prepared_used += self.recognizer.classifier_.n_prepared_used - used
             if run.short:
                 if d.label not in self.keep_short_labels and \
                         d.rejected_label not in self.keep_short_labels:

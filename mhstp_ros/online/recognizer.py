@@ -33,7 +33,7 @@ from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.io.model_files import load_model, save_model
 from mhstp_ros.online.action_points import repetition_samples
 from mhstp_ros.online.calibration import calibrate_segmentation, segmentation_steps
-from mhstp_ros.online.classification import RunClassifier
+from mhstp_ros.online.classification import PreparedOutcome, RunClassifier
 from mhstp_ros.online.confidence import uncalibrated
 from mhstp_ros.online.config import (
     DEFAULT_CELLS,
@@ -219,7 +219,8 @@ class OnlineRecognizer:
     def decide(self, vecs: np.ndarray, raws: Sequence[np.ndarray], n_frames: Sequence[int], *,
                body: int = 0, t_start: float = math.nan, t_end: float = math.nan,
                t_decided: float = math.nan, reason: str = '',
-               extras: Sequence[tuple] = (), positions: np.ndarray | None = None) -> Decision:
+               extras: Sequence[tuple] = (), positions: np.ndarray | None = None,
+               prepared: PreparedOutcome | None = None) -> Decision:
         """Classify one run (stage 1, then stage 2 if the mode says so).
 
         Args:
@@ -236,11 +237,14 @@ class OnlineRecognizer:
                 the superposed stage 2 with its arm grid.
             positions: (F, 20, 3) frames of the run with its context windows, needed by the
                 batch stage 2.
+            prepared: the run's outcome decided ahead (``classifier_.prepare``, see
+                :class:`~mhstp_ros.online.classification.RunClassifier`); used only when its
+                inputs equal these, so the decision is the same either way.
         """
         self._check_fitted()
         return self.classifier_.decide(vecs, raws, n_frames, body=body, t_start=t_start,
                                        t_end=t_end, t_decided=t_decided, reason=reason,
-                                       extras=extras, positions=positions)
+                                       extras=extras, positions=positions, prepared=prepared)
 
     def classify_sequence(self, times: np.ndarray, positions: np.ndarray) -> Decision:
         """Segmented evaluation (thesis 6.3): one decision for a whole pre-segmented sample.

@@ -250,6 +250,30 @@ class RunTracker:
                    t_decided=run.t_end, reason='open',
                    short=len(run.vecs) < self.min_run_windows)
 
+    def ending_run(self, body: int) -> Run | None:
+        """The run the body's open run becomes if its pending neutral windows confirm the end.
+
+        Given only right after the window that makes the run's inputs final (its ``after``
+        frames complete: ``max(context, 1)`` pending neutral windows) while the end is not
+        yet confirmed (fewer than ``confirm_windows``); else ``None``. It is what
+        :meth:`push_window` hands back (reason ``neutral``) if the next windows are
+        neutral too, but for ``t_decided`` (``nan``), so the run can be decided while the
+        confirmation is awaited (:meth:`mhstp_ros.online.feeds.RunDecider.prepare`).
+        """
+        st = self._bodies.get(body)
+        run = None if st is None else st.run
+        if run is None or not run.vecs:
+            return None
+        n = len(run.pending)
+        if n != max(self.context, 1) or n >= self.confirm_windows:
+            return None
+        after = [w.positions for w in run.pending[:self.context]] if self.keep_frames else []
+        return Run(body=body, vecs=np.stack(run.vecs), raws=list(run.raws),
+                   n_frames=list(run.n_frames), extras=list(run.extras),
+                   frames=list(run.frames), after=after, t_start=run.t_start,
+                   t_end=run.t_end, t_decided=math.nan, reason='neutral',
+                   short=len(run.vecs) < self.min_run_windows)
+
     def forget(self, body: int, t: float) -> list[Run]:
         """The body left: end its pending run at ``t`` and drop its state."""
         st = self._bodies.pop(body, None)

@@ -4,8 +4,13 @@ Subscribes ``labelled_mhstp``, rebuilds each body's runs with the segmenter's ne
 verdicts (:class:`~mhstp_ros.online.feeds.SegmentFeed`, neutral given: the same runs as the
 segmenter's) and decides every ended run (:class:`~mhstp_ros.online.feeds.RunDecider`:
 action graph, routing, stage 2 on the run's frames, which travel inside the windows,
-novelty). Decisions run on a worker thread, so a slow stage 2 never blocks the subscription;
-each is published on ``actions`` as ``std_msgs/String`` JSON
+novelty). Decisions run on a worker thread, so a slow stage 2 never blocks the subscription.
+A run whose inputs are final before its end is confirmed (the confirming neutral windows
+that are its context after it have arrived, the last one has not) is decided ahead on the
+same thread while nothing more urgent waits (:meth:`RunDecider.prepare
+<mhstp_ros.online.feeds.RunDecider.prepare>`), so the confirming window only publishes it:
+the same decision, without a stage 2 between that window and the action. Each decision is
+published on ``actions`` as ``std_msgs/String`` JSON
 (:func:`mhstp_ros.online.danger.decision_to_dict` plus ``"schema"``: :data:`ACTIONS_SCHEMA`).
 At shutdown the runs still queued are decided and published first.
 
@@ -18,6 +23,7 @@ action (``"provisional": true``) is published, and the run's final decision then
 
 from __future__ import annotations
 
+import itertools
 import json
 import queue
 import threading
@@ -61,6 +67,9 @@ ACTIONS_SCHEMA = 2
 BACKLOG_WARN_RUNS = 20
 #: How long :meth:`ClassifierNode.shutdown` waits for the queued runs to be decided (s).
 SHUTDOWN_TIMEOUT_S = 60.0
+#: Worker queue priorities: ended runs and early checks in arrival order, then the stop
+#: marker (after what was queued before it), runs decided ahead only when nothing else waits.
+_URGENT, _STOP, _AHEAD = 0, 1, 2
 
 
 def encode_action(decision: Decision, *, danger: bool) -> str:
@@ -124,8 +133,10 @@ class ClassifierNode(Node):
             min_run_windows=self.segments.tracker.min_run_windows)
         self.n_actions = 0
         self.last_decision_s = 0.0
-        #: ended runs to decide, or an open run to score ``(run, t)``, in arrival order
-        self._queue: queue.Queue[list[Run] | tuple[Run, float] | None] = queue.Queue()
+        #: ``(priority, sequence, item)``: ended runs to decide (a list), an open run to
+        #: score ``(run, t)``, a run to decide ahead (a :class:`Run`), the stop marker ``None``
+        self._queue: queue.PriorityQueue[tuple[int, int, Any]] = queue.PriorityQueue()
+        self._seq = itertools.count()
         self._closed = False
         self.pub = self.diag.create_publisher(String, OUTPUT_TOPIC, ACTIONS_QOS)
         self.sub = self.diag.create_subscription(PointCloud2, INPUT_TOPIC, self.on_window,
@@ -158,13 +169,17 @@ class ClassifierNode(Node):
                 run = self.segments.tracker.open_run(m.body)
                 if run is not None and run.t_end == m.window.t_end and \
                         self.early.due(len(run.vecs)):
-                    self._queue.put((run, float(m.window.t_end)))
+                    self._put(_URGENT, (run, float(m.window.t_end)))
             if not runs:
+                if m.window is not None and m.neutral >= 0.5 and not self._closed:
+                    ending = self.segments.tracker.ending_run(m.body)
+                    if ending is not None:
+                        self._put(_AHEAD, ending)
                 return
             if self._closed:             # after shutdown (composed graph still draining)
                 self._decide(runs)
             else:
-                self._queue.put(runs)
+                self._put(_URGENT, runs)
                 backlog = self._queue.qsize()
                 if backlog > BACKLOG_WARN_RUNS:
                     self.diag.condition('backlog', WARN, f'{backlog} runs wait for a decision')
@@ -172,22 +187,35 @@ class ClassifierNode(Node):
     def shutdown(self) -> None:
         """Decide and publish every queued run, then stop the worker."""
         self._closed = True
-        self._queue.put(None)
+        self._put(_STOP, None)
         self._worker.join(SHUTDOWN_TIMEOUT_S)
         if self._worker.is_alive():
             self.get_logger().error(f'decisions still running after {SHUTDOWN_TIMEOUT_S} s')
         wait_acked(self, self.pub)
 
     # -- worker ------------------------------------------------------------------------
+    def _put(self, priority: int, item: Any) -> None:
+        self._queue.put((priority, next(self._seq), item))
+
     def _work(self) -> None:
         while True:
-            item = self._queue.get()
+            _, _, item = self._queue.get()
             if item is None:
                 return
             if isinstance(item, tuple):
                 self._check_open(*item)
+            elif isinstance(item, Run):
+                self._prepare(item)
             else:
                 self._decide(item)
+
+    def _prepare(self, run: Run) -> None:
+        """Decide a run ahead of its confirmed end (used if it ends as it is)."""
+        try:
+            self.decider.prepare(run)
+        except Exception as exc:  # noqa: BLE001 - the run is decided again at its end
+            self.get_logger().warn(f'deciding body {run.body} ahead failed: '
+                                   f'{type(exc).__name__}: {exc}', throttle_duration_sec=5.0)
 
     def _check_open(self, run: Run, t: float) -> None:
         """Score an open run; publish its provisional action when a danger class leads."""
@@ -227,6 +255,8 @@ class ClassifierNode(Node):
                 'last_decision_ms': round(self.last_decision_s * 1e3, 3),
                 'short_runs_dropped': self.decider.n_discarded_runs,
                 'short_runs_kept': self.decider.n_kept_short_runs,
+                'runs_decided_ahead': self.decider.n_prepared,
+                'decisions_from_ahead': self.decider.n_prepared_used,
                 'windows_missing': self.segments.n_missing_windows,
                 'early_checks': self.early.n_checks if self.early else 0,
                 'early_provisional': self.early.n_provisional if self.early else 0}
