@@ -36,7 +36,8 @@ def decode_marker_array(msg: Any, *, n_source: int, source_index: np.ndarray,
 
     Args:
         msg: a ``visualization_msgs/MarkerArray`` (rclpy or rosbags object, or any object
-            with the same fields).
+            with the same fields, e.g. a
+            :class:`~mhstp_ros.msg_adapters.marker_cdr.MarkerArrayView`).
         n_source: joints of the convention; a marker whose ``id % id_stride`` is not below it
             drops its body (``bad_id``).
         source_index: source joint indices of the joint map (``adapted_frame.joint_map``).
@@ -46,9 +47,11 @@ def decode_marker_array(msg: Any, *, n_source: int, source_index: np.ndarray,
     """
     markers = msg.markers
     acc = BodyAccumulator(n_source, source_index, canonical_index, options)
-    if len(markers) > options.max_items:
+    # a MarkerArrayView (marker_cdr) read only the first markers of an oversized message
+    n_markers = getattr(msg, 'n_markers', None) or len(markers)
+    if n_markers > options.max_items:
         first = stamp_to_ns(markers[0].header.stamp)
-        return refuse_message(TOO_MANY_ITEMS, f'{len(markers)} markers, more than '
+        return refuse_message(TOO_MANY_ITEMS, f'{n_markers} markers, more than '
                                                   f'max_items={options.max_items}', first)
     for marker in markers:
         if int(marker.action) != ADD:

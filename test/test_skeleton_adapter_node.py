@@ -17,6 +17,7 @@ from mhstp_ros.errors import ConfigError
 from mhstp_ros.io.datasets import load_dataset
 from mhstp_ros.msg_adapters.azure_kinect import K4ABT_JOINTS, K4ABT_TO_CANONICAL
 from mhstp_ros.msg_adapters.frames import make_conversion
+from mhstp_ros.msg_adapters.marker_cdr import read_marker_array
 from mhstp_ros.msg_adapters.skeleton_cloud import decode_skeleton_cloud
 from mhstp_ros.ros.node_support import ERROR, OK, WARN, ParameterError
 from mhstp_ros.ros.skeleton_adapter import SkeletonAdapterNode
@@ -132,3 +133,40 @@ def test_bad_parameters_are_one_line_config_errors(ros_context, params, match):
     assert '\n' not in str(info.value)
     if 'joint_order' not in params and 'axes' not in params:
         assert isinstance(info.value, ParameterError)
+
+
+@pytest.mark.dataset
+def test_serialised_markers_read_from_their_bytes_give_what_the_message_gives(
+        ros_context, bend):
+    """The live subscription hands the adapter CDR bytes (marker_cdr reads them): the same
+    skeletons as from the rclpy message; an oversized message is refused with its true
+    marker count before it is walked; bytes that are no MarkerArray are rejected, counted,
+    and the node keeps serving."""
+    from rclpy.serialization import serialize_message
+
+    node, sent = make_node(ros_context, driver='azure', max_items=100)
+    assert node.raw_markers
+    msgs = [azure_message(BASE_NS + i * PERIOD_NS, {3: bend[i], 7: bend[i + 5]})
+            for i in range(10)]
+    for m in msgs:
+        node.on_message(m)
+        node.on_raw_markers(serialize_message(m))
+    assert len(sent) == 20 and node.n_fallback == 0
+    for by_message, by_bytes in zip(sent[0::2], sent[1::2], strict=True):
+        a, b = decode_skeleton_cloud(by_message), decode_skeleton_cloud(by_bytes)
+        assert a.stamp_ns == b.stamp_ns and sorted(a.bodies) == sorted(b.bodies) == [3, 7]
+        for body in a.bodies:
+            np.testing.assert_array_equal(a.bodies[body], b.bodies[body])
+    node.diag.publish()
+    big = azure_message(BASE_NS, {b: bend[0] for b in range(12)})   # > 100 markers
+    assert len(big.markers) > 100
+    node.on_raw_markers(serialize_message(big))
+    node.on_raw_markers(b'\x00\x01\x00\x00\x05\x00\x00\x00garbage')  # 5 markers claimed
+    assert len(sent) == 20
+    report = node.diag.publish()
+    assert 'too_many_items' in report.message and 'malformed_message' in report.message
+    view = read_marker_array(serialize_message(big), limit=101)   # what the node read of it
+    assert len(view.markers) == 101 and view.n_markers == len(big.markers)
+    node.on_raw_markers(serialize_message(msgs[0]))
+    assert len(sent) == 21
+    node.destroy_node()

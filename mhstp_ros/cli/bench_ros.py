@@ -35,6 +35,9 @@ def add_ros_options(p: argparse.ArgumentParser) -> None:
     g.add_argument('--rate', type=float, default=30.0, metavar='HZ', help='frame rate')
     g.add_argument('--max-p99', type=float, default=0.5, metavar='S',
                    help='a run with a larger p99 latency is not sustained (backlog)')
+    g.add_argument('--stages', action='store_true',
+                   help='also time each stage of the triggering frames (the probe '
+                        'subscribes to the topics between the stages)')
     g.add_argument('--params-file', metavar='F',
                    help='ROS parameter file for every node (default: the packaged one)')
     g.add_argument('--log', metavar='FILE',
@@ -105,9 +108,12 @@ def run_ros(args: argparse.Namespace) -> int:
                     r = ros_bench.run_once(specs, dict(os.environ), mode=mode, stream=stream,
                                            frames=frames, expected=expected,
                                            rate_hz=args.rate, log=log,
-                                           max_p99_s=args.max_p99)
+                                           max_p99_s=args.max_p99,
+                                           trace_stages=args.stages)
                     results.append(r)
                     print(ros_bench.format_results([r]).splitlines()[1], flush=True)
+                    if args.stages:
+                        print(ros_bench.format_stages(r), flush=True)
     finally:
         ros_bench.shutdown()
     order = {m: i for i, m in enumerate(args.modes)}

@@ -22,6 +22,13 @@ of that last frame through adapter, features, segmenter and classifier (stage 2 
 plus the transport between them. Only frame-triggered decisions count (``reason``
 ``neutral...`` or ``max_run...``); gap, forget and flush decisions have no triggering frame.
 
+**Stages** (``--stages``): the probe also subscribes to the topics between the stages
+(``skeletons``, ``short_mhstp``, ``labelled_mhstp``) and notes when each message of the
+triggering frame (and body) arrived; the time from the frame's publication to each of them
+and to the action is reported per stage, so a latency can be attributed to adapter,
+features, segmenter or classifier (each figure includes its hop and the probe's own
+delivery; the probe's extra subscriptions cost the graph some publishing work).
+
 **Sustained** (no message dropped): every frame-triggered decision the pure core
 (:class:`~mhstp_ros.online.session.RecognitionSession`, same model, same frames) makes is
 received with the same body, label and ``t_decided``, nothing else frame-triggered is
@@ -46,6 +53,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import String
 from visualization_msgs.msg import MarkerArray
 
@@ -63,6 +71,12 @@ GRAPH_NODES = ('skeleton_adapter', 'mhstp_features', 'segmenter', 'action_classi
                'danger_alert')
 #: Decision reasons that a frame triggers (the others: gap, forget, flush).
 FRAME_TRIGGERED = ('neutral', 'max_run')
+#: The topics between the stages, upstream first, and the stage that publishes each;
+#: ``actions`` (the classifier) follows them.
+STAGE_TRACE = (('skeletons', 'adapter'), ('short_mhstp', 'features'),
+               ('labelled_mhstp', 'segmenter'))
+#: Byte offset of the body id in a window cloud's points (msg_adapters.short_mhstp layout).
+_BODY_OFFSET = 24
 
 _RELIABLE = dict(reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE,
                  history=HistoryPolicy.KEEP_LAST)
@@ -143,6 +157,9 @@ class RunResult:
     #: (body, label, t_decided in us) the pure core decided and the graph did not, and back
     missing: list[tuple[int, str, int]] = field(default_factory=list)
     extra: list[tuple[int, str, int]] = field(default_factory=list)
+    #: with stage tracing: stage -> ms from the triggering frame's publication until that
+    #: stage's message of the frame (and body) arrived, one per matched decision
+    stages_ms: dict[str, list[float]] = field(default_factory=dict)
 
     def percentile(self, q: float) -> float:
         """Latency percentile (ms); NaN without a matched decision."""
@@ -165,14 +182,25 @@ class RunResult:
                 'dropped_frames': self.dropped_frames,
                 'publish_late_ms_max': self.publish_late_ms, 'sustained': self.sustained,
                 'error': self.error, 'missing_decisions': self.missing,
-                'extra_decisions': self.extra}
+                'extra_decisions': self.extra,
+                'stages_ms': {k: {'p50': float(np.percentile(v, 50)),
+                                  'p99': float(np.percentile(v, 99)), 'n': len(v)}
+                              for k, v in self.stages_ms.items() if v}}
 
 
 class BenchProbe(Node):
     """Publishes the frames and records the actions and the nodes' dropped-frame counts."""
 
-    def __init__(self) -> None:
+    def __init__(self, *, trace_stages: bool = False) -> None:
         super().__init__('mhstp_bench_probe')
+        #: topic -> {(stamp in us, body or -1): monotonic time the first such message came}
+        self.arrivals: dict[str, dict[tuple[int, int], float]] = {}
+        if trace_stages:
+            for topic, _ in STAGE_TRACE:
+                self.arrivals[topic] = {}
+                self.create_subscription(
+                    PointCloud2, topic, lambda msg, t=topic: self.on_stage(t, msg),
+                    QoSProfile(depth=1000, **_RELIABLE))
         self.pub = self.create_publisher(MarkerArray, 'body_tracking_data',
                                          QoSProfile(depth=50, **_RELIABLE))
         self.actions: list[tuple[float, dict]] = []
@@ -194,6 +222,16 @@ class BenchProbe(Node):
         with self._lock:
             self.actions.append((now, d))
 
+    def on_stage(self, topic: str, msg: PointCloud2) -> None:
+        now = time.monotonic()
+        stamp = msg.header.stamp
+        key = round(stamp.sec * 1e6 + stamp.nanosec / 1000)
+        body = -1
+        if topic != 'skeletons' and len(msg.data) >= _BODY_OFFSET + 4:
+            body = int.from_bytes(bytes(msg.data[_BODY_OFFSET:_BODY_OFFSET + 4]), 'little')
+        with self._lock:
+            self.arrivals[topic].setdefault((key, body), now)
+
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
         if not self.counting:
             return
@@ -207,21 +245,27 @@ class BenchProbe(Node):
     def graph_ready(self) -> bool:
         """Every stage node is visible, the adapter subscribes and every stage link holds."""
         names = set(self.get_node_names())
+        # a traced stage topic has the probe as a subscriber besides its stage node
+        traced = all(self.count_subscribers(t) >= 2 for t in self.arrivals)
         return (all(n in names for n in GRAPH_NODES) and self.pub.get_subscription_count() > 0
-                and stages_connected(self, action_listeners=2))  # danger_alert, the probe
+                and traced and stages_connected(self, action_listeners=2))
 
 
 def run_once(specs: Sequence[ChildSpec], env: Mapping[str, str], *, mode: str,
              stream: BenchStream, frames: Sequence[bytes], expected: set, rate_hz: float,
              log: TextIO, ready_timeout_s: float = 90.0, drain_s: float = 5.0,
-             max_p99_s: float = 0.5) -> RunResult:
-    """Start the graph, publish ``frames`` at ``rate_hz``, compare with ``expected``, stop."""
+             max_p99_s: float = 0.5, trace_stages: bool = False) -> RunResult:
+    """Start the graph, publish ``frames`` at ``rate_hz``, compare with ``expected``, stop.
+
+    ``trace_stages``: also time each stage's message of the triggering frames (see the
+    module docstring).
+    """
     result = RunResult(mode, len(stream.body_ids), len(frames), rate_hz,
                        n_expected=len(expected), max_p99_s=max_p99_s)
     sup = Supervisor(specs, env=env, out=log, err=log, max_restarts=0, stop_timeout_s=10.0)
     sup_code: list[int] = []
     sup_thread = threading.Thread(target=lambda: sup_code.append(sup.run()), daemon=True)
-    probe = BenchProbe()
+    probe = BenchProbe(trace_stages=trace_stages)
     executor = SingleThreadedExecutor()
     executor.add_node(probe)
     spin = threading.Thread(target=executor.spin, daemon=True)
@@ -276,6 +320,7 @@ def _score(result: RunResult, probe: BenchProbe, stream: BenchStream, published:
     with probe._lock:
         actions = list(probe.actions)
         result.dropped_frames = sum(probe.dropped.values())
+        arrivals = {t: dict(a) for t, a in probe.arrivals.items()}
     got = set()
     for received, d in actions:
         t = d.get('t_decided')
@@ -286,11 +331,41 @@ def _score(result: RunResult, probe: BenchProbe, stream: BenchStream, published:
         i = by_stamp.get(key[2])
         if i is not None:
             result.latencies_ms.append((received - published[i]) * 1e3)
+            if key in expected:
+                _trace(result, arrivals, key, published[i], received)
     result.n_matched = len(got & expected)
     result.missing = sorted(expected - got)
     result.extra = sorted(got - expected)
     result.n_missing = len(result.missing)
     result.n_extra = len(result.extra)
+
+
+def _trace(result: RunResult, arrivals: Mapping[str, Mapping[tuple[int, int], float]],
+           key: tuple[int, str, int], published: float, received: float) -> None:
+    """Per-stage times of one decision (only when every stage's message was seen)."""
+    if not arrivals:
+        return
+    body, _, stamp = key
+    times = {}
+    for topic, stage in STAGE_TRACE:
+        seen = arrivals[topic].get((stamp, -1 if topic == 'skeletons' else body))
+        if seen is None:
+            return
+        times[stage] = (seen - published) * 1e3
+    times['classifier'] = (received - published) * 1e3
+    for stage, ms in times.items():
+        result.stages_ms.setdefault(stage, []).append(ms)
+
+
+def format_stages(result: RunResult) -> str:
+    """One line: ms from publication to each stage's message, p50 / p99."""
+    if not result.stages_ms:
+        return f'{result.mode:<9} {result.n_bodies:>6}  stages: not traced'
+    parts = [f'{stage} {np.percentile(v, 50):.1f} / {np.percentile(v, 99):.1f}'
+             for stage, v in result.stages_ms.items()]
+    n = len(next(iter(result.stages_ms.values())))
+    return (f'{result.mode:<9} {result.n_bodies:>6}  ms after publication, p50 / p99 '
+            f'({n} decisions): ' + ', '.join(parts))
 
 
 def format_results(results: Sequence[RunResult]) -> str:

@@ -21,6 +21,7 @@ from typing import Any
 
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 
 from mhstp_ros.core.skeleton import JOINTS, N_JOINTS
 from mhstp_ros.errors import ConfigError, DataError
@@ -40,6 +41,7 @@ from mhstp_ros.msg_adapters.kinect2 import (
     kinect2_markers_to_frame,
     kinect2_pose_array_to_frame,
 )
+from mhstp_ros.msg_adapters.marker_cdr import read_marker_array
 from mhstp_ros.msg_adapters.nite_tf import DEFAULT_MAX_SKEW_S, NiteTfAssembler
 from mhstp_ros.msg_adapters.pose_array import pose_array_to_frame
 from mhstp_ros.msg_adapters.skeleton_cloud import CloudClasses, encode_skeleton_cloud
@@ -160,7 +162,14 @@ class SkeletonAdapterNode(Node):
         self.n_bodies = 0
         self.pub = self.diag.create_publisher(
             self.classes.classes['sensor_msgs/msg/PointCloud2'], OUTPUT_TOPIC, SKELETONS_QOS)
-        self.sub = self.diag.create_subscription(msg_cls, topic, self.on_message, input_qos)
+        # MarkerArrays arrive as bytes and are read by marker_cdr (a fraction of rclpy's
+        # conversion time); anything it cannot walk is deserialised the ordinary way
+        self.raw_markers = msg_cls.__name__ == 'MarkerArray'
+        self._msg_cls = msg_cls
+        self.n_fallback = 0
+        self.sub = self.diag.create_subscription(
+            msg_cls, topic, self.on_raw_markers if self.raw_markers else self.on_message,
+            input_qos, raw=self.raw_markers)
         self.get_logger().info(
             f'driver {self.driver}: {self.sub.topic_name} -> {self.pub.topic_name} '
             f'(axes {axes or "from frame_id"}, min_joints {min_joints}, '
@@ -188,17 +197,34 @@ class SkeletonAdapterNode(Node):
         return self.assembler.add
 
     # -- callbacks ---------------------------------------------------------------------
+    def on_raw_markers(self, raw: bytes) -> None:
+        """A serialised MarkerArray: read by :mod:`~mhstp_ros.msg_adapters.marker_cdr`."""
+        self.diag.received()
+        with self.diag.timed():
+            try:
+                msg = read_marker_array(raw, limit=self.options.max_items + 1)
+                if msg is None:             # not a layout marker_cdr walks: rclpy's way
+                    self.n_fallback += 1
+                    msg = deserialize_message(raw, self._msg_cls)
+            except Exception as exc:  # noqa: BLE001 - rcl's errors have no public type
+                self.diag.reject('malformed_message', f'{type(exc).__name__}: {exc}')
+                return
+            self._adapt_and_emit(msg)
+
     def on_message(self, msg: Any) -> None:
         """Map one driver message and publish its bodies; refusals are counted, not fatal."""
         self.diag.received()
         with self.diag.timed():
-            try:
-                frames = self._adapt(msg)
-            except (DataError, ValueError, TypeError, AttributeError) as exc:
-                self.diag.reject('malformed_message', f'{type(exc).__name__}: {exc}')
-                return
-            for frame in frames:
-                self._emit(frame)
+            self._adapt_and_emit(msg)
+
+    def _adapt_and_emit(self, msg: Any) -> None:
+        try:
+            frames = self._adapt(msg)
+        except (DataError, ValueError, TypeError, AttributeError) as exc:
+            self.diag.reject('malformed_message', f'{type(exc).__name__}: {exc}')
+            return
+        for frame in frames:
+            self._emit(frame)
 
     def _emit(self, frame: AdaptedFrame) -> None:
         for r in frame.rejections:
@@ -225,7 +251,8 @@ class SkeletonAdapterNode(Node):
 
     def _diagnostic_values(self) -> dict[str, Any]:
         return {'driver': self.driver, 'input_topic': self.sub.topic_name,
-                'bodies_last_frame': self.n_bodies, 'frames_published': self.n_frames}
+                'bodies_last_frame': self.n_bodies, 'frames_published': self.n_frames,
+                'messages_deserialised_by_rclpy': self.n_fallback}
 
     def shutdown(self) -> None:
         """Publish the NiTE frames still being assembled (end of stream)."""
