@@ -13,7 +13,7 @@ from rclpy.clock_type import ClockType
 from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from mhstp_ros.errors import ConfigError, MhstpError
 from mhstp_ros.ros.node_support import (
@@ -249,5 +249,50 @@ def test_incompatible_qos_is_an_error_until_the_peer_is_gone(ros_context):
         report = diag.publish()
     assert report.level == OK
     executor.shutdown()
+    peer.destroy_node()
+    node.destroy_node()
+
+
+def test_executor_is_chosen_by_the_environment_and_a_bad_choice_is_one_line(monkeypatch,
+                                                                            ros_context):
+    from rclpy.executors import SingleThreadedExecutor
+
+    from mhstp_ros.ros.run import EXECUTOR_ENV, make_executor
+
+    monkeypatch.setenv(EXECUTOR_ENV, 'single')
+    assert isinstance(make_executor(ros_context), SingleThreadedExecutor)
+    monkeypatch.setenv(EXECUTOR_ENV, 'multi')
+    with pytest.raises(MhstpError, match="MHSTP_ROS_EXECUTOR='multi': use events or single"):
+        make_executor(ros_context)
+    proc = subprocess.run([sys.executable, '-c', _TOY], capture_output=True, text=True,
+                          timeout=60, env={**os.environ, EXECUTOR_ENV: 'multi'})
+    assert proc.returncode == 2
+    assert proc.stderr.strip() == "toy: error: MHSTP_ROS_EXECUTOR='multi': use events or single"
+
+
+def test_diagnostics_count_the_peers_matched_to_each_topic(ros_context):
+    """``publishers TOPIC`` / ``subscribers TOPIC``: peers DDS has paired with (a real
+    publisher and subscription of this process, on the test's private domain)."""
+    from std_msgs.msg import String
+
+    node = Node('matched', context=ros_context)
+    diag = NodeDiagnostics(node, period_s=1.0, no_input_warn_s=0.0)
+    pub = diag.create_publisher(String, 'out_topic', QoSProfile(depth=10))
+    diag.create_subscription(String, 'in_topic', lambda m: None, QoSProfile(depth=10))
+    values = diag.publish().values
+    assert values == {**values, 'subscribers /out_topic': '0', 'publishers /in_topic': '0'}
+    peer = Node('peer', context=ros_context)
+    peer.create_subscription(String, 'out_topic', lambda m: None, QoSProfile(depth=10))
+    peer.create_publisher(String, 'in_topic', QoSProfile(depth=10))
+    deadline = time.monotonic() + 10.0
+    while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    deadline = time.monotonic() + 10.0
+    while diag.publish().values['publishers /in_topic'] == '0' and \
+            time.monotonic() < deadline:
+        time.sleep(0.05)
+    values = diag.publish().values
+    assert values['subscribers /out_topic'] == '1' and values['publishers /in_topic'] == '1'
+    diag.destroy()
     peer.destroy_node()
     node.destroy_node()

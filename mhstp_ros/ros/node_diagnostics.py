@@ -6,7 +6,10 @@ publishes one :class:`diagnostic_msgs.msg.DiagnosticStatus` per period (see
 :mod:`mhstp_ros.ros.period_stats` for the levels). Subscriptions and publishers created
 through :meth:`NodeDiagnostics.create_subscription` / ``create_publisher`` report an
 incompatible-QoS peer as ERROR until that peer is gone, and lost messages (where the RMW
-reports them) as dropped frames.
+reports them) as dropped frames. The status values ``subscribers TOPIC`` (each such
+publisher) and ``publishers TOPIC`` (each such subscription) count the peers matched to it
+now: DDS has paired them, so what is published reaches them (a peer another node merely
+sees on the graph may not be paired yet, and a volatile topic drops what is sent before).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -55,6 +59,9 @@ class NodeDiagnostics:
         self._incompatible: dict[tuple[str, str], tuple[Any, str]] = {}
         #: rejection reason -> monotonic time it was last logged
         self._logged: dict[str, float] = {}
+        #: publishers and subscriptions whose matched peers the status reports
+        self._publishers: list[Any] = []
+        self._subscriptions: list[Any] = []
         self._pub = node.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._timer = steady_timer(node, period_s, self.publish)
 
@@ -128,6 +135,7 @@ class NodeDiagnostics:
             sub = self.node.create_subscription(msg_type, topic, callback, qos,
                                                 event_callbacks=events, **kwargs)
         holder.append(sub)
+        self._subscriptions.append(sub)
         return sub
 
     def create_publisher(self, msg_type: Any, topic: str, qos: QoSProfile, **kwargs: Any) -> Any:
@@ -141,6 +149,7 @@ class NodeDiagnostics:
             msg_type, topic, qos,
             event_callbacks=PublisherEventCallbacks(incompatible_qos=on_incompatible), **kwargs)
         holder.append(pub)
+        self._publishers.append(pub)
         return pub
 
     def _on_incompatible(self, entity: Any, role: str, event: Any) -> None:
@@ -179,9 +188,10 @@ class NodeDiagnostics:
 
     # -- publishing --------------------------------------------------------------------
     def publish(self) -> PeriodReport:
-        """Close the period and publish its status (the timer calls this)."""
+        """Close the period and publish its status (the timer calls this); the status' report."""
         report = self.stats.close(time.monotonic(), self._qos_conditions())
         values = dict(report.values)
+        values.update(self._matched())
         if self.extra is not None:
             values.update({k: str(v) for k, v in self.extra().items()})
         status = DiagnosticStatus(
@@ -191,8 +201,19 @@ class NodeDiagnostics:
         diag = DiagnosticArray(status=[status])
         diag.header.stamp = self.node.get_clock().now().to_msg()
         self._pub.publish(diag)
-        self.last_report = report
+        self.last_report = report = replace(report, values=values)   # what was published
         return report
+
+    def _matched(self) -> dict[str, str]:
+        out = {}
+        try:
+            for sub in self._subscriptions:
+                out[f'publishers {sub.topic_name}'] = str(sub.get_publisher_count())
+            for pub in self._publishers:
+                out[f'subscribers {pub.topic_name}'] = str(pub.get_subscription_count())
+        except Exception:  # noqa: BLE001 - an entity destroyed during shutdown
+            pass
+        return out
 
     def destroy(self) -> None:
         """Stop the timer (the node destroys the publisher with itself)."""

@@ -50,7 +50,6 @@ from typing import Any, TextIO
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
@@ -62,6 +61,7 @@ from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
 from mhstp_ros.online.recognizer import OnlineRecognizer
 from mhstp_ros.online.session import RecognitionSession
 from mhstp_ros.ros.graph import stages_connected
+from mhstp_ros.ros.run import make_executor
 from mhstp_ros.ros.supervisor import ChildSpec, Supervisor
 
 #: Stamp of the first bench frame (1 s: ROS treats time 0 as unset).
@@ -75,6 +75,20 @@ FRAME_TRIGGERED = ('neutral', 'max_run')
 #: ``actions`` (the classifier) follows them.
 STAGE_TRACE = (('skeletons', 'adapter'), ('short_mhstp', 'features'),
                ('labelled_mhstp', 'segmenter'))
+#: (node, diagnostics key, least count): the peers each stage node must report matched
+#: (paired by DDS, its ``publishers TOPIC`` / ``subscribers TOPIC`` values) before frames
+#: flow; the probe's stage tracing adds one subscriber to each traced topic.
+MATCHED_PEERS = (
+    ('/skeleton_adapter', 'publishers /body_tracking_data', 1),
+    ('/skeleton_adapter', 'subscribers /skeletons', 1),
+    ('/mhstp_features', 'publishers /skeletons', 1),
+    ('/mhstp_features', 'subscribers /short_mhstp', 1),
+    ('/segmenter', 'publishers /short_mhstp', 1),
+    ('/segmenter', 'subscribers /labelled_mhstp', 1),
+    ('/action_classifier', 'publishers /labelled_mhstp', 1),
+    ('/action_classifier', 'subscribers /actions', 2),      # danger_alert, the probe
+    ('/danger_alert', 'publishers /actions', 1),
+)
 #: Byte offset of the body id in a window cloud's points (msg_adapters.short_mhstp layout).
 _BODY_OFFSET = 24
 
@@ -205,6 +219,8 @@ class BenchProbe(Node):
                                          QoSProfile(depth=50, **_RELIABLE))
         self.actions: list[tuple[float, dict]] = []
         self.dropped: dict[str, int] = {}
+        #: status name -> the values of its last /diagnostics status
+        self.status: dict[str, dict[str, str]] = {}
         self.counting = False
         self._lock = threading.Lock()
         self.create_subscription(String, 'actions', self.on_action,
@@ -233,6 +249,9 @@ class BenchProbe(Node):
             self.arrivals[topic].setdefault((key, body), now)
 
     def on_diagnostics(self, msg: DiagnosticArray) -> None:
+        with self._lock:
+            for status in msg.status:
+                self.status[status.name] = {kv.key: kv.value for kv in status.values}
         if not self.counting:
             return
         for status in msg.status:
@@ -248,7 +267,25 @@ class BenchProbe(Node):
         # a traced stage topic has the probe as a subscriber besides its stage node
         traced = all(self.count_subscribers(t) >= 2 for t in self.arrivals)
         return (all(n in names for n in GRAPH_NODES) and self.pub.get_subscription_count() > 0
-                and traced and stages_connected(self, action_listeners=2))
+                and traced and stages_connected(self, action_listeners=2)
+                and self.outputs_matched())
+
+    def outputs_matched(self) -> bool:
+        """Every stage node reported its input and output paired with their peers.
+
+        Seeing a subscriber on the graph is not enough: the publishing node's participant
+        may not have paired with it yet, and the volatile stage topics drop what is sent
+        before (the first windows of the stream, so the first run would differ).
+        """
+        with self._lock:
+            status = dict(self.status)
+        for node, key, need in MATCHED_PEERS:
+            traced = key.startswith('subscribers ') and key.split('/', 1)[1] in self.arrivals
+            need += 1 if traced else 0
+            value = status.get(node, {}).get(key)
+            if value is None or not value.isdigit() or int(value) < need:
+                return False
+        return True
 
 
 def run_once(specs: Sequence[ChildSpec], env: Mapping[str, str], *, mode: str,
@@ -266,7 +303,7 @@ def run_once(specs: Sequence[ChildSpec], env: Mapping[str, str], *, mode: str,
     sup_code: list[int] = []
     sup_thread = threading.Thread(target=lambda: sup_code.append(sup.run()), daemon=True)
     probe = BenchProbe(trace_stages=trace_stages)
-    executor = SingleThreadedExecutor()
+    executor = make_executor()
     executor.add_node(probe)
     spin = threading.Thread(target=executor.spin, daemon=True)
     sup_thread.start()

@@ -23,6 +23,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 import rclpy
+from rclpy.context import Context
 from rclpy.exceptions import ParameterException
 from rclpy.executors import (
     Executor,
@@ -41,6 +42,8 @@ from mhstp_ros.ros.parameters import collect_specs
 DRAIN_S = 0.5
 #: Spin granularity: the stop flag is checked at least this often (s).
 SPIN_STEP_S = 0.1
+#: Environment variable choosing the executor (:func:`make_executor`): events | single.
+EXECUTOR_ENV = 'MHSTP_ROS_EXECUTOR'
 
 NodeFactory = Callable[[], Node]
 
@@ -111,13 +114,14 @@ def run_nodes(factories: Sequence[NodeFactory], argv: Sequence[str] | None = Non
             for factory in factories:
                 where = f'{getattr(factory, "__name__", "node")}: ' if len(factories) > 1 else ''
                 nodes.append(factory())
+            where = ''
+            executor = make_executor()
         except (MhstpError, ParameterException) as exc:
             _fail(prog, f'{where}{exc}')
         # One thread for every node, composed or not: stage 2 runs on the classifier's own
         # worker thread, so no callback is slow. rclpy's MultiThreadedExecutor re-polls a
         # ready subscription whose callback group is busy without blocking, and that loop
-        # holding the GIL starved the composed graph's callbacks (decisions seconds late).
-        executor = SingleThreadedExecutor()
+        # holding the GIL starves the composed graph's callbacks (decisions seconds late).
         for node in nodes:
             executor.add_node(node)
         while rclpy.ok() and not _Stop.event.is_set():
@@ -131,6 +135,30 @@ def run_nodes(factories: Sequence[NodeFactory], argv: Sequence[str] | None = Non
         for node in reversed(nodes):
             node.destroy_node()
         rclpy.try_shutdown()
+
+
+def make_executor(context: Context | None = None) -> Executor:
+    """The executor of a node process (``context``: rclpy's default one when ``None``).
+
+    rclpy's events executor where it exists:
+    ``rclpy.experimental.EventsExecutor`` (rclpy 7.1.4 and later in Jazzy) dispatches from
+    C++ on DDS events instead of rebuilding a wait set in Python for every callback, so
+    each message costs less interpreter time: the composed graph's single process keeps
+    up with more bodies and every hop is shorter. The environment variable
+    :data:`EXECUTOR_ENV` set to ``single`` chooses ``SingleThreadedExecutor`` instead (also
+    used where the events executor is missing).
+    """
+    choice = os.environ.get(EXECUTOR_ENV, 'events')
+    if choice not in ('events', 'single'):
+        raise MhstpError(f'{EXECUTOR_ENV}={choice!r}: use events or single')
+    if choice == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
 
 
 def _shutdown_in_order(nodes: Sequence[Node], executor: Executor) -> None:
