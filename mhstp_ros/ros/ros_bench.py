@@ -50,6 +50,7 @@ from typing import Any, TextIO
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import PointCloud2
@@ -61,7 +62,6 @@ from mhstp_ros.msg_adapters.body_markers import MarkerArrayBuilder
 from mhstp_ros.online.recognizer import OnlineRecognizer
 from mhstp_ros.online.session import RecognitionSession
 from mhstp_ros.ros.graph import stages_connected
-from mhstp_ros.ros.run import make_executor
 from mhstp_ros.ros.supervisor import ChildSpec, Supervisor
 
 #: Stamp of the first bench frame (1 s: ROS treats time 0 as unset).
@@ -303,7 +303,7 @@ def run_once(specs: Sequence[ChildSpec], env: Mapping[str, str], *, mode: str,
     sup_code: list[int] = []
     sup_thread = threading.Thread(target=lambda: sup_code.append(sup.run()), daemon=True)
     probe = BenchProbe(trace_stages=trace_stages)
-    executor = make_executor()
+    executor = SingleThreadedExecutor()   # the probe's own: the same whatever the graph runs
     executor.add_node(probe)
     spin = threading.Thread(target=executor.spin, daemon=True)
     sup_thread.start()
