@@ -59,3 +59,26 @@ def test_sustained_and_largest():
         in text and text.count('\n') == 5
     assert is_frame_triggered('neutral+unknown') and is_frame_triggered('max_run')
     assert not any(is_frame_triggered(r) for r in ('gap', 'flush', 'forget', ''))
+
+
+def test_stage_times_of_a_decision_and_their_line():
+    """Per-stage times come from the arrivals of the triggering frame's messages (the
+    window messages of the deciding body); a decision missing one stage is not traced."""
+    from mhstp_ros.ros.ros_bench import _trace, format_stages
+
+    r = RunResult('separate', 2, 100, 30.0)
+    key = (2, 'bend', 1_500_000)          # body 2, t_decided 1.5 s in us
+    arrivals = {'skeletons': {(1_500_000, -1): 10.002},
+                'short_mhstp': {(1_500_000, 1): 10.003, (1_500_000, 2): 10.004},
+                'labelled_mhstp': {(1_500_000, 2): 10.006}}
+    _trace(r, arrivals, key, published=10.0, received=10.010)
+    assert {k: [round(x, 6) for x in v] for k, v in r.stages_ms.items()} == {
+        'adapter': [2.0], 'features': [4.0], 'segmenter': [6.0], 'classifier': [10.0]}
+    _trace(r, arrivals, (1, 'bend', 1_500_000), published=10.0, received=10.02)
+    assert len(r.stages_ms['classifier']) == 1          # body 1's labelled window unseen
+    line = format_stages(r)
+    assert 'adapter 2.0 / 2.0' in line and 'classifier 10.0 / 10.0' in line
+    assert '(1 decisions)' in line
+    assert 'not traced' in format_stages(RunResult('composed', 1, 10, 30.0))
+    feat = r.to_dict()['stages_ms']['features']
+    assert feat['n'] == 1 and abs(feat['p50'] - 4.0) < 1e-6 and abs(feat['p99'] - 4.0) < 1e-6
