@@ -208,16 +208,13 @@ def test_the_node_chain_through_the_message_codec_cuts_as_the_session(motion_mod
     # windows (with their frames) through the short_mhstp codec: the same motion cuts
     from rosbags.typesys import Stores, get_typestore
     from test_online import _run
-    from test_run_split import _back_to_back
+    from test_run_split import _back_to_back, node_chain_decisions
 
-    from mhstp_ros.core.stage_messages import WINDOW, WindowMessage
     from mhstp_ros.msg_adapters.short_mhstp import (
         CloudClasses,
         decode_window_message,
         encode_window_message,
     )
-    from mhstp_ros.online.feeds import RunDecider, SegmentFeed, WindowFeed
-    from mhstp_ros.online.recognizer import OnlineRecognizer
 
     store = get_typestore(Stores.ROS2_JAZZY)
     classes = CloudClasses.for_rosbags(store)
@@ -231,20 +228,8 @@ def test_the_node_chain_through_the_message_codec_cuts_as_the_session(motion_mod
                                                         cloud), cloud)
         return decode_window_message(msg, shapes)
 
-    path = motion_model.save(tmp_path / 'm.npz')
-    features, segmenter, classifier = (OnlineRecognizer.load(path) for _ in range(3))
-    feed, seg, cls = WindowFeed(features), SegmentFeed(segmenter), SegmentFeed(classifier)
-    decider = RunDecider(classifier)
     pos, times, _ = _back_to_back(np.random.default_rng(3))
-    out = []
-    for t, p in zip(times, pos, strict=True):
-        for m in feed.push(0, float(t), p):
-            m = wire(m)
-            neutral = seg.classify(m.window)[1] if m.kind == WINDOW else None
-            seg.feed(m, neutral)
-            out += decider.decide(cls.feed(wire(WindowMessage(m.kind, m.body, m.t, m.window,
-                                                              neutral)), neutral)[0])
-    out += decider.decide(cls.flush_all(float(times[-1]))[0])
+    out = node_chain_decisions(motion_model, tmp_path, pos, times, wire)
     session = _run(motion_model.new_session(), pos, times)
     assert any(d.reason.startswith('split') for d in out)
     assert [(d.label, d.t_start, d.t_end, d.t_decided, d.reason) for d in out] == \

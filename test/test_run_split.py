@@ -196,25 +196,34 @@ def test_segment_events_of_a_split_run_end_it_and_start_its_rest(split_model):
     assert start.stamp == end.stamp and start.t_start > end.t_end
 
 
-def test_the_node_chain_splits_as_the_session(split_model, tmp_path):
-    # what the segmenter and the classifier nodes do, each with its own copy of the model:
-    # the segmenter computes the verdicts, the classifier gets them with the windows
+def node_chain_decisions(model, tmp_path, pos, times, wire=None) -> list:
+    """What the segmenter and classifier nodes decide, each with its own copy of ``model``.
+
+    The segmenter computes the verdicts, the classifier gets them with the windows;
+    ``wire`` (default: none) carries every message as a node would send it.
+    """
     from mhstp_ros.core.stage_messages import WINDOW, WindowMessage
     from mhstp_ros.online.feeds import RunDecider, SegmentFeed, WindowFeed
 
-    path = split_model.save(tmp_path / 'm.npz')
+    wire = wire or (lambda m: m)
+    path = model.save(tmp_path / 'm.npz')
     features, segmenter, classifier = (OnlineRecognizer.load(path) for _ in range(3))
     feed, seg, cls = WindowFeed(features), SegmentFeed(segmenter), SegmentFeed(classifier)
     decider = RunDecider(classifier)
-    pos, times, _ = _back_to_back(np.random.default_rng(3))
     out = []
     for t, p in zip(times, pos, strict=True):
         for m in feed.push(0, float(t), p):
+            m = wire(m)
             neutral = seg.classify(m.window)[1] if m.kind == WINDOW else None
             seg.feed(m, neutral)
-            out += decider.decide(cls.feed(WindowMessage(m.kind, m.body, m.t, m.window),
-                                           neutral)[0])
-    out += decider.decide(cls.flush_all(float(times[-1]))[0])
+            out += decider.decide(cls.feed(wire(WindowMessage(m.kind, m.body, m.t, m.window,
+                                                              neutral)), neutral)[0])
+    return out + decider.decide(cls.flush_all(float(times[-1]))[0])
+
+
+def test_the_node_chain_splits_as_the_session(split_model, tmp_path):
+    pos, times, _ = _back_to_back(np.random.default_rng(3))
+    out = node_chain_decisions(split_model, tmp_path, pos, times)
     session = _run(split_model.new_session(), pos, times)
     assert any(d.reason.startswith('split') for d in out)
     assert [(d.label, d.t_start, d.t_end, d.t_decided, d.reason) for d in out] == \
