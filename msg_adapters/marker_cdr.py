@@ -2,8 +2,9 @@
 
 rclpy turns each received ``Marker`` into about fifteen Python message objects (header,
 pose, scale, colour, lifetime, texture image, mesh file, ...), whose constructors check
-every field: about 0.1 ms per marker, 8 ms for a MarkerArray of four 20-joint bodies, which
-was most of the skeleton adapter's time. A subscription created with ``raw=True`` hands over
+every field, and rosbags' generic CDR reader also builds every field; for a driver that
+sends one marker per joint and body this conversion dominates the skeleton adapter's time
+(docs/results.md, "The node graph"). A subscription created with ``raw=True`` hands over
 the serialised bytes instead; :func:`read_marker_array` walks them once and keeps, per
 marker, only what :func:`~mhstp_ros.msg_adapters.marker_arrays.decode_marker_array` reads
 (header stamp and ``frame_id``, ``id``, ``action``, ``pose.position``) in light objects with

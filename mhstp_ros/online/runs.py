@@ -243,11 +243,7 @@ class RunTracker:
         run = None if st is None else st.run
         if run is None or not run.vecs:
             return None
-        return Run(body=body, vecs=np.stack(run.vecs), raws=list(run.raws),
-                   n_frames=list(run.n_frames), extras=list(run.extras),
-                   frames=list(run.frames), after=[], t_start=run.t_start, t_end=run.t_end,
-                   t_decided=run.t_end, reason='open',
-                   short=len(run.vecs) < self.min_run_windows)
+        return self._as_run(body, run, run.t_end, 'open', after=[], copy=True)
 
     def ending_run(self, body: int) -> Run | None:
         """The run the body's open run becomes if its pending neutral windows confirm the end.
@@ -266,12 +262,7 @@ class RunTracker:
         n = len(run.pending)
         if n != max(self.context, 1) or n >= self.confirm_windows:
             return None
-        after = [w.positions for w in run.pending[:self.context]] if self.keep_frames else []
-        return Run(body=body, vecs=np.stack(run.vecs), raws=list(run.raws),
-                   n_frames=list(run.n_frames), extras=list(run.extras),
-                   frames=list(run.frames), after=after, t_start=run.t_start,
-                   t_end=run.t_end, t_decided=math.nan, reason='neutral',
-                   short=len(run.vecs) < self.min_run_windows)
+        return self._as_run(body, run, math.nan, 'neutral', copy=True)
 
     def forget(self, body: int, t: float) -> list[Run]:
         """The body left: end its pending run at ``t`` and drop its state."""
@@ -286,8 +277,22 @@ class RunTracker:
         st.recent.extend(w.positions for w in run.pending)
         if not run.vecs:
             return []
-        after = [w.positions for w in run.pending[:self.context]] if self.keep_frames else []
-        return [Run(body=body, vecs=np.stack(run.vecs), raws=run.raws, n_frames=run.n_frames,
-                    extras=run.extras, frames=run.frames, after=after, t_start=run.t_start,
-                    t_end=run.t_end, t_decided=t, reason=reason,
-                    short=len(run.vecs) < self.min_run_windows)]
+        return [self._as_run(body, run, t, reason)]
+
+    def _as_run(self, body: int, run: _Open, t_decided: float, reason: str, *,
+                after: list | None = None, copy: bool = False) -> Run:
+        """The :class:`Run` of an open run's windows (``copy``: the run stays open).
+
+        ``after``: the frames after it (default: those of its pending neutral windows, at
+        most ``context``); one constructor for ended runs, decided-ahead ones and
+        snapshots, so they agree.
+        """
+        if after is None:
+            after = ([w.positions for w in run.pending[:self.context]]
+                     if self.keep_frames else [])
+        lists = (run.raws, run.n_frames, run.extras, run.frames)
+        raws, n_frames, extras, frames = (list(x) for x in lists) if copy else lists
+        return Run(body=body, vecs=np.stack(run.vecs), raws=raws, n_frames=n_frames,
+                   extras=extras, frames=frames, after=after, t_start=run.t_start,
+                   t_end=run.t_end, t_decided=t_decided, reason=reason,
+                   short=len(run.vecs) < self.min_run_windows)
