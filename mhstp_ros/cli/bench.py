@@ -72,10 +72,12 @@ class Benchmark:
 
 REGISTRY: dict[str, Benchmark] = {}
 
-#: Median of each reference on the development machine (AMD EPYC, 2 cores; the ``mhstp
-#: bench`` block of docs/results.md): the absolute targets hold there, so each target in
-#: these units is its ratio target.
-DEV_REFERENCE_MS: dict[str, float] = {'ref.frame': 0.040, 'ref.dense': 110.0}
+#: Median of each reference on the idle development machine (AMD EPYC, 2 cores, load
+#: average under 1; the median of three ``mhstp bench`` runs in docs/results.md "Speed"):
+#: the absolute targets are goals for that machine, so each target in these units is its
+#: ratio target. A reference taken on a loaded machine is slower, which would tighten every
+#: ratio target by the load factor.
+DEV_REFERENCE_MS: dict[str, float] = {'ref.frame': 0.0171, 'ref.dense': 50.5}
 
 #: The yardsticks of the ratios, measured in every run on the same data: key ->
 #: (timing function in ms, description).
