@@ -33,7 +33,12 @@ from mhstp_ros.core.normalization import (
 from mhstp_ros.core.skeleton import JOINT_INDEX, N_JOINTS, NITE_TO_CANONICAL
 from mhstp_ros.errors import ConfigError
 
-__all__ = ['MHSTPStream', 'ShortMHSTP']
+__all__ = ['INTERFRAME_MAX_GAP', 'YAW_HALFLIFE', 'MHSTPStream', 'ShortMHSTP', 'stream_layout']
+
+#: Default half-life (frames) of the stream's decaying yaw histogram.
+YAW_HALFLIFE = 300.0
+#: Default longest time (s) between two frames that are interpolated between.
+INTERFRAME_MAX_GAP = 0.5
 
 _HC, _SC = JOINT_INDEX['hip_center'], JOINT_INDEX['shoulder_center']
 _HL, _HR = JOINT_INDEX['hip_left'], JOINT_INDEX['hip_right']
@@ -60,6 +65,30 @@ def _frame_yaw(pos: np.ndarray, method: int) -> float:
 
 _NITE_MASK = np.zeros(N_JOINTS, dtype=bool)
 _NITE_MASK[[JOINT_INDEX[c] for c in NITE_TO_CANONICAL.values()]] = True
+
+
+def stream_layout(first: np.ndarray, config: MHSTPConfig, reference: np.ndarray | None
+                  ) -> tuple[SizeNormalizer | None, PointLayout]:
+    """Size normaliser and point layout of a stream, fixed by its first frame with a joint.
+
+    The joint layout is the 20-joint Kinect one if the (20, 3) ``first`` frame has a joint
+    outside the 15 NiTE joints, else NiTE's. Bone point counts come from the ``reference``
+    lengths (1.5 x the thesis lengths where unknown): a stream cannot look ahead at the
+    longest observed bone as the batch MH-STP does.
+    """
+    finite = np.isfinite(first).all(axis=1)
+    full = np.ones(N_JOINTS, dtype=bool) if (finite & ~_NITE_MASK).any() else _NITE_MASK
+    # size normalisation walks the whole skeleton; only the drawn layout is a subset
+    present = full & config.joint_mask
+    size = None
+    if reference is not None:
+        size = SizeNormalizer(full, reference)
+        lengths = reference_layout_lengths(present, reference)
+    else:
+        lengths = np.full(N_JOINTS, np.nan)
+    bound = 1.5 * reference_layout_lengths(present, THESIS_BONE_LENGTHS)
+    lengths = np.where(np.isfinite(lengths), lengths, bound)
+    return size, point_layout(present, lengths, config.spacing)
 
 
 @dataclass
@@ -103,8 +132,8 @@ class MHSTPStream:
     """
 
     def __init__(self, config: MHSTPConfig | None = None, window: int = 5,
-                 bone_lengths: np.ndarray | None = None, *, yaw_halflife: float = 300.0,
-                 max_gap: float = 0.5):
+                 bone_lengths: np.ndarray | None = None, *,
+                 yaw_halflife: float = YAW_HALFLIFE, max_gap: float = INTERFRAME_MAX_GAP):
         self.config = config or MHSTPConfig()
         self.config.validate()
         check_no_directions(self.config, 'the streaming MH-STP')
@@ -165,18 +194,7 @@ class MHSTPStream:
         return pos
 
     def _init_layout(self, pos: np.ndarray) -> None:
-        finite = np.isfinite(pos).all(axis=1)
-        full = np.ones(N_JOINTS, dtype=bool) if (finite & ~_NITE_MASK).any() else _NITE_MASK
-        # size normalisation walks the whole skeleton; only the drawn layout is a subset
-        present = full & self.config.joint_mask
-        if self._ref is not None:
-            self._size = SizeNormalizer(full, self._ref)
-            lengths = reference_layout_lengths(present, self._ref)
-        else:
-            lengths = np.full(N_JOINTS, np.nan)
-        bound = 1.5 * reference_layout_lengths(present, THESIS_BONE_LENGTHS)
-        lengths = np.where(np.isfinite(lengths), lengths, bound)
-        self._layout = point_layout(present, lengths, self.config.spacing)
+        self._size, self._layout = stream_layout(pos, self.config, self._ref)
 
     def _normalize(self, pos: np.ndarray) -> np.ndarray:
         norm = self.config.normalization

@@ -13,7 +13,9 @@ from collections.abc import Sequence
 import numpy as np
 
 from mhstp_ros.core import mhstp
+from mhstp_ros.core.batch_windows import sequence_windows
 from mhstp_ros.core.normalization import learn_bone_lengths
+from mhstp_ros.core.skeleton import N_JOINTS
 from mhstp_ros.core.streaming import ShortWindow, StreamEngine, mhstp_builder_factory
 from mhstp_ros.errors import ConfigError, DataError, ModelError
 from mhstp_ros.online.config import WindowConfig
@@ -68,6 +70,34 @@ def window_frames(wins: Sequence[ShortWindow]) -> np.ndarray:
         raise ConfigError('the batch stage 2 needs windows with their frames '
                           '(StreamEngine(keep_frames=True), as WindowStage.new_engine makes)')
     return np.concatenate([w.positions for w in wins])
+
+
+def _recording_arrays(times, positions) -> tuple[np.ndarray, np.ndarray] | None:
+    """``(times (F,), positions (F, 20, 3))`` as float64 arrays, or ``None`` to stream them.
+
+    ``None`` for anything but an (F,) / (F, 20, 3) pair with finite or NaN coordinates.
+    """
+    try:
+        t = np.asarray(times, dtype=np.float64)
+        pos = np.asarray(positions, dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if t.ndim != 1 or pos.shape != (t.shape[0], N_JOINTS, 3) or np.isinf(pos).any():
+        return None
+    return t, pos
+
+
+def _window_bounds(times: np.ndarray, wins: Sequence[ShortWindow]) -> np.ndarray:
+    """(n, 2) ``[start, stop)`` frame index of each window within ``times``.
+
+    From each window's own time span: a gap inside the recording resets the engine and
+    drops its partial window, so counting frames since the last emitted window would give
+    the next window frames it never saw.
+    """
+    starts = np.searchsorted(times, [w.t_start for w in wins], side='left')
+    stops = np.searchsorted(times, [w.t_end for w in wins], side='right')
+    bounds = np.stack([starts, stops], axis=1) if wins else np.zeros((0, 2))
+    return bounds.astype(np.int64).reshape(-1, 2)
 
 
 def compact_window(raw: np.ndarray) -> np.ndarray:
@@ -160,12 +190,48 @@ class WindowStage(FittedState):
     def sample_windows(self, times: np.ndarray, positions: np.ndarray,
                        engine: StreamEngine | None = None) -> tuple[list[ShortWindow],
                                                                     np.ndarray, int]:
-        """Short windows of one recorded sequence, fed frame by frame through an engine.
+        """Short windows of one recorded sequence, all computed at once.
+
+        The windows a :meth:`new_engine` engine gives when the frames are pushed one by one
+        (:meth:`stream_windows`), from the vectorised batch engine
+        (:func:`mhstp_ros.core.batch_windows.sequence_windows`). A recording that is not a
+        finite-or-NaN ``(F, 20, 3)`` array with ``(F,)`` times (ragged frames, infinite
+        coordinates) is streamed instead, so every bad frame meets the engine's checks.
+        ``engine``: this stage's engine whose rejection counters count the frames.
 
         Returns:
             ``(windows, bounds, n_rejected)``: the windows, (n, 2) frame index ``[start,
             stop)`` of each within ``times``, and how many frames were rejected (e.g. all-NaN
             frames of MSR Action3D's zero padding).
+        """
+        arrays = _recording_arrays(times, positions)
+        if arrays is None:
+            return self.stream_windows(times, positions, engine)
+        self.check_fitted()
+        times, pos = arrays
+        c = self.config
+        count = int(c.frames) if c.seconds is None else _TIME_WINDOW_CAPACITY
+        got = sequence_windows(times, pos, (self.mhstp_config_, *self.extra_grids_),
+                               self.bone_lengths_, window_frames=int(c.frames),
+                               window_s=c.seconds, max_gap_s=c.max_gap_s, capacity=count)
+        if engine is not None:
+            engine.rejected.update({k: v for k, v in got.check.rejected.items() if v})
+            engine.accepted += int(got.check.accepted.sum())
+        wins = []
+        for i, idx in enumerate(got.frames):
+            t0, t1 = float(times[idx[0]]), float(times[idx[-1]])
+            kept = (times[idx], pos[idx]) if self.keep_frames else (None, None)
+            wins.append(ShortWindow(0, got.raws[0][i], t0, t1, int(idx.size), got.index[i],
+                                    tuple(r[i] for r in got.raws[1:]), *kept))
+        return wins, _window_bounds(times, wins), sum(got.check.rejected.values())
+
+    def stream_windows(self, times: np.ndarray, positions: np.ndarray,
+                       engine: StreamEngine | None = None) -> tuple[list[ShortWindow],
+                                                                    np.ndarray, int]:
+        """:meth:`sample_windows` by pushing the frames one by one through an engine.
+
+        The live path's own result, which the batch engine reproduces; it also serves
+        recordings the batch engine does not take.
         """
         engine = engine or self.new_engine()
         engine.reset()
@@ -180,13 +246,7 @@ class WindowStage(FittedState):
             if w is not None:
                 wins.append(w)
         engine.reset()
-        # Frame bounds from each window's own time span: a gap inside the recording resets
-        # the engine and drops its partial window, so counting frames since the last
-        # emitted window would give the next window frames it never saw.
-        starts = np.searchsorted(times, [w.t_start for w in wins], side='left')
-        stops = np.searchsorted(times, [w.t_end for w in wins], side='right')
-        bounds = np.stack([starts, stops], axis=1) if wins else np.zeros((0, 2))
-        return wins, bounds.astype(np.int64).reshape(-1, 2), rejected
+        return wins, _window_bounds(times, wins), rejected
 
     def state(self, prefix: str = '') -> tuple[dict[str, np.ndarray], dict]:
         """Fitted state as plain arrays and JSON metadata (see :class:`FittedState`)."""
