@@ -66,10 +66,11 @@ from mhstp_ros.core.normalization import (
     THESIS_BONE_LENGTHS,
     Normalization,
     learn_bone_lengths,
+    nearest_present_ancestors,
     normalize,
     reference_lengths,
 )
-from mhstp_ros.core.skeleton import N_JOINTS, PARENT
+from mhstp_ros.core.skeleton import N_JOINTS
 from mhstp_ros.errors import ConfigError
 
 __all__ = [
@@ -98,7 +99,9 @@ def sequence_layout(normalized: np.ndarray, config: MHSTPConfig,
     """
     present = np.isfinite(normalized).all(axis=2).any(axis=0)
     ref = None if reference is None else reference_layout_lengths(present, reference)
-    drawn = present & (PARENT >= 0)
+    # the joints drawn as a bone's end: only their lengths shape the layout (an arm grid's
+    # shoulders hang off no present joint; their NaN reference needs no observed length)
+    drawn = present & (nearest_present_ancestors(present) >= 0)
     if ref is None or not np.isfinite(ref[drawn]).all():
         lengths = observed_lengths(normalized, present)
         ref = lengths if ref is None else np.where(np.isfinite(ref), ref, lengths)
@@ -124,6 +127,16 @@ def sequence_touches(positions: np.ndarray, config: MHSTPConfig,
     ``normalized``: :func:`normalized_sequence` of the same positions, config and bone
     lengths, when the caller has it already (it is not modified).
     """
+    rows, frame, channel, n_frames = _sequence_points(positions, config, bone_lengths,
+                                                      normalized)
+    frames, cells = touches(rows, frame, n_frames, config, channel=channel)
+    return frames, cells, n_frames
+
+
+def _sequence_points(positions: np.ndarray, config: MHSTPConfig,
+                     bone_lengths: np.ndarray | None, normalized: np.ndarray | None
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, int]:
+    """``(points (N, 3), frame (N,), channel (N,) or None, F)`` of one sequence."""
     config.validate()
     pos = _check_sequence(positions)
     if normalized is None:
@@ -148,8 +161,27 @@ def sequence_touches(positions: np.ndarray, config: MHSTPConfig,
         ch = direction_channels(pts, config.min_step).ravel()
         moving = ch >= 0                                # points at rest touch nothing
         rows, frame, channel = rows[moving], frame[moving], ch[moving]
-    frames, cells = touches(rows, frame, pos.shape[0], config, channel=channel)
-    return frames, cells, pos.shape[0]
+    return rows, frame, channel, pos.shape[0]
+
+
+def _touched_pairs(positions: np.ndarray, config: MHSTPConfig,
+                   bone_lengths: np.ndarray | None, normalized: np.ndarray | None
+                   ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Touched ``(frames, cells)`` pairs and ``F``, repeats allowed, in no order.
+
+    The motion history only needs each cell's last touch per segment, so with
+    ``noise_p = 1`` every point's cell is a touch and the sort and de-duplication of
+    :func:`sequence_touches` (a pass over all frames x cells) are skipped.
+    """
+    rows, frame, channel, n_frames = _sequence_points(positions, config, bone_lengths,
+                                                      normalized)
+    if config.noise_p > 1:
+        frames, cells = touches(rows, frame, n_frames, config, channel=channel)
+        return frames, cells, n_frames
+    index, valid = cell_indices(rows, config)
+    if channel is not None:
+        index = index + channel[valid] * config.n_cells
+    return frame[valid], index, n_frames
 
 
 def raw_mhstp(positions: np.ndarray, config: MHSTPConfig | None = None, *,
@@ -161,8 +193,7 @@ def raw_mhstp(positions: np.ndarray, config: MHSTPConfig | None = None, *,
     ``normalized``: as for :func:`sequence_touches`.
     """
     config = config or MHSTPConfig()
-    frames, cells, n_frames = sequence_touches(positions, config, bone_lengths,
-                                               normalized=normalized)
+    frames, cells, n_frames = _touched_pairs(positions, config, bone_lengths, normalized)
     raw = mhi_from_touches(frames, cells, segment_bounds(n_frames, config.segments),
                            config.n_cells * config.n_channels, config.delay, config.history)
     if config.directions:
@@ -190,13 +221,20 @@ def full_mhstp(positions: np.ndarray, config: MHSTPConfig | None = None, *,
 
 def mhstp_features(list_of_positions: Sequence[np.ndarray], config: MHSTPConfig | None = None,
                    bone_lengths: np.ndarray | None = None, *,
-                   normalized: Sequence[np.ndarray] | None = None) -> np.ndarray:
+                   normalized: Sequence[np.ndarray] | None = None,
+                   out: np.ndarray | None = None) -> np.ndarray:
     """(n, segments * n_cells) float32 flattened :func:`full_mhstp` of every sequence.
 
     ``normalized``: the :func:`normalized_sequence` of each sequence, if already computed.
+    ``out``: an (n, n_features) float32 array (e.g. the columns of a wider feature matrix)
+    to write the rows into and return, instead of a new one.
     """
     config = config or MHSTPConfig()
-    out = np.zeros((len(list_of_positions), config.n_features), dtype=np.float32)
+    shape = (len(list_of_positions), config.n_features)
+    if out is None:
+        out = np.zeros(shape, dtype=np.float32)
+    elif out.shape != shape or out.dtype != np.float32:
+        raise ValueError(f'out must be a {shape} float32 array, got {out.shape} {out.dtype}')
     for i, positions in enumerate(list_of_positions):
         out[i] = full_mhstp(positions, config, bone_lengths=bone_lengths,
                             normalized=None if normalized is None else normalized[i]).ravel()

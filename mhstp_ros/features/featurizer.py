@@ -160,9 +160,16 @@ class MHSTPFeaturizer:
                     normalized_sequence(p, grid, self.bone_lengths_) for p in positions]
             return cache[grid.normalization]
 
-        blocks = [np.asarray(mhstp_features(positions, g, bone_lengths=self.bone_lengths_,
-                                            normalized=normalized(g)), dtype=np.float32)
-                  for g in self.grids]
+        # every block is written into its columns of one matrix (no copy to join them)
+        x = np.empty((len(positions), self.n_features), dtype=np.float32)
+        start = 0
+        blocks = []
+        for g in self.grids:
+            block = x[:, start:start + g.n_features]
+            mhstp_features(positions, g, bone_lengths=self.bone_lengths_,
+                           normalized=normalized(g), out=block)
+            blocks.append(block)
+            start += g.n_features
         if len(blocks) > 1:
             for b in blocks:
                 b /= np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
@@ -178,16 +185,20 @@ class MHSTPFeaturizer:
             norms = list(normalized_sequences(positions, self._config().normalization,
                                               self.bone_lengths_,
                                               normalized=normalized(self._config())))
+            views = []
             if n_traj:
                 trim = float(self.trajectory_trim)
-                blocks.append(view_rows(norms, lambda n: trajectory_vector(n, steps, trim),
-                                        n_traj))
+                views.append(view_rows(norms, lambda n: trajectory_vector(n, steps, trim),
+                                       n_traj))
             if n_kin:
-                blocks.append(view_rows(norms, kinematics_vector, n_kin))
+                views.append(view_rows(norms, kinematics_vector, n_kin))
             if n_frames:
                 fs = int(self.frame_steps)
-                blocks.append(view_rows(norms, lambda n: frame_vector(n, fs), n_frames))
-        return blocks[0] if len(blocks) == 1 else np.hstack(blocks)
+                views.append(view_rows(norms, lambda n: frame_vector(n, fs), n_frames))
+            for v in views:
+                x[:, start:start + v.shape[1]] = v
+                start += v.shape[1]
+        return x
 
     def fit_transform(self, samples: Sequence[Sample]) -> np.ndarray:
         """:meth:`fit` then :meth:`transform` on the same samples."""
