@@ -35,7 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mhstp_ros.core.interpolation import skeleton_points
+from mhstp_ros.core.interpolation import interpolate_frames, skeleton_points
 from mhstp_ros.core.mhstp_config import MHSTPConfig, check_no_directions
 from mhstp_ros.core.mhstp_stream import (
     INTERFRAME_MAX_GAP,
@@ -243,31 +243,12 @@ def _grid_raws(config: MHSTPConfig, first: np.ndarray, norm: np.ndarray, times: 
     _, layout = stream_layout(first, config, ref)
     n = spans[-1, 1]                                   # frames after the last window: unused
     pts = skeleton_points(norm[:n], layout)            # (n, P, 3)
-    n_pts = pts.shape[1]
-    own = pts.reshape(-1, 3)
-    frame = np.repeat(np.arange(n, dtype=np.intp), n_pts)
-    xyz, fr = [own], [frame]
-    if config.interframe and n > 1:
-        before = own[:-n_pts]
-        d = own[n_pts:] - before
-        d2 = np.einsum('pc,pc->p', d, d)
-        pair_ok = np.diff(times[:n]) <= INTERFRAME_MAX_GAP
-        step = config.step
-        moving = np.flatnonzero((d2 > step * step) & np.repeat(pair_ok, n_pts))
-        if moving.size:
-            k = np.minimum(np.ceil(np.sqrt(d2[moving]) / step - 1e-9),
-                           config.max_substeps).astype(np.intp)
-            extra = k - 1
-            total = int(extra.sum())
-            if total:
-                which = np.repeat(np.arange(moving.size), extra)
-                offsets = np.arange(total) - np.repeat(np.cumsum(extra) - extra, extra) + 1
-                s = (offsets / k[which])[:, None]
-                m = moving[which]
-                xyz.append(before[m] + s * d[m])
-                fr.append((m + n_pts) // n_pts)
-    xyz = np.concatenate(xyz) if len(xyz) > 1 else own
-    fr = np.concatenate(fr) if len(fr) > 1 else frame
+    if config.interframe:
+        xyz, fr = interpolate_frames(pts, config.step, config.max_substeps,
+                                     pair_ok=np.diff(times[:n]) <= INTERFRAME_MAX_GAP)
+    else:
+        xyz = pts.reshape(-1, 3)
+        fr = np.repeat(np.arange(n, dtype=np.intp), pts.shape[1])
     index, valid = cell_indices(xyz, config)
     fr = fr[valid]
     n_cells = config.n_cells

@@ -149,7 +149,8 @@ def skeleton_points(positions: np.ndarray, layout: PointLayout) -> np.ndarray:
 
 
 def interpolate_frames(points: np.ndarray, step: float, max_substeps: int = 16,
-                       previous: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                       previous: np.ndarray | None = None, *,
+                       pair_ok: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Add sub-step positions of the moving skeleton between consecutive frames (thesis 5.2.2).
 
     Every point that moved more than ``step`` between frame ``f-1`` and ``f`` gets
@@ -163,6 +164,9 @@ def interpolate_frames(points: np.ndarray, step: float, max_substeps: int = 16,
         max_substeps: cap on the intervals per point and frame pair (a tracking glitch that
             teleports a limb by a metre must not cost hundreds of copies).
         previous: optional (P, 3) points of the frame before ``points[0]`` (streaming).
+        pair_ok: optional (F - 1,) bool, whether frames ``f`` and ``f + 1`` are swept
+            between (without ``previous``): several sequences or stream segments
+            concatenated along the frames are interpolated within each one only.
 
     Returns:
         ``(xyz, frame)``: (N, 3) points and (N,) the frame each belongs to. The frames' own
@@ -180,7 +184,13 @@ def interpolate_frames(points: np.ndarray, step: float, max_substeps: int = 16,
         first = 0
     d = own[first:] - before
     d2 = np.einsum('pc,pc->p', d, d)
-    moving = np.flatnonzero(d2 > step * step)  # False for NaN
+    moving = d2 > step * step  # False for NaN
+    if pair_ok is not None:
+        if previous is not None or pair_ok.shape != (max(n_frames - 1, 0),):
+            raise ValueError(f'pair_ok must be ({max(n_frames - 1, 0)},) bool and '
+                             f'come without previous, got {pair_ok.shape}')
+        moving &= np.repeat(pair_ok, n_points)
+    moving = np.flatnonzero(moving)
     if moving.size == 0:
         return own, own_frame
     k = np.minimum(np.ceil(np.sqrt(d2[moving]) / step - 1e-9), max_substeps).astype(np.intp)

@@ -52,6 +52,7 @@ from mhstp_ros.core.mhstp_config import (
     check_no_directions,
     direction_grid,
 )
+from mhstp_ros.core.mhstp_rows import mhstp_rows
 from mhstp_ros.core.mhstp_stream import MHSTPStream, ShortMHSTP
 from mhstp_ros.core.motion_history import (
     cell_indices,
@@ -225,6 +226,9 @@ def mhstp_features(list_of_positions: Sequence[np.ndarray], config: MHSTPConfig 
                    out: np.ndarray | None = None) -> np.ndarray:
     """(n, segments * n_cells) float32 flattened :func:`full_mhstp` of every sequence.
 
+    Computed for all sequences together (:func:`mhstp_ros.core.mhstp_rows.mhstp_rows`:
+    the same rows, far fewer numpy calls).
+
     ``normalized``: the :func:`normalized_sequence` of each sequence, if already computed.
     ``out``: an (n, n_features) float32 array (e.g. the columns of a wider feature matrix)
     to write the rows into and return, instead of a new one.
@@ -235,10 +239,7 @@ def mhstp_features(list_of_positions: Sequence[np.ndarray], config: MHSTPConfig 
         out = np.zeros(shape, dtype=np.float32)
     elif out.shape != shape or out.dtype != np.float32:
         raise ValueError(f'out must be a {shape} float32 array, got {out.shape} {out.dtype}')
-    for i, positions in enumerate(list_of_positions):
-        out[i] = full_mhstp(positions, config, bone_lengths=bone_lengths,
-                            normalized=None if normalized is None else normalized[i]).ravel()
-    return out
+    return mhstp_rows(list_of_positions, config, bone_lengths, normalized=normalized, out=out)
 
 
 def short_mhstps(positions: np.ndarray, config: MHSTPConfig | None = None, window: int = 5, *,
