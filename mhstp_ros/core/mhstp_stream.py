@@ -28,6 +28,7 @@ from mhstp_ros.core.normalization import (
     frame_yaws,
     reference_lengths,
     rotate_yaw,
+    size_normalizer,
     yaw_from_histogram,
 )
 from mhstp_ros.core.skeleton import JOINT_INDEX, N_JOINTS, NITE_TO_CANONICAL
@@ -82,7 +83,7 @@ def stream_layout(first: np.ndarray, config: MHSTPConfig, reference: np.ndarray 
     present = full & config.joint_mask
     size = None
     if reference is not None:
-        size = SizeNormalizer(full, reference)
+        size = size_normalizer(full, reference)                # cached per layout
         lengths = reference_layout_lengths(present, reference)
     else:
         lengths = np.full(N_JOINTS, np.nan)
