@@ -81,7 +81,7 @@ def test_rows_from_given_normalised_sequences_and_small_chunks(monkeypatch):
     config = arm_grid(MHSTPConfig(soft=0.6))
     norms = [normalized_sequence(p, config) for p in seqs]
     whole = mhstp_features(seqs, config, normalized=norms)
-    monkeypatch.setattr(rows_module, '_CHUNK_FRAMES', 10)           # one sequence a chunk
+    monkeypatch.setattr(rows_module, '_CHUNK_POINTS', 10)           # one sequence a chunk
     out = np.full_like(whole, -1.0)
     mhstp_rows(seqs, config, None, normalized=norms, out=out)
     np.testing.assert_array_equal(out, whole)

@@ -24,7 +24,13 @@ from pathlib import Path
 
 import numpy as np
 
-from mhstp_ros.core.mhstp import MHSTPConfig, MHSTPStream, direction_grid, full_mhstp
+from mhstp_ros.core.mhstp import (
+    MHSTPConfig,
+    MHSTPStream,
+    direction_grid,
+    full_mhstp,
+    mhstp_features,
+)
 from mhstp_ros.core.normalization import learn_bone_lengths
 from mhstp_ros.core.skeleton import JOINT_INDEX
 from mhstp_ros.errors import ConfigError, DataError
@@ -234,6 +240,44 @@ def _stream(cells: int) -> Callable[[BenchContext], list[float]]:
     return run
 
 
+def _rows(cells: int) -> Callable[[BenchContext], list[float]]:
+    """Milliseconds per frame of the rows of every sequence at once (``mhstp_features``)."""
+    def run(ctx: BenchContext) -> list[float]:
+        cfg = MHSTPConfig(cells=cells)
+        bones = ctx.bone_lengths()
+        seqs = ctx.sequences()
+        frames = sum(len(p) for p in seqs)
+        mhstp_features(seqs, cfg, bones)  # warm caches (layouts)
+        samples = []
+        for _ in range(ctx.repeats):
+            t0 = time.perf_counter()
+            mhstp_features(seqs, cfg, bones)
+            samples.append((time.perf_counter() - t0) * 1e3 / frames)
+        return samples
+    return run
+
+
+def _windows(batch: bool) -> Callable[[BenchContext], list[float]]:
+    """Milliseconds per frame of the online windows of whole recordings (training's first step)."""
+    def run(ctx: BenchContext) -> list[float]:
+        from mhstp_ros.online.windows import WindowStage
+
+        stage = WindowStage().fit(ctx.sequences())
+        call = stage.sample_windows if batch else stage.stream_windows
+        samples = []
+        for pos in ctx.sequences():
+            times = np.arange(len(pos)) / 15.0
+            call(times, pos)  # warm caches (layouts)
+            spent = []
+            for _ in range(ctx.repeats):
+                t0 = time.perf_counter()
+                call(times, pos)
+                spent.append(time.perf_counter() - t0)
+            samples.append(float(np.median(spent)) * 1e3 / len(pos))
+        return samples
+    return run
+
+
 #: Reference keys (see :data:`REFERENCES`).
 FRAME_REF, DENSE_REF = 'ref.frame', 'ref.dense'
 
@@ -268,6 +312,17 @@ def register_benchmarks(add: Callable[[Benchmark], None]) -> None:
         'mhstp.batch.direction', _batch(10, directions=True), 'ms/frame', 0.05, 'n/a (ours)',
         'full_mhstp / frames of the motion-direction grid (direction_grid: arms, 6 x 10^3 x 3)',
         FRAME_REF))
+    add(Benchmark(
+        'mhstp.rows.10', _rows(10), 'ms/frame', None, THESIS_MHSTP,
+        'mhstp_features: the 10^3x3 rows of every sequence at once, per frame (offline '
+        'training and evaluation featurise this way)', FRAME_REF))
+    for batch in (True, False):
+        add(Benchmark(
+            f'online.windows.{"batch" if batch else "stream"}', _windows(batch), 'ms/frame',
+            None, '-',
+            'WindowStage.sample_windows of a whole recording, per frame (30^3 windows; '
+            + ('the batch engine' if batch else 'streamed frame by frame, stream_windows')
+            + ')', FRAME_REF))
     add(Benchmark(
         'offline.ocl_fit.full', rec.bench_offline_fit, 's', 1.0,
         '~0.5 s (Matlab, 600 samples, 10^3x3; thesis Fig. 42)',

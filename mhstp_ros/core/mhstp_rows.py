@@ -26,10 +26,11 @@ from mhstp_ros.errors import ConfigError
 
 __all__ = ['mhstp_rows']
 
-#: A chunk's last-touch entries (sequences x segments x cells) and frames: its arrays stay
-#: in the processor's caches (larger chunks lose more to memory traffic than they save).
+#: A chunk's last-touch entries (sequences x segments x cells) and skeleton points (frames x
+#: points per frame): past about these sizes the chunk's arrays cost more in memory traffic
+#: (fresh pages, cache misses) than the calls they save.
 _CHUNK_ENTRIES = 400_000
-_CHUNK_FRAMES = 1024
+_CHUNK_POINTS = 20_000
 
 
 def mhstp_rows(list_of_positions: Sequence[np.ndarray], config: MHSTPConfig,
@@ -46,19 +47,24 @@ def mhstp_rows(list_of_positions: Sequence[np.ndarray], config: MHSTPConfig,
         out: (n, config.n_features) float32, filled and returned.
     """
     config.validate()
+    from mhstp_ros.core.mhstp import sequence_layout  # the layout rule lives with full_mhstp
+
     per = config.segments * config.n_cells * config.n_channels
+    ref = reference_lengths(config.normalization, bone_lengths)
     n = len(list_of_positions)
     lo = 0
     while lo < n:
-        hi, frames = lo, 0
+        hi, points, norms, layouts = lo, 0, [], []
         while hi < n and (hi == lo or ((hi - lo + 1) * per <= _CHUNK_ENTRIES
-                                       and frames + len(list_of_positions[hi]) <= _CHUNK_FRAMES)):
-            frames += len(list_of_positions[hi])
+                                       and points < _CHUNK_POINTS)):
+            norm = _normalized(list_of_positions[hi], config, bone_lengths,
+                               None if normalized is None else normalized[hi])
+            layout = sequence_layout(norm, config, ref)        # cached: equal ones shared
+            norms.append(norm)
+            layouts.append(layout)
+            points += norm.shape[0] * layout.n_points
             hi += 1
-        norms = [_normalized(list_of_positions[i], config, bone_lengths,
-                             None if normalized is None else normalized[i])
-                 for i in range(lo, hi)]
-        out[lo:hi] = _chunk_rows(norms, config, bone_lengths)
+        out[lo:hi] = _chunk_rows(norms, layouts, config)
         lo = hi
     return out
 
@@ -121,18 +127,13 @@ def _direction_channels(pts: np.ndarray, starts: np.ndarray, lengths: np.ndarray
     return np.where(moving, ch, -1).astype(np.intp)
 
 
-def _chunk_rows(norms: list[np.ndarray], config: MHSTPConfig,
-                bone_lengths: np.ndarray | None) -> np.ndarray:
-    from mhstp_ros.core.mhstp import sequence_layout  # the layout rule lives with full_mhstp
-
+def _chunk_rows(norms: list[np.ndarray], layouts: list, config: MHSTPConfig) -> np.ndarray:
     n, n_seg = len(norms), config.segments
     n_cells = config.n_cells * config.n_channels
-    ref = reference_lengths(config.normalization, bone_lengths)
     frames_per = np.array([x.shape[0] for x in norms], dtype=np.int64)
     offsets = np.concatenate([[0], np.cumsum(frames_per)[:-1]])
     groups: dict[int, tuple[object, list[int]]] = {}
-    for i, norm in enumerate(norms):
-        layout = sequence_layout(norm, config, ref)               # cached: equal ones shared
+    for i, layout in enumerate(layouts):
         groups.setdefault(id(layout), (layout, []))[1].append(i)
     frames, cells = [], []
     for layout, members in groups.values():
