@@ -86,3 +86,11 @@ def test_online_entries_run_on_a_tiny_real_input(datasets):
     assert all(v > 0 for v in decisions)
     (core,) = rec.bench_core_bodies(ctx, seconds=1.0)
     assert 0 < core < math.inf
+
+
+def test_window_and_row_entries_run_on_synthetic_sequences():
+    ctx = bench.BenchContext(spec='synthetic', max_sequences=3, repeats=1)
+    registry = bench.load_registry()
+    for name in ('mhstp.rows.10', 'online.windows.batch', 'online.windows.stream'):
+        values = registry[name].run(ctx)
+        assert values and all(0 < v < math.inf for v in values), name

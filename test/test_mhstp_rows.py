@@ -63,8 +63,14 @@ GRIDS = [
 ]
 
 
+@pytest.mark.parametrize('chunk_points', [None, 10 ** 6], ids=['default', 'one-chunk'])
 @pytest.mark.parametrize('config', GRIDS, ids=range(len(GRIDS)))
-def test_rows_equal_each_sequences_full_mhstp(config):
+def test_rows_equal_each_sequences_full_mhstp(config, chunk_points, monkeypatch):
+    import mhstp_ros.core.mhstp_rows as rows_module
+
+    if chunk_points is not None:                     # every sequence in one chunk
+        monkeypatch.setattr(rows_module, '_CHUNK_POINTS', chunk_points)
+        monkeypatch.setattr(rows_module, '_CHUNK_ENTRIES', 10 ** 9)
     seqs = sequences(0) + sequences(1)
     lengths = learn_bone_lengths(seqs)
     rows = mhstp_features(seqs, config, lengths)

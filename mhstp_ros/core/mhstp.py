@@ -226,8 +226,8 @@ def mhstp_features(list_of_positions: Sequence[np.ndarray], config: MHSTPConfig 
                    out: np.ndarray | None = None) -> np.ndarray:
     """(n, segments * n_cells) float32 flattened :func:`full_mhstp` of every sequence.
 
-    Computed for all sequences together (:func:`mhstp_ros.core.mhstp_rows.mhstp_rows`:
-    the same rows, far fewer numpy calls).
+    Short sequences are computed in chunks (:func:`mhstp_ros.core.mhstp_rows.mhstp_rows`:
+    the same rows with fewer numpy calls), long ones one by one.
 
     ``normalized``: the :func:`normalized_sequence` of each sequence, if already computed.
     ``out``: an (n, n_features) float32 array (e.g. the columns of a wider feature matrix)

@@ -1,14 +1,16 @@
 """Flattened full MH-STPs of many sequences at once (the feature rows of a data set).
 
 :func:`mhstp_rows` gives, for a list of sequences, exactly the rows
-``full_mhstp(p).ravel()`` of :func:`mhstp_ros.core.mhstp.full_mhstp` would, with the work
-done over all sequences together instead of one sequence at a time: one clip costs about
-a hundred small numpy calls whose fixed overhead outweighs their arithmetic. Per sequence
-stay only the normalisation and the point layout; the points of the sequences sharing a
-layout are made in one product, swept between frames within each sequence only
-(``pair_ok``), and every sequence's touches go through one cell lookup, one last-touch
-reduction, one vicinity update and one row-wise value scaling. Sequences are processed in
-chunks so the last-touch table stays small.
+``full_mhstp(p).ravel()`` of :func:`mhstp_ros.core.mhstp.full_mhstp` would. Short sequences
+(few skeleton points: a grid of a few joints such as the arm and direction grids, or short
+clips) are processed in chunks, since one clip costs about a hundred small numpy calls
+whose fixed overhead outweighs their arithmetic: per sequence stay only the normalisation
+and the point layout; the points of the sequences sharing a layout are made in one
+product, swept between frames within each sequence only (``pair_ok``), and the chunk's
+touches go through one cell lookup, one last-touch reduction, one vicinity update and one
+row-wise value scaling. A sequence with more points than a chunk holds takes the
+one-sequence path: past a few thousand points the arrays of a chunk cost more in memory
+traffic than the calls they save.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ __all__ = ['mhstp_rows']
 #: points per frame): past about these sizes the chunk's arrays cost more in memory traffic
 #: (fresh pages, cache misses) than the calls they save.
 _CHUNK_ENTRIES = 400_000
-_CHUNK_POINTS = 20_000
+_CHUNK_POINTS = 5_000
 
 
 def mhstp_rows(list_of_positions: Sequence[np.ndarray], config: MHSTPConfig,
@@ -47,13 +49,21 @@ def mhstp_rows(list_of_positions: Sequence[np.ndarray], config: MHSTPConfig,
         out: (n, config.n_features) float32, filled and returned.
     """
     config.validate()
-    from mhstp_ros.core.mhstp import sequence_layout  # the layout rule lives with full_mhstp
+    from mhstp_ros.core.mhstp import full_mhstp, sequence_layout  # (mhstp imports this module)
 
     per = config.segments * config.n_cells * config.n_channels
     ref = reference_lengths(config.normalization, bone_lengths)
     n = len(list_of_positions)
-    lo = 0
+    lo, per_frame = 0, None          # per_frame: points per frame of the last layout seen
     while lo < n:
+        if n == 1 or (per_frame is not None
+                      and len(list_of_positions[lo]) * per_frame >= _CHUNK_POINTS):
+            # a chunk of its own (a single or long sequence): the one-sequence path
+            out[lo] = full_mhstp(list_of_positions[lo], config, bone_lengths=bone_lengths,
+                                 normalized=None if normalized is None else normalized[lo]
+                                 ).ravel()
+            lo += 1
+            continue
         hi, points, norms, layouts = lo, 0, [], []
         while hi < n and (hi == lo or ((hi - lo + 1) * per <= _CHUNK_ENTRIES
                                        and points < _CHUNK_POINTS)):
@@ -63,6 +73,7 @@ def mhstp_rows(list_of_positions: Sequence[np.ndarray], config: MHSTPConfig,
             norms.append(norm)
             layouts.append(layout)
             points += norm.shape[0] * layout.n_points
+            per_frame = layout.n_points
             hi += 1
         out[lo:hi] = _chunk_rows(norms, layouts, config)
         lo = hi
