@@ -88,9 +88,9 @@ def test_online_entries_run_on_a_tiny_real_input(datasets):
     assert 0 < core < math.inf
 
 
-def test_window_and_row_entries_run_on_synthetic_sequences():
+def test_window_entries_run_on_synthetic_sequences():
     ctx = bench.BenchContext(spec='synthetic', max_sequences=3, repeats=1)
     registry = bench.load_registry()
-    for name in ('mhstp.rows.10', 'online.windows.batch', 'online.windows.stream'):
+    for name in ('online.windows.batch', 'online.windows.stream'):
         values = registry[name].run(ctx)
         assert values and all(0 < v < math.inf for v in values), name

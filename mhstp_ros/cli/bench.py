@@ -24,13 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mhstp_ros.core.mhstp import (
-    MHSTPConfig,
-    MHSTPStream,
-    direction_grid,
-    full_mhstp,
-    mhstp_features,
-)
+from mhstp_ros.core.mhstp import MHSTPConfig, MHSTPStream, direction_grid, full_mhstp
 from mhstp_ros.core.normalization import learn_bone_lengths
 from mhstp_ros.core.skeleton import JOINT_INDEX
 from mhstp_ros.errors import ConfigError, DataError
@@ -240,23 +234,6 @@ def _stream(cells: int) -> Callable[[BenchContext], list[float]]:
     return run
 
 
-def _rows(cells: int) -> Callable[[BenchContext], list[float]]:
-    """Milliseconds per frame of the rows of every sequence at once (``mhstp_features``)."""
-    def run(ctx: BenchContext) -> list[float]:
-        cfg = MHSTPConfig(cells=cells)
-        bones = ctx.bone_lengths()
-        seqs = ctx.sequences()
-        frames = sum(len(p) for p in seqs)
-        mhstp_features(seqs, cfg, bones)  # warm caches (layouts)
-        samples = []
-        for _ in range(ctx.repeats):
-            t0 = time.perf_counter()
-            mhstp_features(seqs, cfg, bones)
-            samples.append((time.perf_counter() - t0) * 1e3 / frames)
-        return samples
-    return run
-
-
 def _windows(batch: bool) -> Callable[[BenchContext], list[float]]:
     """Milliseconds per frame of the online windows of whole recordings (training's first step)."""
     def run(ctx: BenchContext) -> list[float]:
@@ -312,10 +289,6 @@ def register_benchmarks(add: Callable[[Benchmark], None]) -> None:
         'mhstp.batch.direction', _batch(10, directions=True), 'ms/frame', 0.05, 'n/a (ours)',
         'full_mhstp / frames of the motion-direction grid (direction_grid: arms, 6 x 10^3 x 3)',
         FRAME_REF))
-    add(Benchmark(
-        'mhstp.rows.10', _rows(10), 'ms/frame', None, THESIS_MHSTP,
-        'mhstp_features: the 10^3x3 rows of every sequence at once, per frame (offline '
-        'training and evaluation featurise this way)', FRAME_REF))
     for batch in (True, False):
         add(Benchmark(
             f'online.windows.{"batch" if batch else "stream"}', _windows(batch), 'ms/frame',
