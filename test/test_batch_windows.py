@@ -186,3 +186,20 @@ def test_batch_equals_stream_on_real_recordings(datasets):
         for s in group:
             total += assert_same_windows(stage, s.skeleton.times, s.skeleton.positions)
         assert total > 0
+
+
+def test_vectorised_yaw_estimate_equals_the_one_histogram_form():
+    from mhstp_ros.core.normalization import (
+        yaw_from_histogram,
+        yaw_histogram,
+        yaws_from_histograms,
+    )
+
+    rng = np.random.default_rng(3)
+    hists = [yaw_histogram(rng.vonmises(rng.uniform(-3, 3), 2.0, rng.integers(1, 40)))
+             for _ in range(20)]
+    hists.append(np.zeros_like(hists[0]))                       # no yaw yet: NaN
+    got = yaws_from_histograms(np.stack(hists) * 0.97)
+    want = [yaw_from_histogram(h * 0.97) for h in hists]
+    np.testing.assert_array_equal(got, want)
+    assert np.isnan(got[-1])

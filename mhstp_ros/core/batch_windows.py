@@ -44,13 +44,12 @@ from mhstp_ros.core.mhstp_stream import (
 )
 from mhstp_ros.core.motion_history import cell_indices
 from mhstp_ros.core.normalization import (
-    _SMOOTH,
-    _TRIM,
     TARGET_YAW,
     YAW_BINS,
     SizeNormalizer,
     frame_yaws,
     reference_lengths,
+    yaws_from_histograms,
 )
 from mhstp_ros.core.skeleton import JOINT_INDEX
 
@@ -170,15 +169,7 @@ def _causal_yaw(yaws: np.ndarray, decay: float) -> np.ndarray:
     events[f, b, 0] = 1.0
     events[f, b, 1] = np.cos(y)
     events[f, b, 2] = np.sin(y)
-    hist = lfilter([1.0], [1.0, -decay], events, axis=0)
-    smooth = hist[:, _SMOOTH, 0].sum(axis=2)
-    mode = np.argmax(smooth, axis=1)
-    sel = _TRIM[mode]
-    c = np.take_along_axis(hist[:, :, 1], sel, axis=1).sum(axis=1)
-    s = np.take_along_axis(hist[:, :, 2], sel, axis=1).sum(axis=1)
-    est = np.arctan2(s, c)
-    est[~(np.take_along_axis(smooth, mode[:, None], axis=1)[:, 0] > 0)] = np.nan
-    return est
+    return yaws_from_histograms(lfilter([1.0], [1.0, -decay], events, axis=0))
 
 
 def _rotate(pos: np.ndarray, angles: np.ndarray) -> np.ndarray:

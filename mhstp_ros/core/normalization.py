@@ -258,6 +258,22 @@ def yaw_from_histogram(hist: np.ndarray) -> float:
     return float(np.arctan2(s, c))
 
 
+def yaws_from_histograms(hists: np.ndarray) -> np.ndarray:
+    """(n,) :func:`yaw_from_histogram` of each of (n, YAW_BINS, 3) histograms, vectorised.
+
+    The same sums in the same order as the one-histogram form, so the values are equal.
+    """
+    hists = np.asarray(hists, dtype=np.float64)
+    smooth = hists[:, _SMOOTH, 0].sum(axis=2)
+    mode = np.argmax(smooth, axis=1)
+    sel = _TRIM[mode]
+    c = np.take_along_axis(hists[:, :, 1], sel, axis=1).sum(axis=1)
+    s = np.take_along_axis(hists[:, :, 2], sel, axis=1).sum(axis=1)
+    est = np.arctan2(s, c)
+    est[~(np.take_along_axis(smooth, mode[:, None], axis=1)[:, 0] > 0)] = np.nan
+    return est
+
+
 def robust_yaw(yaws: np.ndarray) -> float:
     """Robust average of per-frame yaws (see :func:`yaw_from_histogram`); ``NaN`` if none."""
     return yaw_from_histogram(yaw_histogram(yaws))
