@@ -236,6 +236,27 @@ def _stream(cells: int) -> Callable[[BenchContext], list[float]]:
     return run
 
 
+def _windows(batch: bool) -> Callable[[BenchContext], list[float]]:
+    """Milliseconds per frame of the online windows of whole recordings (training's first step)."""
+    def run(ctx: BenchContext) -> list[float]:
+        from mhstp_ros.online.windows import WindowStage
+
+        stage = WindowStage().fit(ctx.sequences())
+        call = stage.sample_windows if batch else stage.stream_windows
+        samples = []
+        for pos in ctx.sequences():
+            times = np.arange(len(pos)) / 15.0
+            call(times, pos)  # warm caches (layouts)
+            spent = []
+            for _ in range(ctx.repeats):
+                t0 = time.perf_counter()
+                call(times, pos)
+                spent.append(time.perf_counter() - t0)
+            samples.append(float(np.median(spent)) * 1e3 / len(pos))
+        return samples
+    return run
+
+
 #: Reference keys (see :data:`REFERENCES`).
 FRAME_REF, DENSE_REF = 'ref.frame', 'ref.dense'
 
@@ -270,6 +291,13 @@ def register_benchmarks(add: Callable[[Benchmark], None]) -> None:
         'mhstp.batch.direction', _batch(10, directions=True), 'ms/frame', 0.05, 'n/a (ours)',
         'full_mhstp / frames of the motion-direction grid (direction_grid: arms, 6 x 10^3 x 3)',
         FRAME_REF))
+    for batch in (True, False):
+        add(Benchmark(
+            f'online.windows.{"batch" if batch else "stream"}', _windows(batch), 'ms/frame',
+            None, '-',
+            'WindowStage.sample_windows of a whole recording, per frame (30^3 windows; '
+            + ('the batch engine' if batch else 'streamed frame by frame, stream_windows')
+            + ')', FRAME_REF))
     add(Benchmark(
         'offline.ocl_fit.full', rec.bench_offline_fit, 's', 1.0,
         '~0.5 s (Matlab, 600 samples, 10^3x3; thesis Fig. 42)',
