@@ -83,14 +83,14 @@ def test_memoised_calibration_chooses_as_a_fresh_one_on_real_kard(datasets):
 @pytest.mark.dataset
 @pytest.mark.slow
 def test_split_calibration_pairs_each_inner_model_with_its_own_fold(datasets, monkeypatch):
-    """A fold whose refit fails leaves a hole: later models keep their own fold's streams."""
+    """A fold whose refit fails leaves a hole: the other folds keep their own streams."""
     import mhstp_ros.online.calibration as calibration
     from mhstp_ros.errors import ConfigError
 
     rec, clips = _kard_clips(datasets)
-    real_fit, real_split = OnlineRecognizer.fit_stages, calibration._calibrate_split
+    real_fit, real_split = OnlineRecognizer.fit_stages, calibration._FoldCalibration.split
     edges_seen: list[int] = []
-    paired: list[int] = []
+    paired: list[bool] = []
 
     def fit_failing_on_fold_0(self, train, edge, cache):
         first = edge not in edges_seen
@@ -99,12 +99,30 @@ def test_split_calibration_pairs_each_inner_model_with_its_own_fold(datasets, mo
             raise ConfigError('every window of the fold labelled neutral (forced)')
         return real_fit(self, train, edge, cache)
 
-    def spy(rec, clips, folds, cache, rules, models, levels, step):
-        paired.extend(index for index, _, _ in models)
-        return real_split(rec, clips, folds, cache, rules, models, levels, step)
+    def spy(self, rules, levels, *, step=None):
+        paired.append(rules[0] in self.models)       # this fold's own refit of n_edge
+        return real_split(self, rules, levels, step=step)
 
     monkeypatch.setattr(OnlineRecognizer, 'fit_stages', fit_failing_on_fold_0)
-    monkeypatch.setattr(calibration, '_calibrate_split', spy)
+    monkeypatch.setattr(calibration._FoldCalibration, 'split', spy)
     (_, _, _, _), report = calibrate_segmentation(rec, clips, {})
     assert report['by'] == 'subject' and 'split' in report
-    assert paired == [1, 2]
+    assert paired == [False, True, True]
+
+
+@pytest.mark.dataset
+@pytest.mark.slow
+def test_parallel_calibration_chooses_as_the_serial_one_on_real_kard(datasets):
+    """Folds in forked workers: the same counts, report and rules as one after the other."""
+    from mhstp_ros.online.fold_pool import can_fork
+
+    if not can_fork():
+        pytest.skip('no fork start method on this platform')
+    rec, clips = _kard_clips(datasets)
+    serial = calibrate_segmentation(rec, clips, {})
+    steps: list[int] = []
+    parallel = calibrate_segmentation(rec, clips, {}, jobs=2,
+                                      step=lambda: steps.append(1))
+    assert serial[1]['by'] == 'subject' and 'split' in serial[1]
+    assert parallel == serial
+    assert len(steps) == segmentation_steps(rec, clips)

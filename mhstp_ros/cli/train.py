@@ -26,6 +26,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help='train only on these subjects (default: all)')
     p.add_argument('--labels-only', nargs='+', metavar='LABEL',
                    help='train only these action labels (default: all)')
+    p.add_argument('--jobs', type=int, default=None, metavar='N',
+                   help='processes the segmentation calibration works on its inner folds in '
+                        '(the model is the same as with 1); default: the cores the current '
+                        'load leaves free')
     p.add_argument('--quiet', action='store_true',
                    help='no progress bars (shown on stderr when it is a terminal)')
     add_online_config_arguments(p)
@@ -35,18 +39,21 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Train and save; prints what was trained."""
     from mhstp_ros.cli.training_progress import training_progress
+    from mhstp_ros.evaluation.split_runs import check_jobs, default_jobs
     from mhstp_ros.online.recognizer import OnlineRecognizer
 
     preset, cfg = online_config(args)
+    jobs = check_jobs(args.jobs) or default_jobs(int(cfg.inner_folds))
     dataset = load_dataset(args.dataset)
     samples = select_samples(dataset.samples, 'subject', args.subjects, option='--subjects')
     samples = select_samples(samples, 'label', args.labels_only, option='--labels-only')
     print(f'{dataset.name}: training on {len(samples)} samples, '
           f'{len({s.label for s in samples})} actions, '
-          f'{len({s.subject for s in samples})} subjects; preset {preset}, mode {cfg.mode}',
-          flush=True)
+          f'{len({s.subject for s in samples})} subjects; preset {preset}, mode {cfg.mode}; '
+          f'calibration jobs {jobs}', flush=True)
     t0 = time.perf_counter()
-    rec = OnlineRecognizer(cfg).fit(samples, progress=training_progress(quiet=args.quiet))
+    rec = OnlineRecognizer(cfg).fit(samples, progress=training_progress(quiet=args.quiet),
+                                    jobs=jobs)
     took = time.perf_counter() - t0
     path = rec.save(args.out)
     info = rec.train_info_

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, replace
+from itertools import product
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -28,9 +29,10 @@ from mhstp_ros.learn.folds import distinct_subjects, subject_folds
 from mhstp_ros.online.action_points import recording_key
 from mhstp_ros.online.config import ROUTING_CANDIDATES
 from mhstp_ros.online.decision import UNKNOWN, Decision
+from mhstp_ros.online.fold_pool import FoldPool
 from mhstp_ros.online.stage1 import Stage1
 from mhstp_ros.online.streams import concatenate_samples, match_instances, recording_stream
-from mhstp_ros.online.training import TrainingClip, share_frame_features
+from mhstp_ros.online.training import TrainingClip, cached_vector, share_frame_features
 from mhstp_ros.online.windows import compact_window
 
 if TYPE_CHECKING:  # annotations only: the recognizer imports this module and passes itself
@@ -73,21 +75,19 @@ def _replay(session: RecognitionSession, stream: tuple, scores: np.ndarray
     return len(m), len(false_pos), len(missed)
 
 
-def _held_out_streams(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
-                      folds: list[np.ndarray], cache: dict,
-                      step: Callable[[], None] | None = None, *,
-                      gap_s: float = 1.0) -> list[list[tuple]]:
-    """Per fold, the held-out subjects' continuous streams.
+def _stream_plans(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
+                  folds: list[np.ndarray], *, gap_s: float = 1.0) -> list[list]:
+    """Per fold, the held-out subjects' continuous streams as frames (not yet windowed).
 
     Clips cut from a recording (stream samples) are replayed as the whole recording with its
     instances (:func:`~mhstp_ros.online.streams.recording_stream`); the other clips of a
     held-out subject are joined into one stream with ``gap_s`` of neutral hold between
-    them, in the same clip order for every gap.
+    them, in the same clip order for every gap (one seeded generator draws the orders of
+    every fold in turn, so they are drawn here, once, before the folds are worked on).
     """
-    seg = rec.config.segmentation
     rng = np.random.default_rng(rec.config.random_state)
-    streams = []
-    for fold in counted(folds, step):
+    plans = []
+    for fold in folds:
         by_subject: dict[str, list] = {}
         by_recording: dict[tuple[str, int], list] = {}
         for i in fold:
@@ -104,20 +104,140 @@ def _held_out_streams(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
             dt = float(np.median(np.diff(times))) if len(times) > 1 else 1 / 30
             built.append(concatenate_samples([group[i] for i in order], gap_s=gap_s,
                                              fps=1.0 / max(dt, 1e-3)))
-        out = []
-        for st in built:
-            wins, _, _ = rec.windows_.sample_windows(st.sequence.times, st.sequence.positions)
-            if not wins:
+        plans.append(built)
+    return plans
+
+
+def _window_streams(rec: OnlineRecognizer, built: Sequence) -> list[tuple]:
+    """One fold's planned streams as replayable ``(truth, windows, vectors, last time)``."""
+    neutral_classes = rec.config.segmentation.neutral_classes
+    out = []
+    for st in built:
+        wins, _, _ = rec.windows_.sample_windows(st.sequence.times, st.sequence.positions)
+        if not wins:
+            continue
+        # not through the training cache: it is keyed by window identity, and these windows
+        # are replaced (their raw grids held as uint8, lossless, as a live run keeps them
+        # until every candidate is replayed), so a freed one's id could be reused
+        vecs = [rec.windows_.vector(w.raw) for w in wins]
+        wins = [replace(w, raw=compact_window(w.raw)) for w in wins]
+        truth = [t for t in st.truth if t[0] not in neutral_classes]
+        out.append((truth, wins, vecs, float(st.sequence.times[-1])))
+    return out
+
+
+def _prefill(rec: OnlineRecognizer, clips: Sequence[TrainingClip], cache: dict) -> None:
+    """Put what every inner refit and the final fit read into ``cache`` before the folds.
+
+    The window vectors of every training window and, with the batch stage 2, the stage-2
+    rows of every action clip: each is needed by two of three folds' refits and by the
+    final fit, so it is computed once, in the calling process, before fold workers fork.
+    """
+    for clip in clips:
+        for w in clip.windows:
+            cached_vector(rec.windows_, w, cache)
+    c = rec.config
+    if c.stage2.features != 'batch':
+        return
+    s2 = rec.classifier_.stage2
+    grid, bones = rec.windows_.mhstp_config_, rec.windows_.bone_lengths_
+    for clip in clips:
+        if clip.sample.label not in c.segmentation.neutral_classes:
+            s2.clip_rows(clip.sample, cache, grid, bones)
+
+
+class _FoldCalibration:
+    """One inner fold of :func:`calibrate_segmentation`: its streams, refits and replays.
+
+    A :class:`~mhstp_ros.online.fold_pool.FoldPool` task: :meth:`rules` first (the refit per
+    ``n_edge`` candidate and the replays under every run rule), then :meth:`split` for the
+    rules chosen on the pooled counts of every fold.
+    """
+
+    def __init__(self, rec: OnlineRecognizer, clips: Sequence[TrainingClip],
+                 fold: np.ndarray, plan: list, no_rest_plan: list | None, cache: dict,
+                 memoise: bool):
+        self.rec, self.clips, self.fold = rec, clips, fold
+        self.plan, self.no_rest_plan = plan, no_rest_plan
+        self.cache, self.memoise = cache, memoise
+        self.models: dict[int, OnlineRecognizer] = {}
+
+    def rules(self, edges: Sequence[int], confirms: Sequence[int], min_runs: Sequence[int],
+              *, step: Callable[[], None] | None = None) -> dict:
+        """``{(n_edge, confirm, min_run): (tp, fp, fn)}`` on this fold's held-out streams.
+
+        A candidate whose refit fails (e.g. every window of the fold labelled neutral) is
+        left out. ``step``: after the streams and after each refit and its replays.
+        """
+        c = self.rec.config
+        seg = c.segmentation
+        self.streams = _window_streams(self.rec, self.plan)
+        if step is not None:
+            step()
+        held = set(self.fold.tolist())
+        train = [clip for i, clip in enumerate(self.clips) if i not in held]
+        counts: dict[tuple[int, int, int], np.ndarray] = {}
+        for edge in counted(edges, step):
+            inner_cfg = replace(c, segmentation=replace(
+                seg, n_edge=edge, n_edge_candidates=(), confirm_candidates=(),
+                min_run_candidates=(),
+                neutral_max_samples=min(seg.neutral_max_samples, INNER_NEUTRAL_SAMPLES)))
+            inner = self.rec.inner_model(inner_cfg)
+            if self.memoise:
+                inner.classifier_.memo = {}
+                share_frame_features(inner.classifier_.stage2, self.cache)
+            try:
+                inner.fit_stages(train, edge, self.cache)
+            except ConfigError:          # e.g. every window of a fold labelled neutral
                 continue
-            # not through ``cache``: it is keyed by window identity, and these windows are
-            # replaced (their raw grids held as uint8, lossless, as a live run keeps them
-            # until every candidate is replayed), so a freed one's id could be reused
-            vecs = [rec.windows_.vector(w.raw) for w in wins]
-            wins = [replace(w, raw=compact_window(w.raw)) for w in wins]
-            truth = [t for t in st.truth if t[0] not in seg.neutral_classes]
-            out.append((truth, wins, vecs, float(st.sequence.times[-1])))
-        streams.append(out)
-    return streams
+            if self.no_rest_plan is not None:
+                self.models[edge] = inner
+            # the neutral scores depend on the model only: once per stream, not per
+            # session setting
+            scores_of = [inner.neutral_scores(np.stack(vecs))
+                         for _, _, vecs, _ in self.streams]
+            for confirm in confirms:
+                for min_run in min_runs:
+                    acc = counts.setdefault((edge, confirm, min_run),
+                                            np.zeros(3, dtype=np.int64))
+                    for stream, scores in zip(self.streams, scores_of, strict=True):
+                        session = inner.new_session(confirm_windows=confirm,
+                                                    min_run_windows=min_run,
+                                                    split_level=math.nan)
+                        acc += _replay(session, stream, scores)
+        return counts
+
+    def split(self, rules: tuple[int, int, int], levels: Sequence[float], *,
+              step: Callable[[], None] | None = None) -> dict:
+        """``{index into levels: (tp, fp, fn)}`` of this fold's model of ``rules``' ``n_edge``.
+
+        Keyed by index: ``nan`` (no split) is not a key that survives a pipe.
+
+        On the gap-1 s streams and the same clips joined without rest; empty when that
+        model's refit failed. ``step``: after the streams without rest and after the replays.
+        """
+        _, confirm, min_run = rules
+        inner = self.models.get(rules[0])
+        self.models = {}                                 # the other candidates' models
+        counts: dict[float, np.ndarray] = {}
+        if inner is None:
+            for _ in range(2):
+                if step is not None:
+                    step()
+            return counts
+        streams = [*self.streams, *_window_streams(self.rec, self.no_rest_plan)]
+        if step is not None:
+            step()
+        scores_of = [inner.neutral_scores(np.stack(vecs)) for _, _, vecs, _ in streams]
+        for i, level in enumerate(levels):
+            acc = counts.setdefault(i, np.zeros(3, dtype=np.int64))
+            for stream, scores in zip(streams, scores_of, strict=True):
+                session = inner.new_session(confirm_windows=confirm, min_run_windows=min_run,
+                                            split_level=level)
+                acc += _replay(session, stream, scores)
+        if step is not None:
+            step()
+        return counts
 
 
 def segmentation_folds(rec: OnlineRecognizer, clips: Sequence[TrainingClip]) -> int:
@@ -138,7 +258,7 @@ def segmentation_steps(rec: OnlineRecognizer, clips: Sequence[TrainingClip]) -> 
 
 def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
                            cache: dict | None = None, *, step: Callable[[], None] | None = None,
-                           memoise: bool = True
+                           memoise: bool = True, jobs: int = 1
                            ) -> tuple[tuple[int, int, int, float], dict]:
     """Choose ``n_edge``, ``confirm_windows``, ``min_run_windows`` and the split on inner folds.
 
@@ -156,14 +276,17 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
     neutral SVM blind to the rest between actions. Ties go to the earlier candidates.
     ``rec`` has its window stage fitted on the whole training set.
 
-    Every refit reads window vectors and stage-2 rows from ``cache`` (the final fit can
-    pass the same dict on); every run an inner model decides is memoised
+    Every refit reads window vectors and stage-2 rows from ``cache``, filled for every
+    training clip first (the final fit can pass the same dict on); every run an inner
+    model decides is memoised
     (:attr:`RunClassifier.memo <mhstp_ros.online.classification.RunClassifier.memo>`),
-    and the batch stage 2's run features are shared by all inner models
+    and the batch stage 2's run features are shared by all inner models of a fold
     (:func:`mhstp_ros.online.training.share_frame_features`): the same streams are
     replayed under every ``confirm_windows`` x ``min_run_windows`` candidate
     (``memoise=False`` computes every decision afresh: the same result, slower). ``step`` is
     called after each of :func:`segmentation_steps` steps (progress display).
+    ``jobs`` > 1: the folds are worked on in that many forked processes at once
+    (:class:`~mhstp_ros.online.fold_pool.FoldPool`; the same counts, so the same result).
 
     With several split candidates (:meth:`Segmenter.split_candidates
     <mhstp_ros.online.segmentation.Segmenter.split_candidates>`: the levels and no split),
@@ -176,8 +299,6 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
         ``((n_edge, confirm_windows, min_run_windows, split_level), report)``
         (``split_level`` ``nan``: no split).
     """
-    c = rec.config
-    seg = c.segmentation
     edges, confirms, min_runs = rec.segmenter_.candidates()
     levels = rec.segmenter_.split_candidates()
     default = (*rec.segmenter_.configured_rules(), levels[0])
@@ -190,59 +311,48 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
                                                'person to fit the segmentation on'}
     folds = subject_folds(groups, k)
     cache = {} if cache is None else cache
-    streams = _held_out_streams(rec, clips, folds, cache, step)
-    counts: dict[tuple[int, int, int], np.ndarray] = {}     # (tp, fp, fn)
-    inner_models: dict[int, list] = {}                       # edge -> (fold index, model)
-    for edge in edges:
-        inner_cfg = replace(c, segmentation=replace(
-            seg, n_edge=edge, n_edge_candidates=(), confirm_candidates=(),
-            min_run_candidates=(),
-            neutral_max_samples=min(seg.neutral_max_samples, INNER_NEUTRAL_SAMPLES)))
-        for f, (fold, fold_streams) in enumerate(
-                counted(zip(folds, streams, strict=True), step)):
-            held = set(fold.tolist())
-            train = [clip for i, clip in enumerate(clips) if i not in held]
-            inner = rec.inner_model(inner_cfg)
-            if memoise:
-                inner.classifier_.memo = {}
-                share_frame_features(inner.classifier_.stage2, cache)
-            try:
-                inner.fit_stages(train, edge, cache)
-            except ConfigError:          # e.g. every window of a fold labelled neutral
-                continue
-            if len(levels) > 1:
-                # the fold's own index: a fold whose refit failed leaves a hole
-                inner_models.setdefault(edge, []).append((f, inner, fold_streams))
-            # the neutral scores depend on the model only: once per stream, not per
-            # session setting
-            scores_of = [inner.neutral_scores(np.stack(vecs))
-                         for _, _, vecs, _ in fold_streams]
-            for confirm in confirms:
-                for min_run in min_runs:
-                    acc = counts.setdefault((edge, confirm, min_run),
-                                            np.zeros(3, dtype=np.int64))
-                    for stream, scores in zip(fold_streams, scores_of, strict=True):
-                        session = inner.new_session(confirm_windows=confirm,
-                                                    min_run_windows=min_run,
-                                                    split_level=math.nan)
-                        acc += _replay(session, stream, scores)
-    f1 = _f1(counts)
-    if not f1:
-        return default, {'by': 'subject', 'note': 'no candidate could be evaluated'}
-    best = max(f1.values())
-    chosen = next(key for key in f1 if f1[key] >= best - 1e-12)   # insertion order
-    report = {
-        'by': 'subject', 'folds': k, 'objective': 'stream_f1',
-        'stream_f1': {'/'.join(map(str, key)): round(v, 4) for key, v in f1.items()},
-        'key': 'n_edge/confirm_windows/min_run_windows',
-        'chosen': {'n_edge': chosen[0], 'confirm_windows': chosen[1],
-                   'min_run_windows': chosen[2]}}
-    level = levels[0]
-    if len(levels) > 1:
-        level, report['split'] = _calibrate_split(
-            rec, clips, folds, cache, chosen, inner_models.get(chosen[0], []), levels, step)
+    plans = _stream_plans(rec, clips, folds)
+    no_rest = _stream_plans(rec, clips, folds, gap_s=0.0) if len(levels) > 1 else [None] * k
+    _prefill(rec, clips, cache)
+
+    def make(f: int) -> _FoldCalibration:
+        return _FoldCalibration(rec, clips, folds[f], plans[f], no_rest[f], cache, memoise)
+
+    with FoldPool(make, k, jobs) as pool:
+        keys = list(product(edges, confirms, min_runs))
+        counts = _pooled(pool.call('rules', edges, confirms, min_runs, step=step), keys)
+        f1 = _f1(counts)
+        if not f1:
+            return default, {'by': 'subject', 'note': 'no candidate could be evaluated'}
+        best = max(f1.values())
+        chosen = next(key for key in f1 if f1[key] >= best - 1e-12)   # candidate order
+        report = {
+            'by': 'subject', 'folds': k, 'objective': 'stream_f1',
+            'stream_f1': {'/'.join(map(str, key)): round(v, 4) for key, v in f1.items()},
+            'key': 'n_edge/confirm_windows/min_run_windows',
+            'chosen': {'n_edge': chosen[0], 'confirm_windows': chosen[1],
+                       'min_run_windows': chosen[2]}}
+        level = levels[0]
+        if len(levels) > 1:
+            level, report['split'] = _choose_split(
+                _pooled(pool.call('split', chosen, levels, step=step), range(len(levels))),
+                levels)
     report['chosen']['split_level'] = None if math.isnan(level) else level
     return (*chosen, level), report
+
+
+def _pooled(per_fold: Sequence[dict], keys: Sequence) -> dict:
+    """The folds' ``{key: (tp, fp, fn)}`` summed, in the order of ``keys`` (the candidates).
+
+    Keys no fold evaluated are left out; the order does not depend on which fold's refit
+    failed, so ties go to the same candidate however the folds ran.
+    """
+    out = {}
+    for key in keys:
+        have = [res[key] for res in per_fold if key in res]
+        if have:
+            out[key] = np.sum(have, axis=0)
+    return out
 
 
 def _f1(counts: dict) -> dict:
@@ -251,28 +361,13 @@ def _f1(counts: dict) -> dict:
             if tp + fp + fn}
 
 
-def _calibrate_split(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
-                     folds: list[np.ndarray], cache: dict, rules: tuple[int, int, int],
-                     models: list, levels: Sequence[float],
-                     step: Callable[[], None] | None) -> tuple[float, dict]:
+def _choose_split(counts: dict, levels: Sequence[float]) -> tuple[float, dict]:
     """The split level (``nan``: none) with the best pooled F1 on gap-1 s and gap-0 streams.
 
-    ``models``: ``(fold index, inner model, its gap-1 s streams)`` of the chosen ``n_edge``.
-    Ties go to the earlier candidate (:meth:`Segmenter.split_candidates` order).
+    ``counts``: ``{index into levels: (tp, fp, fn)}``. Ties go to the earlier candidate
+    (:meth:`Segmenter.split_candidates` order).
     """
-    _, confirm, min_run = rules
-    no_rest = _held_out_streams(rec, clips, folds, cache, step, gap_s=0.0)
-    counts: dict[float, np.ndarray] = {}
-    for fold_index, inner, streams in counted(models, step):
-        fold_streams = [*streams, *no_rest[fold_index]]
-        scores_of = [inner.neutral_scores(np.stack(vecs)) for _, _, vecs, _ in fold_streams]
-        for level in levels:
-            acc = counts.setdefault(level, np.zeros(3, dtype=np.int64))
-            for stream, scores in zip(fold_streams, scores_of, strict=True):
-                session = inner.new_session(confirm_windows=confirm, min_run_windows=min_run,
-                                            split_level=level)
-                acc += _replay(session, stream, scores)
-    f1 = _f1(counts)
+    f1 = {levels[i]: v for i, v in _f1(counts).items()}
     name = {lv: 'none' if math.isnan(lv) else f'{lv:g}' for lv in levels}
     if not f1:
         return levels[0], {'note': 'no candidate could be evaluated'}

@@ -116,7 +116,7 @@ class OnlineRecognizer:
 
     # ------------------------------------------------------------------------- fit
     def fit(self, data: Dataset | Iterable[Sample], *, verbose: bool = False,
-            progress: ProgressCallback | None = None) -> OnlineRecognizer:
+            progress: ProgressCallback | None = None, jobs: int = 1) -> OnlineRecognizer:
         """Train every stage on ``data`` (a :class:`Dataset` or its samples).
 
         Samples with ``start_s``/``end_s`` (continuous streams) contribute their interval
@@ -133,11 +133,12 @@ class OnlineRecognizer:
                 starts, advances and ends (:data:`~mhstp_ros.online.progress.ProgressCallback`);
                 ``None`` shows nothing. Each phase's wall time is in
                 ``train_info_['phase_seconds']`` either way.
+            jobs: forked processes of the inner-fold calibration (the same model).
         """
         with threadpool_limits(1):
-            return self._fit(data, verbose=verbose, timer=PhaseTimer(progress))
+            return self._fit(data, verbose=verbose, timer=PhaseTimer(progress), jobs=jobs)
 
-    def _fit(self, data, *, verbose: bool, timer: PhaseTimer) -> OnlineRecognizer:
+    def _fit(self, data, *, verbose: bool, timer: PhaseTimer, jobs: int) -> OnlineRecognizer:
         c = self.config.validate()
         samples = list(data.samples if isinstance(data, Dataset) else data)
         if not samples:
@@ -161,7 +162,7 @@ class OnlineRecognizer:
         cache: dict = {}
         if seg.needs_calibration():
             with timer.phase('calibration', segmentation_steps(self, clips)) as step:
-                rules, report = calibrate_segmentation(self, clips, cache, step=step)
+                rules, report = calibrate_segmentation(self, clips, cache, step=step, jobs=jobs)
             for key in [k for k in cache if k[0] == 's2model']:
                 del cache[key]                   # the inner stage-2 models
         else:
