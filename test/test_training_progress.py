@@ -126,3 +126,27 @@ def test_parallel_calibration_chooses_as_the_serial_one_on_real_kard(datasets):
     assert serial[1]['by'] == 'subject' and 'split' in serial[1]
     assert parallel == serial
     assert len(steps) == segmentation_steps(rec, clips)
+
+
+@pytest.mark.dataset
+def test_run_rows_filled_before_any_fit_equal_a_fitted_stage2s(datasets):
+    """The calibration fills the training runs' stage-2 rows before fitting: same rows."""
+    import numpy as np
+
+    from mhstp_ros.online.training import cached_vector, training_runs
+
+    rec, clips = _kard_clips(datasets)
+    clips = clips[:12]
+    s2 = rec.classifier_.stage2
+    grid, bones = rec.windows_.mhstp_config_, rec.windows_.bone_lengths_
+    vecs = np.stack([cached_vector(rec.windows_, w, {}) for c in clips for w in c.windows])
+    runs = training_runs(clips, vecs, rec.segmenter_.training_labels(clips, 3), ())
+    spans = [(ix[0], ix[-1], lo, hi) for ix, (lo, hi) in zip(runs.index, runs.spans,
+                                                            strict=True)]
+    filled: dict = {}
+    s2.fill_run_rows(runs.windows, spans, filled, grid, bones)
+    fitted = s2.fit([c.sample for c in clips], {}, grid, bones)
+    assert len(spans) > 5 and len([k for k in filled if k[0] == 's2run']) == len(spans)
+    for span in spans:
+        row = fitted.run_rows(runs.windows, *span, {})
+        assert np.array_equal(s2.run_rows(runs.windows, *span, filled), row)

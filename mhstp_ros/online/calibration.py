@@ -32,7 +32,12 @@ from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.fold_pool import FoldPool
 from mhstp_ros.online.stage1 import Stage1
 from mhstp_ros.online.streams import concatenate_samples, match_instances, recording_stream
-from mhstp_ros.online.training import TrainingClip, cached_vector, share_frame_features
+from mhstp_ros.online.training import (
+    TrainingClip,
+    cached_vector,
+    share_frame_features,
+    training_runs,
+)
 from mhstp_ros.online.windows import compact_window
 
 if TYPE_CHECKING:  # annotations only: the recognizer imports this module and passes itself
@@ -126,16 +131,18 @@ def _window_streams(rec: OnlineRecognizer, built: Sequence) -> list[tuple]:
     return out
 
 
-def _prefill(rec: OnlineRecognizer, clips: Sequence[TrainingClip], cache: dict) -> None:
-    """Put what every inner refit and the final fit read into ``cache`` before the folds.
+def _prefill(rec: OnlineRecognizer, clips: Sequence[TrainingClip], edges: Sequence[int],
+             cache: dict) -> None:
+    """Put what the inner refits and the final fit read into ``cache`` before the folds.
 
     The window vectors of every training window and, with the batch stage 2, the stage-2
-    rows of every action clip: each is needed by two of three folds' refits and by the
-    final fit, so it is computed once, in the calling process, before fold workers fork.
+    rows of every action clip and of its training run under each ``n_edge`` candidate
+    (what the routing calibrations decide): each is needed by two of three folds' refits
+    and by the final fit, so it is computed once, in the calling process, before fold
+    workers fork.
     """
-    for clip in clips:
-        for w in clip.windows:
-            cached_vector(rec.windows_, w, cache)
+    vecs = np.stack([cached_vector(rec.windows_, w, cache) for clip in clips
+                     for w in clip.windows])
     c = rec.config
     if c.stage2.features != 'batch':
         return
@@ -144,6 +151,12 @@ def _prefill(rec: OnlineRecognizer, clips: Sequence[TrainingClip], cache: dict) 
     for clip in clips:
         if clip.sample.label not in c.segmentation.neutral_classes:
             s2.clip_rows(clip.sample, cache, grid, bones)
+    for edge in edges:
+        neutral = rec.segmenter_.training_labels(clips, edge)
+        runs = training_runs(clips, vecs, neutral, c.segmentation.neutral_classes)
+        s2.fill_run_rows(runs.windows, [(ix[0], ix[-1], lo, hi) for ix, (lo, hi)
+                                        in zip(runs.index, runs.spans, strict=True)],
+                         cache, grid, bones)
 
 
 class _FoldCalibration:
@@ -313,7 +326,7 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
     cache = {} if cache is None else cache
     plans = _stream_plans(rec, clips, folds)
     no_rest = _stream_plans(rec, clips, folds, gap_s=0.0) if len(levels) > 1 else [None] * k
-    _prefill(rec, clips, cache)
+    _prefill(rec, clips, edges, cache)
 
     def make(f: int) -> _FoldCalibration:
         return _FoldCalibration(rec, clips, folds[f], plans[f], no_rest[f], cache, memoise)

@@ -104,10 +104,14 @@ class BatchStage2(FittedState):
         """Training rows of one clip (its interval; augmented copies when enabled)."""
         key = ('s2clip', id(sample))
         if key not in cache:
-            if 's2featurizer' not in cache:
-                cache['s2featurizer'] = self.new_model(grid, bone_lengths).featurizer_
-            cache[key] = cache['s2featurizer'].transform_train([sample])[0]
+            cache[key] = self._featurizer(cache, grid, bone_lengths).transform_train([sample])[0]
         return cache[key]
+
+    def _featurizer(self, cache: dict, grid: mhstp.MHSTPConfig, bone_lengths: np.ndarray):
+        """The (not learned) featurizer of this stage's models, one per ``cache``."""
+        if 's2featurizer' not in cache:
+            cache['s2featurizer'] = self.new_model(grid, bone_lengths).featurizer_
+        return cache['s2featurizer']
 
     def fit_clips(self, samples: Sequence[Sample], cache: dict, grid: mhstp.MHSTPConfig,
                   bone_lengths: np.ndarray) -> OfflineRecognizer:
@@ -142,12 +146,31 @@ class BatchStage2(FittedState):
         ``config.context`` windows each side are added, within the clip's windows
         ``lo..hi`` (cached by the windows' identity).
         """
-        ctx = int(self.config.context)
-        a, b = max(first - ctx, lo), min(last + ctx, hi)
-        key = ('s2run', id(wins[a]), id(wins[b]))
+        key, a, b = self._run_span(wins, first, last, lo, hi)
         if key not in cache:
             cache[key] = self.vector(window_frames(wins[a:b + 1]))
         return cache[key]
+
+    def fill_run_rows(self, wins: Sequence[ShortWindow],
+                      spans: Sequence[tuple[int, int, int, int]], cache: dict,
+                      grid: mhstp.MHSTPConfig, bone_lengths: np.ndarray) -> None:
+        """Put :meth:`run_rows` of every ``(first, last, lo, hi)`` of ``spans`` in ``cache``.
+
+        Before any fit: the features are not learned, so the featurizer of
+        :meth:`clip_rows` gives the rows a fitted model's :meth:`vector` gives.
+        """
+        for span in spans:
+            key, a, b = self._run_span(wins, *span)
+            if key not in cache:
+                cache[key] = self._featurizer(cache, grid, bone_lengths).transform_positions(
+                    [window_frames(wins[a:b + 1])])
+
+    def _run_span(self, wins: Sequence[ShortWindow], first: int, last: int, lo: int, hi: int
+                  ) -> tuple[tuple, int, int]:
+        """Cache key and window range of a training run with its context."""
+        ctx = int(self.config.context)
+        a, b = max(first - ctx, lo), min(last + ctx, hi)
+        return ('s2run', id(wins[a]), id(wins[b])), a, b
 
     @property
     def temperature(self) -> float:
