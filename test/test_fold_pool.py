@@ -66,3 +66,16 @@ def test_a_task_error_is_raised_in_the_caller(jobs):
 def test_bad_jobs_rejected(jobs):
     with pytest.raises(ConfigError, match='jobs must be an integer >= 1'):
         FoldPool(_make, 3, jobs)
+
+
+@pytest.mark.parametrize('jobs', [1, 2])
+def test_map_units_in_unit_order_each_task_in_its_own_order(jobs):
+    if jobs > 1 and not can_fork():
+        pytest.skip('no fork start method on this platform')
+    units = [(i, (x,)) for x in (1, 2, 3) for i in range(3)]      # round-robin over tasks
+    with FoldPool(_make, 3, jobs) as pool:
+        out = pool.map('add', units)
+    assert [r['index'] for r in out] == [i for i, _ in units]
+    # a task's running sum shows it worked on its own units in the order given
+    assert [r['total'] for r in out] == [i * 10 + {1: 1, 2: 3, 3: 6}[x]
+                                         for i, (x,) in units]

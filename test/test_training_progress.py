@@ -84,11 +84,11 @@ def test_memoised_calibration_chooses_as_a_fresh_one_on_real_kard(datasets):
 @pytest.mark.slow
 def test_split_calibration_pairs_each_inner_model_with_its_own_fold(datasets, monkeypatch):
     """A fold whose refit fails leaves a hole: the other folds keep their own streams."""
-    import mhstp_ros.online.calibration as calibration
     from mhstp_ros.errors import ConfigError
+    from mhstp_ros.online.segmentation_folds import FoldCalibration
 
     rec, clips = _kard_clips(datasets)
-    real_fit, real_split = OnlineRecognizer.fit_stages, calibration._FoldCalibration.split
+    real_fit, real_split = OnlineRecognizer.fit_stages, FoldCalibration.split
     edges_seen: list[int] = []
     paired: list[bool] = []
 
@@ -104,7 +104,7 @@ def test_split_calibration_pairs_each_inner_model_with_its_own_fold(datasets, mo
         return real_split(self, rules, levels, step=step)
 
     monkeypatch.setattr(OnlineRecognizer, 'fit_stages', fit_failing_on_fold_0)
-    monkeypatch.setattr(calibration._FoldCalibration, 'split', spy)
+    monkeypatch.setattr(FoldCalibration, 'split', spy)
     (_, _, _, _), report = calibrate_segmentation(rec, clips, {})
     assert report['by'] == 'subject' and 'split' in report
     assert paired == [False, True, True]

@@ -15,7 +15,7 @@ from __future__ import annotations
 import multiprocessing
 import sys
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from multiprocessing.connection import Connection, wait
 from typing import Any
 
@@ -83,7 +83,8 @@ class FoldPool:
         n: number of tasks.
         jobs: processes computing at once (1: in this process, one task after the other).
             With more tasks than jobs every task still has its own process, but at most
-            ``jobs`` of them compute at a time; the others wait idle for their turn.
+            ``jobs`` of them compute at a time; the others wait idle for their turn
+            (:meth:`map` deals work to them in smaller units).
 
     The workers compute on one BLAS / OpenMP thread each (a pool of several threads does
     not survive a fork). Use as a context manager; the workers are ended on exit.
@@ -126,40 +127,60 @@ class FoldPool:
         ``step`` is called for every step a task reports (progress display). A task's
         exception is raised here (the first in task order), after every task has answered.
         """
+        return self.map(method, [(i, args) for i in range(self.n)], step=step)
+
+    def map(self, method: str, units: Sequence[tuple[int, tuple]], *,
+            step: Step = None) -> list:
+        """``task[i].method(*args)`` for each unit ``(i, args)``, results in unit order.
+
+        A task works on one unit at a time, in the order given; with workers, a unit starts
+        as soon as its task is free and fewer than ``jobs`` units are running, so units
+        dealt round-robin over the tasks keep every process busy. A unit's exception is
+        raised here (the first in unit order), after every unit has answered.
+        """
+        units = [(int(i), tuple(args)) for i, args in units]
         if not self.parallel:
-            return [getattr(task, method)(*args, step=step) for task in self._tasks]
-        results: list = [None] * self.n
+            return [getattr(self._tasks[i], method)(*args, step=step) for i, args in units]
+        results: list = [None] * len(units)
         errors: dict[int, tuple] = {}
-        pending = list(range(self.n))
-        running: dict[Connection, int] = {}
+        pending = list(range(len(units)))
+        running: dict[Connection, int] = {}           # connection -> unit running on it
 
         def start_next() -> None:
-            while pending and len(running) < self.jobs:
-                i = pending.pop(0)
+            busy = {units[u][0] for u in running.values()}
+            for u in list(pending):
+                if len(running) >= self.jobs:
+                    return
+                i, args = units[u]
+                if i in busy:
+                    continue
+                pending.remove(u)
                 self._conns[i].send((method, args))
-                running[self._conns[i]] = i
+                running[self._conns[i]] = u
+                busy.add(i)
 
         start_next()
         while running:
             for conn in wait(list(running)):
-                i = running[conn]
+                u = running[conn]
                 try:
                     msg = conn.recv()
                 except EOFError:
-                    msg = ('error', RuntimeError(f'fold worker {i} ended unexpectedly'), '')
+                    msg = ('error', RuntimeError(f'fold worker {units[u][0]} ended '
+                                                 'unexpectedly'), '')
                 if msg[0] == 'step':
                     if step is not None:
                         step()
                     continue
                 del running[conn]
                 if msg[0] == 'done':
-                    results[i] = msg[1]
+                    results[u] = msg[1]
                 else:
-                    errors[i] = msg[1:]
+                    errors[u] = msg[1:]
             start_next()
         if errors:
             exc, text = errors[min(errors)]
-            raise exc from RuntimeError(f'in fold worker {min(errors)}:\n{text}')
+            raise exc from RuntimeError(f'in fold worker {units[min(errors)][0]}:\n{text}')
         return results
 
     def close(self) -> None:
