@@ -17,107 +17,34 @@ dealt into folds by :func:`mhstp_ros.learn.folds.subject_folds`.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from itertools import product
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from mhstp_ros.errors import ConfigError
 from mhstp_ros.learn.folds import distinct_subjects, subject_folds
-from mhstp_ros.online.action_points import recording_key
 from mhstp_ros.online.config import ROUTING_CANDIDATES
-from mhstp_ros.online.decision import UNKNOWN, Decision
+from mhstp_ros.online.decision import UNKNOWN
+from mhstp_ros.online.fold_pool import FoldPool
+from mhstp_ros.online.segmentation_folds import (
+    CALIBRATION_POINT_WINDOW_S,
+    INNER_NEUTRAL_SAMPLES,
+    FoldCalibration,
+    counted,
+    prefill,
+    stream_plans,
+)
 from mhstp_ros.online.stage1 import Stage1
-from mhstp_ros.online.streams import concatenate_samples, match_instances, recording_stream
-from mhstp_ros.online.training import TrainingClip, share_frame_features
-from mhstp_ros.online.windows import compact_window
 
 if TYPE_CHECKING:  # annotations only: the recognizer imports this module and passes itself
     from mhstp_ros.online.recognizer import OnlineRecognizer
-    from mhstp_ros.online.session import RecognitionSession
+    from mhstp_ros.online.training import TrainingClip
 
 __all__ = ['CALIBRATION_POINT_WINDOW_S', 'INNER_NEUTRAL_SAMPLES', 'HeldOutRuns',
            'calibrate_routing',
            'calibrate_segmentation', 'counted', 'segmentation_folds', 'segmentation_steps']
-
-#: Held-out action points are detected by a decision at most this far from them (s): the
-#: 1 s tolerance at which point detection is judged.
-CALIBRATION_POINT_WINDOW_S = 1.0
-#: The inner refits' neutral SVM is fitted on at most this many windows (RBF fit ~ n^2).
-INNER_NEUTRAL_SAMPLES = 1500
-
-
-def counted(items: Iterable, step: Callable[[], None] | None) -> Iterator:
-    """Yield ``items``, calling ``step`` after the loop body of each (progress display)."""
-    for item in items:
-        yield item
-        if step is not None:
-            step()
-
-
-def _replay(session: RecognitionSession, stream: tuple, scores: np.ndarray
-            ) -> tuple[int, int, int]:
-    """(true, false, missed) detections of ``session`` on a precomputed stream.
-
-    ``stream`` is ``(truth, windows, window vectors, last time)``, ``scores`` the model's
-    neutral score per window (> 0 neutral; also the run splitter's marks). Action points
-    count a decision within :data:`CALIBRATION_POINT_WINDOW_S` of the point.
-    """
-    truth, wins, vecs, t_last = stream
-    out: list[Decision] = []
-    for w, v, s in zip(wins, vecs, scores, strict=True):
-        out += session.push_window(0, w, v, score=s)
-    out += session.flush(t_last)
-    m, false_pos, missed = match_instances(out, truth, CALIBRATION_POINT_WINDOW_S)
-    return len(m), len(false_pos), len(missed)
-
-
-def _held_out_streams(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
-                      folds: list[np.ndarray], cache: dict,
-                      step: Callable[[], None] | None = None, *,
-                      gap_s: float = 1.0) -> list[list[tuple]]:
-    """Per fold, the held-out subjects' continuous streams.
-
-    Clips cut from a recording (stream samples) are replayed as the whole recording with its
-    instances (:func:`~mhstp_ros.online.streams.recording_stream`); the other clips of a
-    held-out subject are joined into one stream with ``gap_s`` of neutral hold between
-    them, in the same clip order for every gap.
-    """
-    seg = rec.config.segmentation
-    rng = np.random.default_rng(rec.config.random_state)
-    streams = []
-    for fold in counted(folds, step):
-        by_subject: dict[str, list] = {}
-        by_recording: dict[tuple[str, int], list] = {}
-        for i in fold:
-            s = clips[i].sample
-            if s.start_s is not None or s.end_s is not None:
-                by_recording.setdefault(recording_key(s), []).append(s)
-            else:
-                by_subject.setdefault(str(s.subject), []).append(s)
-        built = [recording_stream(group) for _, group in sorted(by_recording.items())]
-        for subj in distinct_subjects(by_subject):
-            group = by_subject[subj]
-            order = rng.permutation(len(group))
-            times = group[0].segment().times
-            dt = float(np.median(np.diff(times))) if len(times) > 1 else 1 / 30
-            built.append(concatenate_samples([group[i] for i in order], gap_s=gap_s,
-                                             fps=1.0 / max(dt, 1e-3)))
-        out = []
-        for st in built:
-            wins, _, _ = rec.windows_.sample_windows(st.sequence.times, st.sequence.positions)
-            if not wins:
-                continue
-            # not through ``cache``: it is keyed by window identity, and these windows are
-            # replaced (their raw grids held as uint8, lossless, as a live run keeps them
-            # until every candidate is replayed), so a freed one's id could be reused
-            vecs = [rec.windows_.vector(w.raw) for w in wins]
-            wins = [replace(w, raw=compact_window(w.raw)) for w in wins]
-            truth = [t for t in st.truth if t[0] not in seg.neutral_classes]
-            out.append((truth, wins, vecs, float(st.sequence.times[-1])))
-        streams.append(out)
-    return streams
 
 
 def segmentation_folds(rec: OnlineRecognizer, clips: Sequence[TrainingClip]) -> int:
@@ -138,7 +65,7 @@ def segmentation_steps(rec: OnlineRecognizer, clips: Sequence[TrainingClip]) -> 
 
 def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
                            cache: dict | None = None, *, step: Callable[[], None] | None = None,
-                           memoise: bool = True
+                           memoise: bool = True, jobs: int = 1
                            ) -> tuple[tuple[int, int, int, float], dict]:
     """Choose ``n_edge``, ``confirm_windows``, ``min_run_windows`` and the split on inner folds.
 
@@ -156,14 +83,17 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
     neutral SVM blind to the rest between actions. Ties go to the earlier candidates.
     ``rec`` has its window stage fitted on the whole training set.
 
-    Every refit reads window vectors and stage-2 rows from ``cache`` (the final fit can
-    pass the same dict on); every run an inner model decides is memoised
+    Every refit reads window vectors and stage-2 rows from ``cache``, filled for every
+    training clip first (the final fit can pass the same dict on); every run an inner
+    model decides is memoised
     (:attr:`RunClassifier.memo <mhstp_ros.online.classification.RunClassifier.memo>`),
-    and the batch stage 2's run features are shared by all inner models
+    and the batch stage 2's run features are shared by all inner models of a fold
     (:func:`mhstp_ros.online.training.share_frame_features`): the same streams are
     replayed under every ``confirm_windows`` x ``min_run_windows`` candidate
     (``memoise=False`` computes every decision afresh: the same result, slower). ``step`` is
     called after each of :func:`segmentation_steps` steps (progress display).
+    ``jobs`` > 1: the folds are worked on in that many forked processes at once
+    (:class:`~mhstp_ros.online.fold_pool.FoldPool`; the same counts, so the same result).
 
     With several split candidates (:meth:`Segmenter.split_candidates
     <mhstp_ros.online.segmentation.Segmenter.split_candidates>`: the levels and no split),
@@ -176,8 +106,6 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
         ``((n_edge, confirm_windows, min_run_windows, split_level), report)``
         (``split_level`` ``nan``: no split).
     """
-    c = rec.config
-    seg = c.segmentation
     edges, confirms, min_runs = rec.segmenter_.candidates()
     levels = rec.segmenter_.split_candidates()
     default = (*rec.segmenter_.configured_rules(), levels[0])
@@ -190,59 +118,50 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
                                                'person to fit the segmentation on'}
     folds = subject_folds(groups, k)
     cache = {} if cache is None else cache
-    streams = _held_out_streams(rec, clips, folds, cache, step)
-    counts: dict[tuple[int, int, int], np.ndarray] = {}     # (tp, fp, fn)
-    inner_models: dict[int, list] = {}                       # edge -> (fold index, model)
-    for edge in edges:
-        inner_cfg = replace(c, segmentation=replace(
-            seg, n_edge=edge, n_edge_candidates=(), confirm_candidates=(),
-            min_run_candidates=(),
-            neutral_max_samples=min(seg.neutral_max_samples, INNER_NEUTRAL_SAMPLES)))
-        for f, (fold, fold_streams) in enumerate(
-                counted(zip(folds, streams, strict=True), step)):
-            held = set(fold.tolist())
-            train = [clip for i, clip in enumerate(clips) if i not in held]
-            inner = rec.inner_model(inner_cfg)
-            if memoise:
-                inner.classifier_.memo = {}
-                share_frame_features(inner.classifier_.stage2, cache)
-            try:
-                inner.fit_stages(train, edge, cache)
-            except ConfigError:          # e.g. every window of a fold labelled neutral
-                continue
-            if len(levels) > 1:
-                # the fold's own index: a fold whose refit failed leaves a hole
-                inner_models.setdefault(edge, []).append((f, inner, fold_streams))
-            # the neutral scores depend on the model only: once per stream, not per
-            # session setting
-            scores_of = [inner.neutral_scores(np.stack(vecs))
-                         for _, _, vecs, _ in fold_streams]
-            for confirm in confirms:
-                for min_run in min_runs:
-                    acc = counts.setdefault((edge, confirm, min_run),
-                                            np.zeros(3, dtype=np.int64))
-                    for stream, scores in zip(fold_streams, scores_of, strict=True):
-                        session = inner.new_session(confirm_windows=confirm,
-                                                    min_run_windows=min_run,
-                                                    split_level=math.nan)
-                        acc += _replay(session, stream, scores)
-    f1 = _f1(counts)
-    if not f1:
-        return default, {'by': 'subject', 'note': 'no candidate could be evaluated'}
-    best = max(f1.values())
-    chosen = next(key for key in f1 if f1[key] >= best - 1e-12)   # insertion order
-    report = {
-        'by': 'subject', 'folds': k, 'objective': 'stream_f1',
-        'stream_f1': {'/'.join(map(str, key)): round(v, 4) for key, v in f1.items()},
-        'key': 'n_edge/confirm_windows/min_run_windows',
-        'chosen': {'n_edge': chosen[0], 'confirm_windows': chosen[1],
-                   'min_run_windows': chosen[2]}}
-    level = levels[0]
-    if len(levels) > 1:
-        level, report['split'] = _calibrate_split(
-            rec, clips, folds, cache, chosen, inner_models.get(chosen[0], []), levels, step)
+    plans = stream_plans(rec, clips, folds)
+    no_rest = stream_plans(rec, clips, folds, gap_s=0.0) if len(levels) > 1 else [None] * k
+    prefill(rec, clips, edges, cache)
+
+    def make(f: int) -> FoldCalibration:
+        return FoldCalibration(rec, clips, folds[f], plans[f], no_rest[f], cache, memoise)
+
+    with FoldPool(make, k, jobs) as pool:
+        keys = list(product(edges, confirms, min_runs))
+        # one unit per fold and n_edge, dealt round-robin over the folds
+        units = [(f, (edge, confirms, min_runs)) for edge in edges for f in range(k)]
+        counts = _pooled(pool.map('refit', units, step=step), keys)
+        f1 = _f1(counts)
+        if not f1:
+            return default, {'by': 'subject', 'note': 'no candidate could be evaluated'}
+        best = max(f1.values())
+        chosen = next(key for key in f1 if f1[key] >= best - 1e-12)   # candidate order
+        report = {
+            'by': 'subject', 'folds': k, 'objective': 'stream_f1',
+            'stream_f1': {'/'.join(map(str, key)): round(v, 4) for key, v in f1.items()},
+            'key': 'n_edge/confirm_windows/min_run_windows',
+            'chosen': {'n_edge': chosen[0], 'confirm_windows': chosen[1],
+                       'min_run_windows': chosen[2]}}
+        level = levels[0]
+        if len(levels) > 1:
+            level, report['split'] = _choose_split(
+                _pooled(pool.call('split', chosen, levels, step=step), range(len(levels))),
+                levels)
     report['chosen']['split_level'] = None if math.isnan(level) else level
     return (*chosen, level), report
+
+
+def _pooled(per_fold: Sequence[dict], keys: Sequence) -> dict:
+    """The folds' ``{key: (tp, fp, fn)}`` summed, in the order of ``keys`` (the candidates).
+
+    Keys no fold evaluated are left out; the order does not depend on which fold's refit
+    failed, so ties go to the same candidate however the folds ran.
+    """
+    out = {}
+    for key in keys:
+        have = [res[key] for res in per_fold if key in res]
+        if have:
+            out[key] = np.sum(have, axis=0)
+    return out
 
 
 def _f1(counts: dict) -> dict:
@@ -251,28 +170,13 @@ def _f1(counts: dict) -> dict:
             if tp + fp + fn}
 
 
-def _calibrate_split(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
-                     folds: list[np.ndarray], cache: dict, rules: tuple[int, int, int],
-                     models: list, levels: Sequence[float],
-                     step: Callable[[], None] | None) -> tuple[float, dict]:
+def _choose_split(counts: dict, levels: Sequence[float]) -> tuple[float, dict]:
     """The split level (``nan``: none) with the best pooled F1 on gap-1 s and gap-0 streams.
 
-    ``models``: ``(fold index, inner model, its gap-1 s streams)`` of the chosen ``n_edge``.
-    Ties go to the earlier candidate (:meth:`Segmenter.split_candidates` order).
+    ``counts``: ``{index into levels: (tp, fp, fn)}``. Ties go to the earlier candidate
+    (:meth:`Segmenter.split_candidates` order).
     """
-    _, confirm, min_run = rules
-    no_rest = _held_out_streams(rec, clips, folds, cache, step, gap_s=0.0)
-    counts: dict[float, np.ndarray] = {}
-    for fold_index, inner, streams in counted(models, step):
-        fold_streams = [*streams, *no_rest[fold_index]]
-        scores_of = [inner.neutral_scores(np.stack(vecs)) for _, _, vecs, _ in fold_streams]
-        for level in levels:
-            acc = counts.setdefault(level, np.zeros(3, dtype=np.int64))
-            for stream, scores in zip(fold_streams, scores_of, strict=True):
-                session = inner.new_session(confirm_windows=confirm, min_run_windows=min_run,
-                                            split_level=level)
-                acc += _replay(session, stream, scores)
-    f1 = _f1(counts)
+    f1 = {levels[i]: v for i, v in _f1(counts).items()}
     name = {lv: 'none' if math.isnan(lv) else f'{lv:g}' for lv in levels}
     if not f1:
         return levels[0], {'note': 'no candidate could be evaluated'}
