@@ -44,7 +44,8 @@ __all__ = [
     'DEFAULT_CELLS', 'MODES', 'ROUTINGS', 'STAGE2_CLASSIFIERS', 'STAGE2_FEATURES',
     'ROUTING_CANDIDATES', 'SPLIT_ON', 'WindowConfig', 'SegmentationConfig',
     'GraphConfig', 'RoutingConfig', 'Stage2Config', 'NoveltyConfig', 'PointsConfig',
-    'OnlineConfig', 'PRESETS', 'TRAINING_ONLY_SECTIONS', 'preset',
+    'DetectorConfig', 'OnlineConfig', 'PRESETS', 'TRAINING_ONLY_SECTIONS',
+    'DEFAULTED_SECTIONS', 'preset',
 ]
 
 #: Thesis modes: 1 graph as counted, 2 smoothed + EM, 3a/3b with stage 2 (docs/online.md).
@@ -285,9 +286,69 @@ class PointsConfig:
     tail_s: float = 0.1
 
 
+@dataclass
+class DetectorConfig:
+    """Sliding-window action-point detector for repeated gestures (:mod:`.point_detector`).
+
+    Off by default and in the thesis preset. When on, the session's decisions are the
+    detector's points, one per repetition, instead of one per neutral-pose run; the model
+    must be trained on action points (e.g. MSRC-12). A candidate tuple that is non-empty is
+    searched on subject folds of the training subjects (with the others); an empty one fixes
+    the single value beside it.
+
+    Attributes:
+        enabled: train the detector and decide with it.
+        history_s, history_candidates: seconds of motion each window's vector covers.
+        threshold, threshold_candidates: least forest score (0..1) of a peak that emits.
+        refractory, refractory_candidates: least time between two points, as a fraction
+            of the median spacing of the gesture's training points.
+        trees: trees of the forest.
+        segments: time segments of the superposed MH-STP half of the vector.
+        grid_pool: that half's grid is the windows' stage-1 grid max-pooled by this.
+        steps: instants of the trajectory half.
+    """
+
+    enabled: bool = False
+    history_s: float = 2.0
+    history_candidates: tuple[float, ...] = (1.5, 2.5)
+    threshold: float = 0.3
+    threshold_candidates: tuple[float, ...] = (0.2, 0.25, 0.3, 0.35, 0.4)
+    refractory: float = 0.3
+    refractory_candidates: tuple[float, ...] = (0.2, 0.3, 0.5)
+    trees: int = 150
+    segments: int = 3
+    grid_pool: int = 2
+    steps: int = 6
+
+    def validate(self) -> None:
+        """Raise :class:`ConfigError` naming the first invalid field."""
+        if not isinstance(self.enabled, bool):
+            raise ConfigError(f'detector.enabled must be true or false, got {self.enabled!r}')
+        for name, low, high in (('history', 0.0, math.inf), ('threshold', 0.0, 1.0),
+                                ('refractory', 0.0, math.inf)):
+            values = (getattr(self, name if name != 'history' else 'history_s'),
+                      *getattr(self, f'{name}_candidates'))
+            if any(isinstance(v, bool) or not isinstance(v, numbers.Real)
+                   or not (low < v <= high if name == 'history' else low <= v <= high)
+                   or not math.isfinite(v) for v in values):
+                rng = '> 0 s' if name == 'history' else f'in [{low:g}, {high:g}]'
+                raise ConfigError(f'detector.{name} and {name}_candidates must be finite '
+                                  f'and {rng}, got {values}')
+            setattr(self, f'{name}_candidates',
+                    tuple(float(v) for v in getattr(self, f'{name}_candidates')))
+        self.history_s = float(self.history_s)
+        self.threshold = float(self.threshold)
+        self.refractory = float(self.refractory)
+        for name in ('trees', 'segments', 'grid_pool', 'steps'):
+            _at_least(f'detector.{name}', getattr(self, name), 1)
+
+
 #: Sections that only shape the training data: a model file written before one existed
 #: loads with its defaults (what the fitted model does does not depend on them).
 TRAINING_ONLY_SECTIONS: tuple[str, ...] = ('points',)
+#: Sections a model file written before they existed lacks: it loads with their defaults,
+#: which are what it was trained with (``detector``: off).
+DEFAULTED_SECTIONS: tuple[str, ...] = (*TRAINING_ONLY_SECTIONS, 'detector')
 
 
 @dataclass
@@ -298,6 +359,7 @@ class OnlineConfig:
         mode: ``1``, ``2``, ``3a`` or ``3b`` (thesis 6.3; see docs/online.md).
         windows, segmentation, graph, routing, stage2, novelty: the stages' settings.
         points: how action-point samples become training repetitions.
+        detector: the sliding-window action-point detector (off by default).
         inner_folds: subject folds of the inner calibrations (segmentation and routing;
             novelty uses at least 10).
         random_state: seed of the GMM, the SVMs and the inner streams' clip order.
@@ -311,6 +373,7 @@ class OnlineConfig:
     stage2: Stage2Config = field(default_factory=Stage2Config)
     novelty: NoveltyConfig = field(default_factory=NoveltyConfig)
     points: PointsConfig = field(default_factory=PointsConfig)
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
     inner_folds: int = 3
     random_state: int = 0
 
@@ -322,7 +385,7 @@ class OnlineConfig:
         for name, kind in (('windows', WindowConfig), ('segmentation', SegmentationConfig),
                            ('graph', GraphConfig), ('routing', RoutingConfig),
                            ('stage2', Stage2Config), ('novelty', NoveltyConfig),
-                           ('points', PointsConfig)):
+                           ('points', PointsConfig), ('detector', DetectorConfig)):
             if not isinstance(getattr(self, name), kind):
                 raise ConfigError(f'{name} must be a {kind.__name__}, '
                                   f'got {type(getattr(self, name)).__name__}')
@@ -385,6 +448,10 @@ class OnlineConfig:
                 raise ConfigError(f'points.{name} must be seconds >= 0'
                                   f'{" (inf allowed)" if name == "lead_s" else ""}, '
                                   f'got {value!r}')
+        self.detector.validate()
+        if self.detector.enabled and w.cells % (w.pool * self.detector.grid_pool):
+            raise ConfigError(f'detector.grid_pool {self.detector.grid_pool} does not divide '
+                              f'the stage-1 grid ({w.cells} cells pooled by {w.pool})')
         return self
 
     def to_dict(self) -> dict:
@@ -395,14 +462,14 @@ class OnlineConfig:
     def from_dict(cls, d: dict) -> OnlineConfig:
         """Inverse of :meth:`to_dict`; every field must be present and no other.
 
-        A section of :data:`TRAINING_ONLY_SECTIONS` that is absent takes its defaults.
+        A section of :data:`DEFAULTED_SECTIONS` that is absent takes its defaults.
 
         Raises:
             ConfigError: naming the missing, unknown or invalid field.
         """
         if isinstance(d, dict):
             d = {**{name: _plain(dataclasses.asdict(getattr(cls(), name)))
-                    for name in TRAINING_ONLY_SECTIONS}, **d}
+                    for name in DEFAULTED_SECTIONS}, **d}
         return _build(cls, d, '').validate()
 
 

@@ -23,7 +23,8 @@ __all__ = ['PHASES', 'PhaseTimer', 'ProgressCallback']
 
 #: The training phases in the order they run: the short windows of every clip, the
 #: segmentation calibration on inner subject folds, the final neutral SVM, action graph
-#: and stage 2 (with novelty), and the routing calibration of the 3b threshold.
+#: and stage 2 (with novelty), and the routing calibration of the 3b threshold. A model
+#: with ``detector.enabled`` has one more phase, ``detector``, last.
 PHASES: tuple[str, ...] = ('features', 'calibration', 'neutral SVM', 'action graph',
                            'stage 2', 'routing')
 

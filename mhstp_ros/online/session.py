@@ -5,6 +5,10 @@ one process: the :class:`~mhstp_ros.online.feeds.WindowFeed` (per-body stream en
 :class:`~mhstp_ros.online.feeds.SegmentFeed` (neutral SVM and run tracker) and the
 :class:`~mhstp_ros.online.feeds.RunDecider` (run classifier). The pipeline nodes run the
 same three objects, one per process.
+
+With ``detector.enabled`` the decisions are the action points of the model's
+:class:`~mhstp_ros.online.point_detector.PointTracker` (one per repetition of a gesture) instead
+of one per neutral-pose run; the runs are still tracked (segments) but not decided.
 """
 
 from __future__ import annotations
@@ -60,6 +64,8 @@ class RecognitionSession:
         self.feed = WindowFeed(recognizer)
         self.early = None if early is None else EarlyWarning(
             recognizer, early, early_labels, min_run_windows=self.tracker.min_run_windows)
+        detector = getattr(recognizer, 'detector_', None)
+        self.points = None if detector is None else detector.new_tracker(recognizer.windows_)
 
     @property
     def engine(self) -> StreamEngine:
@@ -128,7 +134,9 @@ class RecognitionSession:
         for m in messages:                       # a gap event first, then the window
             out += self._decide(self.segments.feed(m)[0])
             if m.kind == WINDOW:
-                out += self._check_open(body, m.window)
+                out += self._check_open(body, m.window) + self._point(body, m.window)
+            elif self.points is not None:
+                self.points.reset(body)
         return out
 
     def push_window(self, body: int, win: ShortWindow, vec: np.ndarray | None = None, *,
@@ -142,7 +150,7 @@ class RecognitionSession:
         computed (a score also spares the run splitter its own evaluation).
         """
         runs, _ = self.segments.feed_window(body, win, vec, neutral=neutral, score=score)
-        return self._decide(runs) + self._check_open(body, win)
+        return self._decide(runs) + self._check_open(body, win) + self._point(body, win)
 
     def flush(self, t: float) -> list[Decision]:
         """End of stream: decide every body's pending run (decided at time ``t``)."""
@@ -156,9 +164,17 @@ class RecognitionSession:
         out = self._decide(self.segments.feed(m)[0])
         if self.early is not None:
             self.early.forget(body)
+        if self.points is not None:
+            self.points.forget(body)
         return out
 
+    def _point(self, body: int, win: ShortWindow) -> list[Decision]:
+        """The detector's action point after ``win`` (none without the detector)."""
+        return [] if self.points is None else self.points.push(body, win)
+
     def _decide(self, runs) -> list[Decision]:
+        if self.points is not None:
+            return []                            # the detector decides instead of the runs
         decisions = self.decider.decide(runs)
         return decisions if self.early is None else self.early.settle(decisions)
 
