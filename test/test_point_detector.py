@@ -174,8 +174,9 @@ def test_detector_config_defaults_and_old_files():
     assert math.isfinite(DetectorConfig().history_s)
 
 
-def test_session_decides_with_the_detector_after_save_and_load(tmp_path):
-    """The whole model with ``detector.enabled``: trained, saved, loaded, fed frame by frame."""
+@pytest.fixture(scope='module')
+def detector_model(tmp_path_factory):
+    """The whole online model with ``detector.enabled`` on SYNTHETIC raises, and its file."""
     from mhstp_ros.configuration import from_dict
     from mhstp_ros.online.recognizer import OnlineRecognizer
 
@@ -189,13 +190,83 @@ def test_session_decides_with_the_detector_after_save_and_load(tmp_path):
         base=OnlineConfig())
     train = _samples(0, 's1') + _samples(10, 's2') + _samples(20, 's3')
     rec = OnlineRecognizer(cfg).fit(train)
+    return rec, rec.save(tmp_path_factory.mktemp('detector') / 'm.npz')
+
+
+def _frames(seed: int) -> list[tuple[float, np.ndarray]]:
+    t, pos, _ = _raises('right', 4, seed=seed)
+    return [(float(ti), p) for ti, p in zip(t, pos, strict=True)]
+
+
+def test_session_decides_with_the_detector_after_save_and_load(detector_model):
+    """Trained with the detector, saved, loaded, fed frame by frame: one point a repetition."""
+    from mhstp_ros.online.recognizer import OnlineRecognizer
+
+    rec, path = detector_model
     assert 'detector' in rec.train_info_['phase_seconds']
-    back = OnlineRecognizer.load(rec.save(tmp_path / 'm.npz'))
-    t, pos, points = _raises('right', 4, seed=77)
+    back = OnlineRecognizer.load(path)
     session = back.new_session()
     out = []
-    for ti, p in zip(t, pos, strict=True):
-        out += session.push(0, float(ti), p)
-    out += session.flush(float(t[-1]))
+    for t, p in _frames(77):
+        out += session.push(0, t, p)
+    out += session.flush(_frames(77)[-1][0])
     assert out and all(d.reason == 'point' for d in out)
     assert [d.label for d in out].count('raise_right') >= 3
+
+
+@pytest.mark.ros
+def test_classifier_node_publishes_the_sessions_points(detector_model, ros_context):
+    """The stage nodes chained in process publish the points a session decides."""
+    import json
+
+    from rclpy.parameter import Parameter
+
+    from mhstp_ros.msg_adapters.skeleton_cloud import (
+        CloudClasses,
+        encode_skeleton_points,
+        skeleton_points,
+    )
+    from mhstp_ros.ros.classifier_node import ClassifierNode
+    from mhstp_ros.ros.features_node import FeaturesNode
+    from mhstp_ros.ros.segmenter_node import SegmenterNode
+
+    rec, path = detector_model
+    model = Parameter('model_path', Parameter.Type.STRING, str(path))
+    features = FeaturesNode(context=ros_context, parameter_overrides=[model])
+    segmenter = SegmenterNode(context=ros_context, parameter_overrides=[model])
+    classifier = ClassifierNode(context=ros_context, parameter_overrides=[
+        model, Parameter('danger_labels', Parameter.Type.STRING_ARRAY, [])])
+
+    class Forward:
+        def __init__(self, sink):
+            self.sink, self.topic_name = sink, 'stub'
+
+        def publish(self, msg):
+            self.sink(msg)
+
+        def wait_for_all_acked(self, timeout=None):
+            return True
+
+    actions = []
+    frames = [(int(round(t * 1e9)), p) for t, p in _frames(78)]
+    try:
+        features.pub = Forward(segmenter.on_window)
+        segmenter.pub = Forward(classifier.on_window)
+        segmenter.events_pub = Forward(lambda m: None)
+        classifier.pub = Forward(lambda m: actions.append(json.loads(m.data)))
+        classes = CloudClasses.for_rclpy()
+        for ns, p in frames:
+            features.on_skeletons(encode_skeleton_points(ns, skeleton_points({0: p}), classes))
+        features.shutdown()
+        segmenter.shutdown()
+        classifier.shutdown()
+    finally:
+        for node in (features, segmenter, classifier):
+            node.destroy_node()
+    session = rec.new_session()
+    expected = []
+    for ns, p in frames:
+        expected += session.push(0, ns * 1e-9, p)
+    assert expected and all(d.reason == 'point' for d in expected)
+    assert [(a['label'], a['t_decided'], a['reason']) for a in actions] == \
+        [(d.label, d.t_decided, d.reason) for d in expected]

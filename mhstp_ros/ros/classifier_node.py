@@ -14,6 +14,11 @@ published on ``actions`` as ``std_msgs/String`` JSON
 (:func:`mhstp_ros.online.danger.decision_to_dict` plus ``"schema"``: :data:`ACTIONS_SCHEMA`).
 At shutdown the runs still queued are decided and published first.
 
+A model trained with ``detector.enabled`` publishes the action points of its
+:class:`~mhstp_ros.online.point_detector.PointTracker` instead (one per repetition, as a
+session does; on the subscription thread, each window in order); its runs are tracked
+but not decided.
+
 With ``early_warning`` the open run of each body is scored every ``early_every`` windows
 while it goes on (:class:`~mhstp_ros.online.early_warning.EarlyWarning`, on the same worker
 thread, in order with the decisions); the first time a danger class leads it, a provisional
@@ -128,6 +133,8 @@ class ClassifierNode(Node):
         self.shapes = grid_shapes(recognizer)
         self.segments = SegmentFeed(recognizer, **overrides)
         self.decider = RunDecider(recognizer, keep)
+        self.points = None if recognizer.detector_ is None else \
+            recognizer.detector_.new_tracker(recognizer.windows_)
         self.early = None if early is None else EarlyWarning(
             recognizer, early, self.policy.danger_labels,
             min_run_windows=self.segments.tracker.min_run_windows)
@@ -164,6 +171,9 @@ class ClassifierNode(Node):
             except MhstpError as exc:  # a window without the frames the model needs
                 self.diag.reject('bad_window', str(exc))
                 return
+            if self.points is not None:
+                self._point(m)
+                return
             if self.early is not None and m.window is not None and not runs \
                     and not self._closed:
                 run = self.segments.tracker.open_run(m.body)
@@ -183,6 +193,23 @@ class ClassifierNode(Node):
                 backlog = self._queue.qsize()
                 if backlog > BACKLOG_WARN_RUNS:
                     self.diag.condition('backlog', WARN, f'{backlog} runs wait for a decision')
+
+    def _point(self, m) -> None:
+        """Detector model: the action point of a window, published at once."""
+        if m.window is None:                     # a gap or a body that left
+            self.points.reset(m.body)
+            return
+        try:
+            decisions = self.points.push(m.body, m.window)
+        except MhstpError as exc:                # a window without its frames
+            self.diag.reject('bad_window', str(exc))
+            return
+        except Exception as exc:  # noqa: BLE001 - a core bug must not stop the node
+            self.diag.reject('internal_error', f'point detector of body {m.body}: '
+                                               f'{type(exc).__name__}: {exc}')
+            return
+        for d in decisions:
+            self._publish(d)
 
     def shutdown(self) -> None:
         """Decide and publish every queued run, then stop the worker."""
