@@ -312,7 +312,7 @@ class DetectorConfig:
     history_s: float = 2.0
     history_candidates: tuple[float, ...] = (1.5, 2.5)
     threshold: float = 0.3
-    threshold_candidates: tuple[float, ...] = (0.2, 0.25, 0.3, 0.35, 0.4)
+    threshold_candidates: tuple[float, ...] = (0.1, 0.15, 0.2, 0.25, 0.3, 0.4)
     refractory: float = 0.3
     refractory_candidates: tuple[float, ...] = (0.2, 0.3, 0.5)
     trees: int = 150

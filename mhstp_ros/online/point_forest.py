@@ -25,9 +25,15 @@ _CHUNK = 2048
 
 def fit_forest(X: np.ndarray, y: np.ndarray, *, trees: int, random_state: int
                ) -> ExtraTreesClassifier:
-    """The forest the detector uses, fitted on one thread (``X`` float32, ``y`` labels)."""
+    """The forest the detector uses, fitted on one thread (``X`` float32, ``y`` labels).
+
+    Classes are weighted inversely to their frequency: background windows far outnumber
+    any gesture's (a few windows per action point), and unweighted the gestures' scores
+    seldom rise far enough above it to peak.
+    """
     clf = ExtraTreesClassifier(n_estimators=int(trees), min_samples_leaf=2,
-                               max_features='sqrt', n_jobs=1, random_state=random_state)
+                               max_features='sqrt', n_jobs=1, random_state=random_state,
+                               class_weight='balanced')
     return clf.fit(np.asarray(X, dtype=np.float32), y)
 
 
