@@ -9,6 +9,7 @@ ours where they are comparable.
 from __future__ import annotations
 
 import math
+from collections import Counter
 from collections.abc import Sequence
 
 import numpy as np
@@ -100,7 +101,10 @@ def format_streams(results: Sequence[StreamResult]) -> str:
         c = r.push_cost_us()
         lines.append(f'{r.test}: {r.n_truth} true instances, {r.n_decisions} decisions '
                      f'({r.n_unknown} unknown), {r.n_frames} frames')
-        if r.split_levels:
+        for k, n in Counter(r.detector_settings).items():
+            lines.append(f'  point detector (chosen on inner folds of the training subjects): '
+                         f'{k} in {n} split(s)')
+        if r.split_levels and not r.detector_settings:
             levels = ', '.join('none' if math.isnan(v) else f'{v:g}' for v in r.split_levels)
             lines.append(f'  run split level (fitted per model): {levels}; {r.n_split} '
                          'decisions of split runs')

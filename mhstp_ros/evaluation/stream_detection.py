@@ -100,6 +100,8 @@ class StreamResult:
     split_levels: list[float] = field(default_factory=list)
     #: decisions of runs cut by the split (reason ``split``)
     n_split: int = 0
+    #: per model with ``detector.enabled``: its chosen history, threshold and refractory
+    detector_settings: list[str] = field(default_factory=list)
     #: the first stream scored: ``(name, truth, decisions)`` (for a timeline picture)
     example: tuple | None = None
 
@@ -273,6 +275,11 @@ def evaluate_streams(dataset: Dataset, protocol: str, config: OnlineConfig, *,
             rec = split_model(models, (subset, test), sp, cfg, mhstp_config, samples,
                               fit_progress)
             res.split_levels.append(float(rec.segmenter_.split_level_))
+            det = getattr(rec, 'detector_', None)
+            if det is not None:
+                res.detector_settings.append(
+                    f'history {det.history_s_:g} s, threshold {det.threshold_:g}, refractory '
+                    f'{det.selection_["refractory"]:g} of the point spacing')
             before = (sum(res.tp.values()), sum(res.fp.values()), sum(res.fn.values()))
             for stream in build_test_streams(sub_ds, sp.test, gap_s=gap_s, seed=rs):
                 rec.classifier_.trace = []
