@@ -121,8 +121,9 @@ def format_streams(results: Sequence[StreamResult]) -> str:
                          f'streams: detected / true {counting["ratio"]:.3f}, '
                          f'{100 * counting["within_10pct"]:.0f} % of streams within 10 %')
         dq = r.delay_quantiles()
-        lines.append(f'  decision delay after the run\'s last window p50 {dq["p50"]:.3f} s  '
-                     f'p95 {dq["p95"]:.3f} s  max {dq["max"]:.3f} s')
+        if r.decision_delays:                    # none with the point detector (no runs)
+            lines.append(f'  decision delay after the run\'s last window p50 {dq["p50"]:.3f} s'
+                         f'  p95 {dq["p95"]:.3f} s  max {dq["max"]:.3f} s')
         if c:
             lines.append(f'  session.push per frame: median {c["median"]:.0f} us  '
                          f'mean {c["mean"]:.0f} us  p99 {c["p99"]:.0f} us')
