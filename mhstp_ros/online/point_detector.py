@@ -55,7 +55,8 @@ from mhstp_ros.online.streams import match_action_points
 from mhstp_ros.online.windows import pool_grid
 
 __all__ = ['BACKGROUND', 'BACKGROUND_S', 'POSITIVE_S', 'SELECTION_TOLERANCE_S', 'PeakPicker',
-           'PointDetector', 'PointTracker', 'history_vector', 'pick_points']
+           'PointDetector', 'PointTracker', 'detector_of', 'detector_parts', 'fit_detector',
+           'history_vector', 'pick_points']
 
 #: Label of windows far from every action point.
 BACKGROUND = '__background__'
@@ -369,6 +370,26 @@ def _score(scored, threshold, refractory, spacing_of, history_s) -> tuple[float,
     f1s = [2 * tp.get(lab, 0) / max(2 * tp.get(lab, 0) + fp.get(lab, 0) + fn.get(lab, 0), 1)
            for lab in set(tp) | set(fn)]
     return float(np.mean(f1s)) if f1s else 0.0, got / max(true, 1)
+
+
+def detector_of(config) -> PointDetector | None:
+    """The unfitted detector of an online model's ``config`` (``None``: ``detector`` off)."""
+    if not config.detector.enabled:
+        return None
+    return PointDetector(config.detector, int(config.windows.pool), config.random_state)
+
+
+def detector_parts(detector: PointDetector | None) -> list[tuple[str, PointDetector]]:
+    """The model-file part of a detector (none without one)."""
+    return [] if detector is None else [('detector', detector)]
+
+
+def fit_detector(detector: PointDetector | None, samples: Sequence[Sample], stage,
+                 inner_folds: int, timer) -> None:
+    """Fit ``detector`` (if any) as the last training phase, ``detector``, of ``timer``."""
+    if detector is not None:
+        with timer.phase('detector', 1):
+            detector.fit(samples, stage, inner_folds)
 
 
 class PointTracker:

@@ -45,7 +45,7 @@ from mhstp_ros.online.config import (
 )
 from mhstp_ros.online.decision import UNKNOWN, Decision
 from mhstp_ros.online.fitting import fit_stages
-from mhstp_ros.online.point_detector import PointDetector
+from mhstp_ros.online.point_detector import detector_of, detector_parts, fit_detector
 from mhstp_ros.online.progress import PhaseTimer, ProgressCallback
 from mhstp_ros.online.runs import RunTracker
 from mhstp_ros.online.segmentation import Segmenter
@@ -89,17 +89,14 @@ class OnlineRecognizer:
                                     arm_grid=arm.enabled and not batch, arm_cells=arm.cells,
                                     keep_frames=batch or c.detector.enabled)
         self.segmenter_ = Segmenter(c.segmentation, random_state=c.random_state)
-        self.classifier_ = RunClassifier(c)
-        self.detector_ = PointDetector(c.detector, int(c.windows.pool), c.random_state) \
-            if c.detector.enabled else None
+        self.classifier_, self.detector_ = RunClassifier(c), detector_of(c)
 
     def _parts(self) -> list[tuple[str, object]]:
         """Every object with fitted state, by its name in the model file."""
         cl = self.classifier_
         return [('windows', self.windows_), ('segmentation', self.segmenter_),
                 ('routing', cl), ('stage1', cl.stage1), ('stage2', cl.stage2),
-                ('novelty', cl.novelty)] + (
-                    [('detector', self.detector_)] if self.detector_ is not None else [])
+                ('novelty', cl.novelty)] + detector_parts(self.detector_)
 
     def inner_model(self, config: OnlineConfig) -> OnlineRecognizer:
         """An unfitted model with ``config`` sharing this one's fitted window stage.
@@ -178,9 +175,7 @@ class OnlineRecognizer:
                                    timer=timer)
         finally:
             unshare_frame_features(stage2)
-        if self.detector_ is not None:
-            with timer.phase('detector', 1):
-                self.detector_.fit(samples, self.windows_, c.inner_folds)
+        fit_detector(self.detector_, samples, self.windows_, c.inner_folds, timer)
         self.train_info_ = {
             'n_samples': len(samples), 'n_used': len(clips), **info,
             'rejected_frames': int(n_rejected), 'neutral_cv_accuracy': seg.neutral_.cv_accuracy_,
