@@ -176,15 +176,19 @@ def test_detector_config_defaults_and_old_files():
 
 @pytest.fixture(scope='module')
 def detector_model(tmp_path_factory):
-    """The whole online model with ``detector.enabled`` on SYNTHETIC raises, and its file."""
+    """The whole online model with ``detector.enabled`` on SYNTHETIC raises, and its file.
+
+    Two segmentation candidates: the inner calibration runs (its inner models' sessions
+    decide runs, their detector is not fitted).
+    """
     from mhstp_ros.configuration import from_dict
     from mhstp_ros.online.recognizer import OnlineRecognizer
 
     cfg = from_dict(OnlineConfig, {
         'graph': {'n_poses': 6, 'dim': 5}, 'stage2': {'reduction': {'n_components': 5}},
         'segmentation': {'neutral_dim': 10, 'neutral_max_samples': 600,
-                         'n_edge_candidates': [], 'confirm_candidates': [],
-                         'min_run_candidates': [], 'split_level_candidates': []},
+                         'n_edge_candidates': [2, 3], 'confirm_candidates': [2],
+                         'min_run_candidates': [2], 'split_level_candidates': []},
         'detector': {'enabled': True, 'history_candidates': [], 'threshold_candidates': [],
                      'refractory_candidates': [], 'trees': 25, 'history_s': 1.5}},
         base=OnlineConfig())

@@ -322,6 +322,11 @@ class PointDetector(FittedState):
 
     # ------------------------------------------------------------------- decide
     @property
+    def fitted(self) -> bool:
+        """Whether the detector is fitted or loaded."""
+        return hasattr(self, 'classes_')
+
+    @property
     def forest(self) -> dict[str, np.ndarray]:
         """The node table (:func:`~mhstp_ros.online.point_forest.forest_arrays` layout)."""
         return {k: getattr(self, f'forest_{k}_') for k in

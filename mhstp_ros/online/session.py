@@ -64,8 +64,10 @@ class RecognitionSession:
         self.feed = WindowFeed(recognizer)
         self.early = None if early is None else EarlyWarning(
             recognizer, early, early_labels, min_run_windows=self.tracker.min_run_windows)
+        # an inner model of the training calibrations has the detector unfitted: runs decide
         detector = getattr(recognizer, 'detector_', None)
-        self.points = None if detector is None else detector.new_tracker(recognizer.windows_)
+        self.points = detector.new_tracker(recognizer.windows_) \
+            if detector is not None and detector.fitted else None
 
     @property
     def engine(self) -> StreamEngine:
