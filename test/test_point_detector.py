@@ -274,3 +274,18 @@ def test_classifier_node_publishes_the_sessions_points(detector_model, ros_conte
     assert expected and all(d.reason == 'point' for d in expected)
     assert [(a['label'], a['t_decided'], a['reason']) for a in actions] == \
         [(d.label, d.t_decided, d.reason) for d in expected]
+
+
+def test_a_restarted_body_starts_its_history_again(fitted):
+    """A window numbered 0 (the engine restarted the body after a gap) drops the history."""
+    import dataclasses
+
+    det, stage = fitted
+    t, pos, _ = _raises('left', 2, seed=3)
+    wins, _, _ = stage.sample_windows(t, pos)
+    tracker = det.new_tracker(stage)
+    for w in wins[:12]:
+        tracker.push(0, w)
+    assert len(tracker._bodies[0][0]) > 1
+    tracker.push(0, dataclasses.replace(wins[12], index=0))
+    assert len(tracker._bodies[0][0]) == 1

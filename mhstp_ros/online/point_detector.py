@@ -208,6 +208,8 @@ class PointDetector(FittedState):
         span = history_s + 1.0                   # windows kept: enough for any history
         rows, lo = [], 0
         for i, w in enumerate(rec.wins):
+            if w.index == 0:                     # after a tracking gap, as a live tracker
+                lo = i
             while rec.wins[lo].t_end <= w.t_end - span:
                 lo += 1
             rows.append(self._vector(rec.wins[lo:i + 1], history_s, stage))
@@ -413,7 +415,13 @@ class PointTracker:
         return self._bodies[body]
 
     def push(self, body: int, win: ShortWindow) -> list[Decision]:
-        """One window of ``body``; the point it decides, if any."""
+        """One window of ``body``; the point it decides, if any.
+
+        A window numbered 0 (the engine restarted the body after a gap) starts its history
+        again, as a gap event does.
+        """
+        if win.index == 0:
+            self.reset(body)
         wins, picker = self._body(body)
         wins.append(win)
         d = self.detector
