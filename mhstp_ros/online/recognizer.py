@@ -131,9 +131,8 @@ class OnlineRecognizer:
             data: the training samples.
             verbose: print the training report when done.
             progress: called as each phase of :data:`mhstp_ros.online.progress.PHASES`
-                starts, advances and ends (:data:`~mhstp_ros.online.progress.ProgressCallback`);
-                ``None`` shows nothing. Each phase's wall time is in
-                ``train_info_['phase_seconds']`` either way.
+                starts, advances and ends (``None``: nothing shown); each phase's wall time
+                is in ``train_info_['phase_seconds']`` either way.
             jobs: forked processes of the inner-fold calibration (the same model).
         """
         with threadpool_limits(1):
@@ -164,8 +163,7 @@ class OnlineRecognizer:
         if seg.needs_calibration():
             with timer.phase('calibration', segmentation_steps(self, clips)) as step:
                 rules, report = calibrate_segmentation(self, clips, cache, step=step, jobs=jobs)
-            for key in [k for k in cache if k[0] == 's2model']:
-                del cache[key]                   # the inner stage-2 models
+            cache = {k: v for k, v in cache.items() if k[0] != 's2model'}   # inner models
         else:
             timer.skip('calibration')
         seg.set_rules(rules[:3], report, split_level=rules[3] if len(rules) > 3 else None)
