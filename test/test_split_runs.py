@@ -17,6 +17,7 @@ from mhstp_ros.evaluation import offline as ev
 from mhstp_ros.evaluation.split_runs import (
     FeatureCache,
     check_jobs,
+    core_jobs,
     default_jobs,
     learns_from_training,
     run_jobs,
@@ -127,6 +128,7 @@ def test_jobs_options():
         with pytest.raises(ConfigError, match='jobs'):
             check_jobs(bad)
     assert 1 <= default_jobs(5) <= 5 and default_jobs(1) == 1
+    assert 1 <= core_jobs(64) <= 64 and core_jobs(1) == 1
     seen = []
     assert run_jobs(pow, [(2, 3), (3, 2), (4, 1)], 2, seen.append) == [8, 9, 4]
     assert seen == [0, 1, 2]

@@ -34,7 +34,7 @@ import numpy as np
 
 from mhstp_ros.core.skeleton import Dataset
 from mhstp_ros.errors import ConfigError, DatasetNotFoundError, MhstpError
-from mhstp_ros.evaluation.split_runs import default_jobs
+from mhstp_ros.evaluation.split_runs import core_jobs
 from mhstp_ros.evaluation.splits import alternating_subject_split
 from mhstp_ros.io.datasets import SYNTHETIC_PREFIX, load_dataset
 from mhstp_ros.io.marker_conventions import AZURE
@@ -181,7 +181,7 @@ def run(args: argparse.Namespace) -> int:
             [dataset.samples[i] for i in split.train],
             progress=training_progress(say=lambda line: say(f'  {line}'),
                                        bars=False if args.quiet else None),
-            jobs=default_jobs(int(recognizer.config.inner_folds)))
+            jobs=core_jobs(int(recognizer.config.inner_folds)))
         recognizer.save(model_path)
         say(f'trained in {time.perf_counter() - t0:.1f} s -> {model_path}')
     classes = set(recognizer.classes_)

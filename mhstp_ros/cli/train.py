@@ -28,8 +28,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help='train only these action labels (default: all)')
     p.add_argument('--jobs', type=int, default=None, metavar='N',
                    help='processes the segmentation calibration works on its inner folds in '
-                        '(the model is the same as with 1); default: the cores the current '
-                        'load leaves free')
+                        '(the model is the same as with 1); default: one per core, at most '
+                        'the inner folds')
     p.add_argument('--quiet', action='store_true',
                    help='no progress bars (shown on stderr when it is a terminal)')
     add_online_config_arguments(p)
@@ -39,11 +39,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     """Train and save; prints what was trained."""
     from mhstp_ros.cli.training_progress import training_progress
-    from mhstp_ros.evaluation.split_runs import check_jobs, default_jobs
+    from mhstp_ros.evaluation.split_runs import check_jobs, core_jobs
     from mhstp_ros.online.recognizer import OnlineRecognizer
 
     preset, cfg = online_config(args)
-    jobs = check_jobs(args.jobs) or default_jobs(int(cfg.inner_folds))
+    jobs = check_jobs(args.jobs) or core_jobs(int(cfg.inner_folds))
     dataset = load_dataset(args.dataset)
     samples = select_samples(dataset.samples, 'subject', args.subjects, option='--subjects')
     samples = select_samples(samples, 'label', args.labels_only, option='--labels-only')

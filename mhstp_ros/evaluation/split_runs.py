@@ -30,7 +30,7 @@ from mhstp_ros.offline.config import OfflineConfig
 from mhstp_ros.offline.recognizer import OfflineRecognizer
 
 __all__ = ['SplitOutcome', 'FeatureCache', 'learns_from_training', 'run_split', 'run_jobs',
-           'default_jobs', 'check_jobs']
+           'default_jobs', 'core_jobs', 'check_jobs']
 
 
 @dataclass
@@ -141,6 +141,20 @@ def check_jobs(jobs: int | None) -> int | None:
     if jobs is not None and (isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1):
         raise ConfigError(f'jobs must be an integer >= 1 (or unset: automatic), got {jobs!r}')
     return jobs
+
+
+def core_jobs(n_tasks: int) -> int:
+    """Worker processes for ``n_tasks`` jobs: one per core this process may run on.
+
+    At least 1, at most ``n_tasks``. The training's default: its folds give the same model
+    in any number of processes, and the 1-minute load of :func:`default_jobs` still counts
+    the previous training for a minute after it ended.
+    """
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):
+        cores = os.cpu_count() or 1
+    return int(max(1, min(n_tasks, cores)))
 
 
 def default_jobs(n_tasks: int) -> int:
