@@ -7,7 +7,7 @@ import os
 import pytest
 
 from mhstp_ros.errors import ConfigError
-from mhstp_ros.online.fold_pool import FoldPool, can_fork
+from mhstp_ros.online.fold_pool import FoldPool, _portable, can_fork
 
 
 class _Task:
@@ -60,6 +60,20 @@ def test_a_task_error_is_raised_in_the_caller(jobs):
         with pytest.raises(ValueError, match='task 1 cannot'):
             pool.call('fail')
         assert [r['index'] for r in pool.call('add', 0)] == [0, 1, 2]   # still serving
+
+
+class _Odd(Exception):
+    """An exception type of no package (its class may not exist in the caller)."""
+
+    def __init__(self, a: int, b: int):
+        super().__init__(a, b)
+
+
+def test_worker_errors_cross_as_their_type_or_a_named_runtime_error():
+    assert type(_portable(ConfigError('bad key'))) is ConfigError
+    assert str(_portable(ValueError('no'))) == 'no'
+    odd = _portable(_Odd(1, 2))
+    assert type(odd) is RuntimeError and str(odd).startswith('_Odd: ')
 
 
 @pytest.mark.parametrize('jobs', [0, -1, 1.5, True, '2'])

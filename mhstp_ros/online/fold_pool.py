@@ -48,7 +48,7 @@ def _answer(make: Callable[[int], Any], index: int, conn: Connection) -> None:
     try:
         task = make(index)
     except BaseException as exc:                                # noqa: BLE001 - reported
-        failed = ('error', _picklable(exc), traceback.format_exc())
+        failed = ('error', _portable(exc), traceback.format_exc())
     while True:
         request = conn.recv()
         if request is None:
@@ -60,19 +60,25 @@ def _answer(make: Callable[[int], Any], index: int, conn: Connection) -> None:
         try:
             result = getattr(task, method)(*args, step=lambda: conn.send(('step',)))
         except BaseException as exc:                            # noqa: BLE001 - reported
-            conn.send(('error', _picklable(exc), traceback.format_exc()))
+            conn.send(('error', _portable(exc), traceback.format_exc()))
             continue
         conn.send(('done', result))
 
 
-def _picklable(exc: BaseException) -> BaseException:
-    import pickle
+def _portable(exc: BaseException) -> BaseException:
+    """``exc`` as an exception that crosses the pipe: its type with its message only.
 
-    try:
-        pickle.loads(pickle.dumps(exc))
-        return exc
-    except Exception:                                           # noqa: BLE001
-        return RuntimeError(f'{type(exc).__name__}: {exc}')
+    Builtin and package exceptions keep their type (a ``ConfigError`` in a fold is a
+    ``ConfigError`` for the caller); any other, or one that cannot be built from one
+    message, becomes a ``RuntimeError`` naming its type.
+    """
+    cls = type(exc)
+    if cls.__module__ == 'builtins' or cls.__module__.startswith('mhstp_ros.'):
+        try:
+            return cls(str(exc))
+        except Exception:                                       # noqa: BLE001
+            pass
+    return RuntimeError(f'{cls.__name__}: {exc}')
 
 
 class FoldPool:
