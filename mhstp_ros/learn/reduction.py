@@ -97,27 +97,48 @@ def _check_n_components(n_components: object, n_samples: int, n_features: int,
     return n_components
 
 
-def _pca_basis(x: np.ndarray, n_components: int
+def _support(x: np.ndarray) -> np.ndarray:
+    """Indices of the columns of ``x`` (n, D) that are not constant over its rows."""
+    return np.flatnonzero(np.ptp(x, axis=0) != 0) if len(x) else np.arange(0)
+
+
+def _pca_basis(x: np.ndarray, n_components: int, support: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     """Mean, top principal directions (rows), singular values and span coefficients of ``x``.
 
+    Computed on the ``support`` columns (:func:`_support`) only, in float64, and returned on
+    them: a constant column is zero once centred, so it adds nothing to the Gram matrix and
+    has a zero loading in every direction. The training rows of MH-STPs are mostly cells no
+    sample touches, so this is several times less work than the full width, and ``x`` may
+    stay float32 (only the support columns are copied).
+
     Directions beyond the rank of the centred data carry no information about the training
-    set; they are returned as zero rows so they map every sample to 0. The coefficients
-    ``coef`` (n_components, n_samples) give the directions as combinations of the centred
-    training rows, ``vt = coef @ (x - mean)``, on the Gram path (fewer samples than
-    features); ``None`` on the SVD path.
+    set; they are returned as zero rows so they map every sample to 0. The rank threshold is
+    taken at the full width of ``x`` (:func:`_live`). The coefficients ``coef``
+    (n_components, n_samples) give the directions as combinations of the centred training
+    rows, ``vt = coef @ (x[:, support] - mean)``, on the Gram path (fewer samples than
+    support columns); ``None`` on the SVD path.
+
+    Returns:
+        ``(mean (n_support,), vt (n_components, n_support), s (n_components,), coef)``.
     """
-    mean = x.mean(axis=0)
-    xc = x - mean
-    n, d_in = xc.shape
+    n, d_full = x.shape
+    xc = np.asarray(x[:, support], dtype=np.float64)
+    mean = xc.mean(axis=0)
+    xc -= mean
+    d_in = xc.shape[1]
     coef = None
+    if d_in == 0:
+        # every column constant: no direction has data
+        vt, s = np.zeros((n_components, 0)), np.zeros(n_components)
+        return mean, vt, s, (np.zeros((n_components, n)) if n else None)
     if n < d_in:
         # n_samples << n_features (hundreds of MH-STPs of thousands of cells): the
         # eigendecomposition of the (n, n) Gram matrix gives the same top directions several
         # times faster than an SVD of the (n, D) matrix: v_i = xc^T u_i / s_i.
         evals, u = np.linalg.eigh(xc @ xc.T)
         order = np.argsort(evals)[::-1][:n_components]
-        dead = ~_live(evals, n, d_in)[order]
+        dead = ~_live(evals, n, d_full)[order]
         s = np.sqrt(np.clip(evals[order], 0.0, None))
         s[dead] = 0.0
         coef = u[:, order].T.copy()
@@ -126,9 +147,13 @@ def _pca_basis(x: np.ndarray, n_components: int
         vt = coef @ xc
     else:
         _, s, vt = np.linalg.svd(xc, full_matrices=False)
-        dead = ~_live(s, n, d_in)[:n_components]
+        dead = ~_live(s, n, d_full)[:n_components]
         vt = vt[:n_components].copy()
         s = s[:n_components].copy()
+        if vt.shape[0] < n_components:                  # fewer support columns than asked
+            vt = np.vstack([vt, np.zeros((n_components - vt.shape[0], d_in))])
+            s = np.concatenate([s, np.zeros(n_components - s.size)])
+            dead = np.concatenate([dead, np.ones(n_components - dead.size, dtype=bool)])
     vt[dead] = 0.0
     s[dead] = 0.0
     # Deterministic sign: largest-magnitude loading of each direction positive.
@@ -185,20 +210,22 @@ class _LinearReducer(FittedArrays, TransformerMixin, BaseEstimator):
         return linear_map(self, X)
 
     def _set_map(self, mean: np.ndarray, components: np.ndarray, x: np.ndarray,
-                 coef: np.ndarray | None) -> None:
-        """Keep the support columns of a map fitted on ``x``; its span if it is smaller."""
+                 coef: np.ndarray | None, support: np.ndarray) -> None:
+        """Keep a map fitted on the ``support`` columns of ``x``; its span if it is smaller.
+
+        ``mean`` (n_support,) and ``components`` (d, n_support) are given on the support.
+        """
         self.n_features_in_ = x.shape[1]
-        support = np.flatnonzero(np.ptp(x, axis=0) != 0) if len(x) else np.arange(0)
         self.support_ = support
         self.support_mask_ = np.packbits(_column_mask(support, x.shape[1]))
         self.drop_span()
-        self.mean_ = mean[support]
-        self.components_ = components[:, support]
+        self.mean_ = mean
+        self.components_ = components
         self._columns = _columns(support, x.shape[1])
         if coef is not None:
             # cheapest possible span (uint16 steps, float32 values) first: packing costs a
             # pass over the rows, skipped when even that can not beat the dense map
-            nnz = int(np.count_nonzero(x, axis=0)[support].sum())
+            nnz = int(np.count_nonzero(x[:, support]))
             if coef.nbytes + 8 * len(x) + 6 * nnz >= self.components_.nbytes:
                 return
             packed = pack_rows(x, support)
@@ -341,7 +368,7 @@ class OrthogonalClassLearning(_LinearReducer):
 
     def fit(self, X, y) -> OrthogonalClassLearning:
         """Learn the map from training features ``X`` (n, D) and labels ``y`` (n,)."""
-        X, y = validate_data(self, X, y, dtype=np.float64, y_numeric=False)
+        X, y = validate_data(self, X, y, dtype=(np.float64, np.float32), y_numeric=False)
         check_classification_targets(y)
         if not 0.0 <= float(self.shrinkage) <= 1.0:
             raise ConfigError(f'OCL: shrinkage must be in [0, 1], got {self.shrinkage!r}')
@@ -350,8 +377,9 @@ class OrthogonalClassLearning(_LinearReducer):
         self.classes_, yi = np.unique(y, return_inverse=True)
         k = self.classes_.size
 
-        mean, vt, _, coef = _pca_basis(X, d)
-        z = (X - mean) @ vt.T                                     # (n, d) PCA coordinates
+        support = _support(X)
+        mean, vt, _, coef = _pca_basis(X, d, support)
+        z = (np.asarray(X[:, support], dtype=np.float64) - mean) @ vt.T   # PCA coordinates
         live = np.any(vt != 0, axis=1)                             # directions with data
 
         # Step 2: shrunk within-class whitening (symmetric inverse square root).
@@ -387,7 +415,7 @@ class OrthogonalClassLearning(_LinearReducer):
                 transform = np.eye(d) + qt.T @ np.diag(target / sv - 1.0) @ qt
         mix = (whiten @ transform).T                                  # (d, d)
         self.offset_ = origin @ transform
-        self._set_map(mean, mix @ vt, X, None if coef is None else mix @ coef)
+        self._set_map(mean, mix @ vt, X, None if coef is None else mix @ coef, support)
         self.n_components_ = d
         # Diagnostics: the cosine between centred class means after the map.
         mz = (means_w - origin) @ transform
@@ -415,10 +443,11 @@ class PCAReducer(_LinearReducer):
 
     def fit(self, X, y=None) -> PCAReducer:
         """Learn the principal directions of ``X`` (n, D)."""
-        X = validate_data(self, X, dtype=np.float64)
+        X = validate_data(self, X, dtype=(np.float64, np.float32))
         n, d_in = X.shape
         d = _check_n_components(self.n_components, n, d_in, 'PCA')
-        mean, vt, s, coef = _pca_basis(X, d)
+        support = _support(X)
+        mean, vt, s, coef = _pca_basis(X, d, support)
         if self.whiten:
             std = s / np.sqrt(max(n - 1, 1))
             inv = np.zeros_like(std)
@@ -426,7 +455,7 @@ class PCAReducer(_LinearReducer):
             vt = vt * inv[:, None]
             coef = None if coef is None else coef * inv[:, None]
         self.offset_ = np.zeros(d)
-        self._set_map(mean, vt, X, coef)
+        self._set_map(mean, vt, X, coef, support)
         self.n_components_ = d
         self.explained_variance_ = s ** 2 / max(n - 1, 1)
         return self
