@@ -320,7 +320,9 @@ class LinearSVMClassifier(_ScoreClassifier):
         if k == 1:
             self.n_iter_ = 1
             return np.zeros((1, X.shape[1])), np.zeros(1)
-        svm = LinearSVC(C=float(self.C), max_iter=int(self.max_iter), dual='auto')
+        # a fixed seed for the dual solver's shuffles: the same fit in every run
+        svm = LinearSVC(C=float(self.C), max_iter=int(self.max_iter), dual='auto',
+                        random_state=0)
         with warnings.catch_warnings():
             # few samples per class (small folds) trip sklearn's "looks like regression"
             # heuristic on the integer class codes; they are class codes by construction

@@ -174,22 +174,32 @@ def fast_pca(X: np.ndarray, n_components: int) -> tuple[np.ndarray, np.ndarray]:
     Uses the eigenvectors of the smaller Gram/covariance matrix (``min(n, D)`` squared)
     instead of a full SVD: for thousands of 1000-D windows this is about 10x faster and the
     leading directions are the same up to sign (made deterministic: largest loading > 0).
+    Only the columns that vary over the rows enter the decomposition (a short MH-STP
+    window touches a third of its cells at most): a constant column is zero once centred
+    and has a zero loading in every direction. When fewer columns vary than ``d``, the
+    directions past them are zero rows.
     """
-    X = np.asarray(X, dtype=np.float64)
-    mean = X.mean(axis=0)
-    xc = X - mean
-    d = int(min(n_components, *xc.shape))
+    X = np.asarray(X)
+    n, width = X.shape
+    d = int(min(n_components, n, width))
+    support = np.flatnonzero(np.ptp(X, axis=0) != 0) if n else np.arange(0)
+    mean = X.mean(axis=0, dtype=np.float64)
+    xc = np.asarray(X[:, support], dtype=np.float64) - mean[support]
+    k = int(min(d, support.size))
     if xc.shape[0] >= xc.shape[1]:
         w, v = np.linalg.eigh(xc.T @ xc)
-        comps = v[:, ::-1][:, :d].T
+        comps = v[:, ::-1][:, :k].T
     else:
         w, u = np.linalg.eigh(xc @ xc.T)
-        u = u[:, ::-1][:, :d]
-        sv = np.sqrt(np.maximum(w[::-1][:d], 0.0))
+        u = u[:, ::-1][:, :k]
+        sv = np.sqrt(np.maximum(w[::-1][:k], 0.0))
         comps = (xc.T @ u / np.where(sv > 0, sv, 1.0)).T
-    signs = np.sign(comps[np.arange(d), np.argmax(np.abs(comps), axis=1)])
-    signs[signs == 0] = 1.0
-    return mean, comps * signs[:, None]
+    out = np.zeros((d, width))
+    if k:
+        signs = np.sign(comps[np.arange(k), np.argmax(np.abs(comps), axis=1)])
+        signs[signs == 0] = 1.0
+        out[:k, support] = comps * signs[:, None]
+    return mean, out
 
 
 class NeutralPoseClassifier(FittedArrays, ClassifierMixin, BaseEstimator):

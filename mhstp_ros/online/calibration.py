@@ -93,7 +93,9 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
     (``memoise=False`` computes every decision afresh: the same result, slower). ``step`` is
     called after each of :func:`segmentation_steps` steps (progress display).
     ``jobs`` > 1: the folds are worked on in that many forked processes at once
-    (:class:`~mhstp_ros.online.fold_pool.FoldPool`; the same counts, so the same result).
+    (:class:`~mhstp_ros.online.fold_pool.FoldPool`; the same counts, so the same result),
+    and the final model's neutral SVM for the first ``n_edge`` candidate is fitted into
+    ``cache`` beside the prefill (:func:`~mhstp_ros.online.segmentation_folds.prefill`).
 
     With several split candidates (:meth:`Segmenter.split_candidates
     <mhstp_ros.online.segmentation.Segmenter.split_candidates>`: the levels and no split),
@@ -120,7 +122,7 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
     cache = {} if cache is None else cache
     plans = stream_plans(rec, clips, folds)
     no_rest = stream_plans(rec, clips, folds, gap_s=0.0) if len(levels) > 1 else [None] * k
-    prefill(rec, clips, edges, cache)
+    prefill(rec, clips, edges, cache, background=jobs > 1)
 
     def make(f: int) -> FoldCalibration:
         return FoldCalibration(rec, clips, folds[f], plans[f], no_rest[f], cache, memoise)

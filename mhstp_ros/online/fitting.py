@@ -8,6 +8,7 @@ every candidate and fold on subsets of the same windows.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING
 
@@ -17,8 +18,10 @@ from mhstp_ros.errors import ConfigError
 from mhstp_ros.learn.reduction import linear_map
 from mhstp_ros.online.calibration import calibrate_routing
 from mhstp_ros.online.confidence import calibrate_confidence, uncalibrated
+from mhstp_ros.online.overlap import Pending
 from mhstp_ros.online.progress import PhaseTimer
 from mhstp_ros.online.training import (
+    FINAL_NEUTRAL,
     TrainingClip,
     TrainingRuns,
     cached_vector,
@@ -32,15 +35,21 @@ __all__ = ['fit_stages']
 
 
 def fit_stages(rec: OnlineRecognizer, clips: Sequence[TrainingClip], n_edge: int, cache: dict,
-               *, cross_fit_novelty: bool = False, timer: PhaseTimer | None = None) -> dict:
+               *, final: bool = False, threads: bool = False,
+               timer: PhaseTimer | None = None) -> dict:
     """Fit neutral SVM, stage 1, stage 2, novelty and routing of ``rec`` on ``clips``.
 
     ``n_edge``: edge windows of the automatic neutral labels. ``cache`` keeps window
     vectors and stage-2 rows between the calibrations' refits on the same windows.
-    ``cross_fit_novelty``: refit the stage-2 PCA per subject fold for the novelty threshold
-    (the final model; the inner ones do not use novelty). ``timer``: times the phases
-    ``neutral SVM``, ``action graph``, ``stage 2`` and ``routing``
-    (:data:`mhstp_ros.online.progress.PHASES`); the inner refits pass none.
+    ``final``: the final model: the stage-2 PCA is refitted per subject fold for the
+    novelty threshold (the inner models do not use novelty), and a neutral SVM the
+    calibration fitted on these clips for this ``n_edge`` (``cache`` key
+    :data:`~mhstp_ros.online.training.FINAL_NEUTRAL`) is taken as it is. ``threads``:
+    stage 2 and novelty are fitted in a thread beside the neutral SVM and the action graph
+    (:mod:`.overlap`; the same model). ``timer``: times the phases ``neutral SVM``,
+    ``action graph``, ``stage 2`` and ``routing`` (:data:`mhstp_ros.online.progress.PHASES`;
+    with ``threads`` a phase's time is how long the main thread spent in it); the inner
+    refits pass none.
 
     Returns:
         Counts for the model's training report (windows, neutral windows, runs).
@@ -60,14 +69,31 @@ def fit_stages(rec: OnlineRecognizer, clips: Sequence[TrainingClip], n_edge: int
             f'{c.segmentation.labels!r} and n_edge {n_edge}: nothing to learn the actions '
             'from; use shorter windows, a smaller n_edge, or labels motion / ground-truth')
     timer = timer if timer is not None else PhaseTimer()
-    with timer.phase('neutral SVM'):
-        rec.segmenter_.fit_neutral(vecs, neutral)
     cl = rec.classifier_
     lengths = runs.lengths
-    with timer.phase('action graph'):
-        cl.stage1.fit(vecs[flat], lengths, runs.labels, novelty_quantile=c.novelty.quantile)
+
+    def stage2() -> tuple[Callable, Callable]:
+        return _fit_stage2(rec, runs, clips, cache, final)
+
+    # stage 2 and novelty read neither the neutral SVM nor the graph
+    pending = Pending(stage2, thread=True, name='mhstp-stage2') if threads else None
+    try:
+        with timer.phase('neutral SVM'):
+            fitted = cache.pop((FINAL_NEUTRAL, n_edge), None) if final else None
+            if fitted is not None:
+                rec.segmenter_.neutral_ = fitted
+            else:
+                rec.segmenter_.fit_neutral(vecs, neutral)
+        with timer.phase('action graph'):
+            cl.stage1.fit(vecs[flat], lengths, runs.labels,
+                          novelty_quantile=c.novelty.quantile)
+    except BaseException:
+        if pending is not None:                    # no thread outlives a failed fit
+            with contextlib.suppress(BaseException):
+                pending.result()
+        raise
     with timer.phase('stage 2'):
-        fit2, predict2 = _fit_stage2(rec, runs, clips, cache, cross_fit_novelty)
+        fit2, predict2 = (pending or Pending(stage2, thread=False)).result()
     threshold, report, held = float(c.routing.relative_threshold), None, None
     if c.mode == '3b' and c.routing.method == 'calibrated':
         with timer.phase('routing', int(c.inner_folds)) as step:

@@ -133,7 +133,8 @@ class OnlineRecognizer:
             progress: called as each phase of :data:`mhstp_ros.online.progress.PHASES`
                 starts, advances and ends (``None``: nothing shown); each phase's wall time
                 is in ``train_info_['phase_seconds']`` either way.
-            jobs: forked processes of the inner-fold calibration (the same model).
+            jobs: forked processes of the inner-fold calibration; above 1 also threads
+                beside the main one where it works alone (:mod:`.overlap`; the same model).
         """
         with threadpool_limits(1):
             return self._fit(data, verbose=verbose, timer=PhaseTimer(progress), jobs=jobs)
@@ -170,7 +171,7 @@ class OnlineRecognizer:
         stage2 = self.classifier_.stage2
         share_frame_features(stage2, cache)
         try:
-            info = self.fit_stages(clips, seg.n_edge_, cache, cross_fit_novelty=True,
+            info = self.fit_stages(clips, seg.n_edge_, cache, final=True, threads=jobs > 1,
                                    timer=timer)
         finally:
             unshare_frame_features(stage2)
@@ -188,11 +189,10 @@ class OnlineRecognizer:
             print(f'trained online model: {self.train_info_}')
         return self
 
-    def fit_stages(self, clips: Sequence[TrainingClip], n_edge: int, cache: dict, *,
-                   cross_fit_novelty: bool = False, timer: PhaseTimer | None = None) -> dict:
+    def fit_stages(self, clips: Sequence[TrainingClip], n_edge: int, cache: dict,
+                   **options) -> dict:
         """Fit every stage but the windows on windowed clips (:func:`.fitting.fit_stages`)."""
-        return fit_stages(self, clips, n_edge, cache, cross_fit_novelty=cross_fit_novelty,
-                          timer=timer)
+        return fit_stages(self, clips, n_edge, cache, **options)
 
     # ---------------------------------------------------------------------- decide
     def _check_fitted(self) -> None:

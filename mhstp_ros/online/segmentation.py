@@ -108,11 +108,14 @@ class Segmenter(FittedState):
 
     def fit_neutral(self, vecs: np.ndarray, neutral: np.ndarray) -> Segmenter:
         """Fit the neutral SVM on window vectors ``vecs`` (W, D) and labels ``neutral``."""
-        c = self.config
-        self.neutral_ = NeutralPoseClassifier(
-            c.neutral_dim, max_samples=c.neutral_max_samples,
-            random_state=self.random_state).fit(vecs, neutral)
+        self.neutral_ = self.new_neutral(vecs, neutral)
         return self
+
+    def new_neutral(self, vecs: np.ndarray, neutral: np.ndarray) -> NeutralPoseClassifier:
+        """The neutral SVM :meth:`fit_neutral` would fit, without keeping it."""
+        c = self.config
+        return NeutralPoseClassifier(c.neutral_dim, max_samples=c.neutral_max_samples,
+                                     random_state=self.random_state).fit(vecs, neutral)
 
     def split_candidates(self) -> list[float]:
         """Candidate ``split_level`` values, ``nan`` for no split.

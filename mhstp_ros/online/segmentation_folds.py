@@ -22,8 +22,10 @@ from mhstp_ros.errors import ConfigError
 from mhstp_ros.learn.folds import distinct_subjects
 from mhstp_ros.online.action_points import recording_key
 from mhstp_ros.online.decision import Decision
+from mhstp_ros.online.overlap import Pending
 from mhstp_ros.online.streams import concatenate_samples, match_instances, recording_stream
 from mhstp_ros.online.training import (
+    FINAL_NEUTRAL,
     TrainingClip,
     cached_vector,
     share_frame_features,
@@ -122,7 +124,7 @@ def window_streams(rec: OnlineRecognizer, built: Sequence) -> list[tuple]:
 
 
 def prefill(rec: OnlineRecognizer, clips: Sequence[TrainingClip], edges: Sequence[int],
-             cache: dict) -> None:
+             cache: dict, *, background: bool = False) -> None:
     """Put what the inner refits and the final fit read into ``cache`` before the folds.
 
     The window vectors of every training window and, with the batch stage 2, the stage-2
@@ -130,9 +132,36 @@ def prefill(rec: OnlineRecognizer, clips: Sequence[TrainingClip], edges: Sequenc
     (what the routing calibrations decide): each is needed by two of three folds' refits
     and by the final fit, so it is computed once, in the calling process, before fold
     workers fork.
+
+    ``background``: meanwhile a thread (:class:`~mhstp_ros.online.overlap.Pending`) fits the
+    final model's neutral SVM for the first ``n_edge`` candidate, the one ties go to, on
+    every training clip (``cache`` key :data:`~mhstp_ros.online.training.FINAL_NEUTRAL`):
+    it runs in libsvm beside the featurisation, and the final fit takes it when that
+    candidate is chosen. It ends before this returns. A fit that fails is left to the
+    final fit, which raises its error if that candidate is chosen.
     """
     vecs = np.stack([cached_vector(rec.windows_, w, cache) for clip in clips
                      for w in clip.windows])
+    seg = rec.segmenter_
+    early = None
+    if background and edges:
+        def neutral_svm():
+            return seg.new_neutral(vecs, seg.training_labels(clips, edges[0]))
+
+        early = Pending(neutral_svm, thread=True, name='mhstp-neutral')
+    try:
+        _stage2_rows(rec, clips, edges, cache, vecs)
+    finally:
+        if early is not None:
+            try:
+                cache[FINAL_NEUTRAL, edges[0]] = early.result()
+            except Exception:                               # noqa: BLE001 - see docstring
+                pass
+
+
+def _stage2_rows(rec: OnlineRecognizer, clips: Sequence[TrainingClip], edges: Sequence[int],
+                 cache: dict, vecs: np.ndarray) -> None:
+    """The batch stage 2's clip rows and training-run rows of :func:`prefill`."""
     c = rec.config
     if c.stage2.features != 'batch':
         return

@@ -21,12 +21,16 @@ from mhstp_ros.errors import ConfigError
 from mhstp_ros.online.action_points import stream_crops
 from mhstp_ros.online.windows import WindowStage
 
-__all__ = ['CONTEXT_S', 'TrainingClip', 'TrainingRuns', 'array_digest', 'cached_vector',
-           'share_frame_features', 'training_clips', 'training_runs', 'training_sequences',
-           'unshare_frame_features']
+__all__ = ['CONTEXT_S', 'FINAL_NEUTRAL', 'TrainingClip', 'TrainingRuns', 'array_digest',
+           'cached_vector', 'share_frame_features', 'training_clips', 'training_runs',
+           'training_sequences', 'unshare_frame_features']
 
 #: Seconds of stream kept each side of a sample cut from a continuous recording.
 CONTEXT_S = 1.0
+#: ``cache`` key ``(FINAL_NEUTRAL, n_edge)``: the final model's neutral SVM for that
+#: ``n_edge``, fitted on every training clip before the fold workers fork
+#: (:func:`mhstp_ros.online.segmentation_folds.prefill`); only the final fit reads it.
+FINAL_NEUTRAL = 'final neutral'
 
 
 @dataclass
