@@ -150,3 +150,51 @@ def test_run_rows_filled_before_any_fit_equal_a_fitted_stage2s(datasets):
     for span in spans:
         row = fitted.run_rows(runs.windows, *span, {})
         assert np.array_equal(s2.run_rows(runs.windows, *span, filled), row)
+
+
+@pytest.mark.dataset
+@pytest.mark.slow
+def test_training_with_two_jobs_writes_the_one_job_model_on_real_kard(datasets, tmp_path,
+                                                                      monkeypatch):
+    """jobs=2 (fold workers, the final neutral SVM beside the prefill, stage 2 in a thread
+    beside the neutral SVM and graph): every array of the model file as with jobs=1."""
+    import threading
+
+    import numpy as np
+
+    from mhstp_ros.online.fold_pool import can_fork
+    from mhstp_ros.online.segmentation import Segmenter
+
+    if not can_fork():
+        pytest.skip('no fork start method on this platform')
+    _, clips = _kard_clips(datasets)
+    samples = [clip.sample for clip in clips]
+    cfg = OnlineConfig(graph=GraphConfig(n_poses=10),
+                       segmentation=SegmentationConfig(n_edge_candidates=(3, 1),
+                                                       min_run_candidates=(2, 4)))
+    seen: list[str] = []
+    threads: list[str] = []
+    real = Segmenter.new_neutral
+
+    def spy(self, vecs, neutral):
+        threads.append(threading.current_thread().name)
+        return real(self, vecs, neutral)
+
+    monkeypatch.setattr(Segmenter, 'new_neutral', spy)
+    files = []
+    for jobs in (1, 2):
+        threads.clear()
+        rec = OnlineRecognizer(cfg).fit(samples, jobs=jobs,
+                                        progress=lambda name, *_: seen.append(name))
+        files.append(np.load(rec.save(tmp_path / f'jobs{jobs}.npz')))
+    # with two jobs the final neutral SVM (n_edge 3, the first candidate and the chosen
+    # one) came from the thread beside the prefill, not from the final fit
+    assert rec.segmenter_.n_edge_ == 3 and threads == ['mhstp-neutral']
+    one, two = files
+    assert sorted(one.files) == sorted(two.files) and len(one.files) > 30
+    differ = [k for k in one.files if k != '__meta__'
+              and not np.array_equal(one[k], two[k], equal_nan=one[k].dtype.kind in 'fc')]
+    assert differ == []
+    # both runs reported every phase, in the order of PHASES
+    order = list(dict.fromkeys(seen))
+    assert order == [p for p in PHASES if p in order] and 'stage 2' in order
