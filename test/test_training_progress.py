@@ -76,8 +76,10 @@ def test_memoised_calibration_chooses_as_a_fresh_one_on_real_kard(datasets):
     memo = calibrate_segmentation(rec, clips, {}, step=lambda: steps.append(1))
     assert fresh[1]['by'] == 'subject' and len(fresh[1]['stream_f1']) == 2 * 2 * 2
     assert memo == fresh
-    # per fold: its streams, one refit per edge, its streams without rest and their replays
-    assert len(steps) == segmentation_steps(rec, clips) == 3 * (1 + 2 + 2)
+    # per fold: its streams, one refit per edge, its streams without rest and the replays
+    # of each split level (3 levels and no split)
+    assert len(rec.segmenter_.split_candidates()) == 4
+    assert len(steps) == segmentation_steps(rec, clips) == 3 * (1 + 2 + 1 + 4)
 
 
 @pytest.mark.dataset
@@ -99,15 +101,16 @@ def test_split_calibration_pairs_each_inner_model_with_its_own_fold(datasets, mo
             raise ConfigError('every window of the fold labelled neutral (forced)')
         return real_fit(self, train, edge, cache)
 
-    def spy(self, rules, levels, *, step=None):
+    def spy(self, rules, levels, which, *, step=None):
         paired.append(rules[0] in self.models)       # this fold's own refit of n_edge
-        return real_split(self, rules, levels, step=step)
+        return real_split(self, rules, levels, which, step=step)
 
     monkeypatch.setattr(OnlineRecognizer, 'fit_stages', fit_failing_on_fold_0)
     monkeypatch.setattr(FoldCalibration, 'split', spy)
     (_, _, _, _), report = calibrate_segmentation(rec, clips, {})
     assert report['by'] == 'subject' and 'split' in report
-    assert paired == [False, True, True]
+    # one call per fold and level, the folds in turn for each level
+    assert paired == [False, True, True] * len(rec.segmenter_.split_candidates())
 
 
 @pytest.mark.dataset

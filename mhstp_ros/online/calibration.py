@@ -57,9 +57,10 @@ def segmentation_steps(rec: OnlineRecognizer, clips: Sequence[TrainingClip]) -> 
     """Steps :func:`calibrate_segmentation` reports.
 
     Per fold: its streams and each refit; with split candidates also its streams without
-    rest and their replays.
+    rest and the replays of each level.
     """
-    split = 2 if len(rec.segmenter_.split_candidates()) > 1 else 0
+    levels = len(rec.segmenter_.split_candidates())
+    split = 1 + levels if levels > 1 else 0
     return segmentation_folds(rec, clips) * (1 + len(rec.segmenter_.candidates()[0]) + split)
 
 
@@ -145,9 +146,10 @@ def calibrate_segmentation(rec: OnlineRecognizer, clips: Sequence[TrainingClip],
                        'min_run_windows': chosen[2]}}
         level = levels[0]
         if len(levels) > 1:
+            units = [(f, (chosen, levels, (i,))) for i in range(len(levels))
+                     for f in range(k)]
             level, report['split'] = _choose_split(
-                _pooled(pool.call('split', chosen, levels, step=step), range(len(levels))),
-                levels)
+                _pooled(pool.map('split', units, step=step), range(len(levels))), levels)
     report['chosen']['split_level'] = None if math.isnan(level) else level
     return (*chosen, level), report
 

@@ -183,7 +183,7 @@ class FoldCalibration:
 
     A :class:`~mhstp_ros.online.fold_pool.FoldPool` task: :meth:`refit` for each ``n_edge``
     candidate (the refit and the replays under every run rule) first, then :meth:`split`
-    for the rules chosen on the pooled counts of every fold.
+    for each split level, with the rules chosen on the pooled counts of every fold.
     """
 
     def __init__(self, rec: OnlineRecognizer, clips: Sequence[TrainingClip],
@@ -194,6 +194,7 @@ class FoldCalibration:
         self.cache, self.memoise = cache, memoise
         self.models: dict[int, OnlineRecognizer] = {}
         self.streams: list[tuple] | None = None
+        self.split_streams: list[tuple] | None = None
 
     def refit(self, edge: int, confirms: Sequence[int], min_runs: Sequence[int], *,
               step: Callable[[], None] | None = None) -> dict:
@@ -245,34 +246,37 @@ class FoldCalibration:
             step()
         return counts
 
-    def split(self, rules: tuple[int, int, int], levels: Sequence[float], *,
-              step: Callable[[], None] | None = None) -> dict:
-        """``{index into levels: (tp, fp, fn)}`` of this fold's model of ``rules``' ``n_edge``.
+    def split(self, rules: tuple[int, int, int], levels: Sequence[float],
+              which: Sequence[int], *, step: Callable[[], None] | None = None) -> dict:
+        """``{i: (tp, fp, fn)}`` for ``levels[i]``, ``i`` in ``which``, of this fold's model.
 
-        Keyed by index: ``nan`` (no split) is not a key that survives a pipe.
-
-        On the gap-1 s streams and the same clips joined without rest; empty when that
-        model's refit failed. ``step``: after the streams without rest and after the replays.
+        The model is this fold's refit for ``rules``' ``n_edge``; keyed by index: ``nan``
+        (no split) is not a key that survives a pipe. On the gap-1 s streams and the same
+        clips joined without rest (windowed, and scored by the model, on the first call);
+        empty when that model's refit failed. A call per level lets the levels of the folds
+        be dealt over the workers. ``step``: after the streams without rest (first call) and
+        after the replays.
         """
         _, confirm, min_run = rules
+        if self.split_streams is None:
+            inner = self.models.get(rules[0])
+            self.models = {} if inner is None else {rules[0]: inner}   # drop the others
+            streams = [] if inner is None else [
+                *self.streams, *window_streams(self.rec, self.no_rest_plan)]
+            self.split_streams = [(st, inner.neutral_scores(np.stack(st[2])))
+                                  for st in streams]
+            if step is not None:
+                step()
         inner = self.models.get(rules[0])
-        self.models = {}                                 # the other candidates' models
-        counts: dict[float, np.ndarray] = {}
-        if inner is None:
-            for _ in range(2):
-                if step is not None:
-                    step()
-            return counts
-        streams = [*self.streams, *window_streams(self.rec, self.no_rest_plan)]
-        if step is not None:
-            step()
-        scores_of = [inner.neutral_scores(np.stack(vecs)) for _, _, vecs, _ in streams]
-        for i, level in enumerate(levels):
-            acc = counts.setdefault(i, np.zeros(3, dtype=np.int64))
-            for stream, scores in zip(streams, scores_of, strict=True):
-                session = inner.new_session(confirm_windows=confirm, min_run_windows=min_run,
-                                            split_level=level)
-                acc += _replay(session, stream, scores)
+        counts: dict[int, np.ndarray] = {}
+        if inner is not None:
+            for i in which:
+                acc = counts.setdefault(int(i), np.zeros(3, dtype=np.int64))
+                for stream, scores in self.split_streams:
+                    session = inner.new_session(confirm_windows=confirm,
+                                                min_run_windows=min_run,
+                                                split_level=levels[int(i)])
+                    acc += _replay(session, stream, scores)
         if step is not None:
             step()
         return counts
