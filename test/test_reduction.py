@@ -217,3 +217,15 @@ def test_standardized_pca_maps_like_pca_of_standardised_columns():
     ref = PCAReducer(n_components=10).fit(x / scale)
     np.testing.assert_allclose(linear_map(red, x), ref.transform(x / scale), rtol=1e-9,
                                atol=1e-9)
+
+
+@pytest.mark.parametrize('name', ['ocl', 'pca'])
+def test_float32_rows_fit_the_map_of_their_float64_copy(name):
+    """float32 training rows are decomposed on a float64 copy of their varying columns."""
+    x, y = _sparse_rows()
+    x32 = x.astype(np.float32)
+    a = make_reducer(name, 20).fit(x32, y)
+    b = make_reducer(name, 20).fit(x32.astype(np.float64), y)
+    assert np.array_equal(a.support_, b.support_)
+    np.testing.assert_allclose(a.components_, b.components_, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(a.mean_, b.mean_, rtol=0, atol=0)
