@@ -10,9 +10,11 @@ decompositions in BLAS / LAPACK and its linear classifiers in liblinear. With ``
 :func:`mhstp_ros.online.fitting.fit_stages`) such a piece runs in a :class:`Pending`
 thread while the main thread goes on.
 
-Each piece is a pure function of inputs that nothing else writes while it runs, so the
-result is the one computed inline, bit for bit. A thread is always joined before the
-process forks (a forked child holds no copy of it, and a lock it held would stay held).
+Each piece writes only its own stage objects and reads inputs nothing else writes while it
+runs (the shared ``cache`` dict sees single-key lookups and stores, atomic under the GIL,
+and no key is written by both), so the result is the one computed inline, bit for bit. A
+thread is always joined before the process forks (a forked child holds no copy of it, and
+a lock it held would stay held).
 """
 
 from __future__ import annotations
