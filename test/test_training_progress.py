@@ -160,7 +160,7 @@ def test_run_rows_filled_before_any_fit_equal_a_fitted_stage2s(datasets):
 def test_training_with_two_jobs_writes_the_one_job_model_on_real_kard(datasets, tmp_path,
                                                                       monkeypatch):
     """jobs=2 (fold workers, the final neutral SVM beside the prefill, stage 2 in a thread
-    beside the neutral SVM and graph): every array of the model file as with jobs=1."""
+    beside the graph): every array of the model file as with jobs=1."""
     import threading
 
     import numpy as np

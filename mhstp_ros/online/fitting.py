@@ -45,8 +45,8 @@ def fit_stages(rec: OnlineRecognizer, clips: Sequence[TrainingClip], n_edge: int
     novelty threshold (the inner models do not use novelty), and a neutral SVM the
     calibration fitted on these clips for this ``n_edge`` (``cache`` key
     :data:`~mhstp_ros.online.training.FINAL_NEUTRAL`) is taken as it is. ``threads``:
-    stage 2 and novelty are fitted in a thread beside the neutral SVM and the action graph
-    (:mod:`.overlap`; the same model). ``timer``: times the phases ``neutral SVM``,
+    stage 2 and novelty are fitted in a thread beside the action graph (:mod:`.overlap`;
+    the same model). ``timer``: times the phases ``neutral SVM``,
     ``action graph``, ``stage 2`` and ``routing`` (:data:`mhstp_ros.online.progress.PHASES`;
     with ``threads`` a phase's time is how long the main thread spent in it); the inner
     refits pass none.
@@ -75,15 +75,16 @@ def fit_stages(rec: OnlineRecognizer, clips: Sequence[TrainingClip], n_edge: int
     def stage2() -> tuple[Callable, Callable]:
         return _fit_stage2(rec, runs, clips, cache, final)
 
-    # stage 2 and novelty read neither the neutral SVM nor the graph
+    with timer.phase('neutral SVM'):
+        fitted = cache.pop((FINAL_NEUTRAL, n_edge), None) if final else None
+        if fitted is not None:
+            rec.segmenter_.neutral_ = fitted
+        else:
+            rec.segmenter_.fit_neutral(vecs, neutral)
+    # stage 2 and novelty read neither the neutral SVM nor the graph; started after the
+    # SVM, whose libsvm fit reseeds the random state stage 2's liblinear fits draw from
     pending = Pending(stage2, thread=True, name='mhstp-stage2') if threads else None
     try:
-        with timer.phase('neutral SVM'):
-            fitted = cache.pop((FINAL_NEUTRAL, n_edge), None) if final else None
-            if fitted is not None:
-                rec.segmenter_.neutral_ = fitted
-            else:
-                rec.segmenter_.fit_neutral(vecs, neutral)
         with timer.phase('action graph'):
             cl.stage1.fit(vecs[flat], lengths, runs.labels,
                           novelty_quantile=c.novelty.quantile)

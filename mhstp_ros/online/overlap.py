@@ -12,9 +12,13 @@ thread while the main thread goes on.
 
 Each piece writes only its own stage objects and reads inputs nothing else writes while it
 runs (the shared ``cache`` dict sees single-key lookups and stores, atomic under the GIL,
-and no key is written by both), so the result is the one computed inline, bit for bit. A
-thread is always joined before the process forks (a forked child holds no copy of it, and
-a lock it held would stay held).
+and no key is written by both), so the result is the one computed inline, bit for bit.
+scikit-learn's libsvm and liblinear share one process-wide random state: liblinear draws
+its shuffles from it and every libsvm fit reseeds it. So no liblinear fit runs beside
+another liblinear or libsvm fit: the neutral SVM's thread runs beside featurisation only,
+and the stage-2 thread (liblinear) beside the action graph (Gaussian mixtures with their
+own numpy generators). A thread is always joined before the process forks (a forked child
+holds no copy of it, and a lock it held would stay held).
 """
 
 from __future__ import annotations
