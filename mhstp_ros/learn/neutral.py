@@ -31,6 +31,7 @@ from sklearn.utils.validation import check_array, check_is_fitted, check_X_y
 
 from mhstp_ros.errors import ConfigError, ModelError
 from mhstp_ros.learn.fitted_state import FittedArrays, check_shapes, dims
+from mhstp_ros.learn.reduction import varying_columns
 
 LABEL_METHODS: tuple[str, ...] = ('auto', 'motion', 'ground-truth')
 
@@ -182,7 +183,7 @@ def fast_pca(X: np.ndarray, n_components: int) -> tuple[np.ndarray, np.ndarray]:
     X = np.asarray(X)
     n, width = X.shape
     d = int(min(n_components, n, width))
-    support = np.flatnonzero(np.ptp(X, axis=0) != 0) if n else np.arange(0)
+    support = varying_columns(X)
     mean = X.mean(axis=0, dtype=np.float64)
     xc = np.asarray(X[:, support], dtype=np.float64) - mean[support]
     k = int(min(d, support.size))

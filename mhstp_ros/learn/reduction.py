@@ -60,7 +60,7 @@ from mhstp_ros.learn.fitted_state import FittedArrays, check_shapes, dims
 from mhstp_ros.learn.sparse_rows import pack_rows, unpack_rows
 
 __all__ = ['OrthogonalClassLearning', 'PCAReducer', 'REDUCERS', 'make_reducer',
-           'reducer_from_arrays', 'linear_map', 'standardized_pca']
+           'reducer_from_arrays', 'linear_map', 'standardized_pca', 'varying_columns']
 
 _EPS = float(np.finfo(np.float64).eps)
 
@@ -97,8 +97,12 @@ def _check_n_components(n_components: object, n_samples: int, n_features: int,
     return n_components
 
 
-def _support(x: np.ndarray) -> np.ndarray:
-    """Indices of the columns of ``x`` (n, D) that are not constant over its rows."""
+def varying_columns(x: np.ndarray) -> np.ndarray:
+    """Indices of the columns of ``x`` (n, D) that are not constant over its rows.
+
+    A PCA's support: a constant column is zero once centred, so it has a zero loading in
+    every direction and can be left out of the decomposition.
+    """
     return np.flatnonzero(np.ptp(x, axis=0) != 0) if len(x) else np.arange(0)
 
 
@@ -106,11 +110,11 @@ def _pca_basis(x: np.ndarray, n_components: int, support: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray | None]:
     """Mean, top principal directions (rows), singular values and span coefficients of ``x``.
 
-    Computed on the ``support`` columns (:func:`_support`) only, in float64, and returned on
-    them: a constant column is zero once centred, so it adds nothing to the Gram matrix and
-    has a zero loading in every direction. The training rows of MH-STPs are mostly cells no
-    sample touches, so this is several times less work than the full width, and ``x`` may
-    stay float32 (only the support columns are copied).
+    Computed on the ``support`` columns (:func:`varying_columns`) only, in float64, and
+    returned on them: a constant column is zero once centred, so it adds nothing to the Gram
+    matrix and has a zero loading in every direction. The training rows of MH-STPs are
+    mostly cells no sample touches, so this is several times less work than the full
+    width, and ``x`` may stay float32 (only the support columns are copied).
 
     Directions beyond the rank of the centred data carry no information about the training
     set; they are returned as zero rows so they map every sample to 0. The rank threshold is
@@ -377,7 +381,7 @@ class OrthogonalClassLearning(_LinearReducer):
         self.classes_, yi = np.unique(y, return_inverse=True)
         k = self.classes_.size
 
-        support = _support(X)
+        support = varying_columns(X)
         mean, vt, _, coef = _pca_basis(X, d, support)
         z = (np.asarray(X[:, support], dtype=np.float64) - mean) @ vt.T   # PCA coordinates
         live = np.any(vt != 0, axis=1)                             # directions with data
@@ -446,7 +450,7 @@ class PCAReducer(_LinearReducer):
         X = validate_data(self, X, dtype=(np.float64, np.float32))
         n, d_in = X.shape
         d = _check_n_components(self.n_components, n, d_in, 'PCA')
-        support = _support(X)
+        support = varying_columns(X)
         mean, vt, s, coef = _pca_basis(X, d, support)
         if self.whiten:
             std = s / np.sqrt(max(n - 1, 1))

@@ -94,7 +94,7 @@ def fit_stages(rec: OnlineRecognizer, clips: Sequence[TrainingClip], n_edge: int
                 pending.result()
         raise
     with timer.phase('stage 2'):
-        fit2, predict2 = (pending or Pending(stage2, thread=False)).result()
+        fit2, predict2 = pending.result() if pending is not None else stage2()
     threshold, report, held = float(c.routing.relative_threshold), None, None
     if c.mode == '3b' and c.routing.method == 'calibrated':
         with timer.phase('routing', int(c.inner_folds)) as step:

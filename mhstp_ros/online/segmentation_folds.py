@@ -258,8 +258,8 @@ class FoldCalibration:
         after the replays.
         """
         _, confirm, min_run = rules
+        inner = self.models.get(rules[0])
         if self.split_streams is None:
-            inner = self.models.get(rules[0])
             self.models = {} if inner is None else {rules[0]: inner}   # drop the others
             streams = [] if inner is None else [
                 *self.streams, *window_streams(self.rec, self.no_rest_plan)]
@@ -267,7 +267,6 @@ class FoldCalibration:
                                   for st in streams]
             if step is not None:
                 step()
-        inner = self.models.get(rules[0])
         counts: dict[int, np.ndarray] = {}
         if inner is not None:
             for i in which:
